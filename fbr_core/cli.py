@@ -1,0 +1,188 @@
+"""The ``fbr`` command.
+
+Exit codes: 0 success; 2 bad input (one line on stderr naming the key, the
+value and what is allowed); 3 numerical failure (one line saying what
+happened and what to change).  No traceback is ever printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+__all__ = ["main"]
+
+EXIT_OK, EXIT_INPUT, EXIT_NUMERICAL = 0, 2, 3
+
+
+class _InputExit(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2, no usage dump
+        raise _InputExit(f"{self.prog}: {message}")
+
+
+def _settings(args):
+    from .scenarios import scenario_settings
+    from .settings import Settings, parse_assignment
+
+    overrides = {}
+    for item in args.set or []:
+        key, value = parse_assignment(item)
+        overrides[key] = value
+    if getattr(args, "scenario", None):
+        return scenario_settings(args.scenario, overrides)
+    return Settings.from_mapping(overrides)
+
+
+def _cmd_collocation(args):
+    from .collocation import Collocation
+
+    c = Collocation(p=args.p, alpha=args.alpha, beta=args.beta, H=args.height)
+    if args.json:
+        print(json.dumps({"p": c.p, "alpha": c.alpha, "beta": c.beta, "H": c.H,
+                          "nodes": c.nodes.tolist(), "B": c.B.tolist()}))
+        return
+    print(f"# {c.label}, H = {c.H:g} m")
+    print("# nodes z_0 .. z_{p+1} (m)")
+    print(" ".join(f"{z:.5f}" for z in c.nodes))
+    print("# b_ij (1/m): rows i = 1..p+1, columns j = 0..p+1")
+    for row in c.B:
+        print(" ".join(f"{b:11.5f}" for b in row))
+
+
+def _write(text: str, out: str):
+    if out == "-":
+        sys.stdout.write(text)
+        return
+    with open(out, "w", encoding="utf-8") as fh:
+        fh.write(text)
+
+
+def _check_out(out: str):
+    from .settings import InputError
+
+    if out == "-":
+        return
+    ext = os.path.splitext(out)[1].lower()
+    if ext not in (".csv", ".json"):
+        raise InputError("--out", out, "a path ending in .csv or .json, or - for CSV on stdout")
+    folder = os.path.dirname(os.path.abspath(out))
+    if not os.path.isdir(folder) or not os.access(folder, os.W_OK) or (os.path.exists(out) and not os.access(out, os.W_OK)):
+        raise InputError("--out", out, "a file in an existing, writable directory")
+
+
+def _cmd_simulate(args):
+    from .run import run
+    from .settings import InputError
+
+    s = _settings(args)
+    if args.repeat < 1 or args.repeat > 10000:
+        raise InputError("--repeat", args.repeat, "an integer from 1 to 10000")
+    _check_out(args.out)
+    times = []
+    for _ in range(args.repeat):
+        t0 = time.perf_counter()
+        res = run(s)
+        times.append(time.perf_counter() - t0)
+    if not res.is_finite():
+        from .simulate import SimulationError
+
+        raise SimulationError(f"{res.label}: the solution is not finite; choose a stable discretisation")
+    if args.repeat > 1:
+        print(f"fbr simulate: {args.repeat} runs, median {1e3 * float(np.median(times)):.2f} ms, "
+              f"min {1e3 * min(times):.2f} ms", file=sys.stderr)
+    ext = os.path.splitext(args.out)[1].lower()
+    _write(res.to_json() + "\n" if ext == ".json" else res.to_csv(), args.out)
+
+
+def _cmd_spectrum(args):
+    from .run import spectrum_of
+
+    s = _settings(args)
+    sp_ = spectrum_of(s)
+    payload = {
+        "label": sp_.label,
+        "max_real": sp_.max_real,
+        "stable": sp_.stable,
+        "eigenvalues": [[float(e.real), float(e.imag)] for e in sorted(sp_.eigenvalues, key=lambda e: -e.real)],
+    }
+    if args.json:
+        print(json.dumps(payload))
+    else:
+        print(sp_.verdict)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="fbr", description="Fixed-bed bioreactor models: collocation, simulation, spectra.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    c = sub.add_parser("collocation", help="collocation nodes and the b_ij matrix")
+    c.add_argument("--p", type=int, default=4, help="interior points (>= 1)")
+    c.add_argument("--alpha", type=float, default=0.0, help="Jacobi alpha (> -1)")
+    c.add_argument("--beta", type=float, default=4.0, help="Jacobi beta (> -1)")
+    c.add_argument("--height", type=float, default=1.0, help="bed height H, m (> 0)")
+    c.add_argument("--json", action="store_true", help="JSON with keys nodes and B")
+    c.set_defaults(func=_cmd_collocation)
+
+    s = sub.add_parser("simulate", help="one simulation run")
+    s.add_argument("--scenario", help="a named experiment (fig3, fig4, reference, ...)")
+    s.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a setting (repeatable)")
+    s.add_argument("--out", default="-", help="output file (.csv or .json) or - for CSV on stdout")
+    s.add_argument("--repeat", type=int, default=1, help="run N times (timing); writes the last")
+    s.set_defaults(func=_cmd_simulate)
+
+    sp_ = sub.add_parser("spectrum", help="stability of the discretised system at its steady state")
+    sp_.add_argument("--scenario", help="a named experiment")
+    sp_.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a setting (repeatable)")
+    sp_.add_argument("--json", action="store_true", help="JSON with max_real (1/h) and stable")
+    sp_.set_defaults(func=_cmd_spectrum)
+    return p
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``fbr`` console script; returns the exit code."""
+    from .settings import InputError
+    from .simulate import SimulationError
+    from .steady import SteadyStateError
+
+    try:
+        args = _parser().parse_args(argv)
+        with np.errstate(all="ignore"):
+            args.func(args)
+        return EXIT_OK
+    except _InputExit as exc:
+        print(_one_line(exc), file=sys.stderr)
+        return EXIT_INPUT
+    except InputError as exc:
+        print(f"fbr: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_INPUT
+    except (SimulationError, SteadyStateError, np.linalg.LinAlgError, FloatingPointError, OverflowError) as exc:
+        print(f"fbr: numerical failure: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_NUMERICAL
+    except ValueError as exc:
+        print(f"fbr: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_INPUT
+    except BrokenPipeError:
+        return EXIT_OK
+    except KeyboardInterrupt:
+        print("fbr: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # the promise is: never a traceback
+        print(f"fbr: internal error ({type(exc).__name__}): {_one_line(exc)}", file=sys.stderr)
+        return EXIT_NUMERICAL
+
+
+if __name__ == "__main__":
+    sys.exit(main())

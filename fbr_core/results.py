@@ -1,0 +1,124 @@
+"""The one result type every plot and every export reads."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["SimulationResult"]
+
+
+@dataclass
+class SimulationResult:
+    """A simulated run.
+
+    Attributes
+    ----------
+    t : ndarray (nt,)
+        Output times, h.
+    xi1 : ndarray (nt, n1, M)
+        Fixed components at the state nodes, g/l.
+    xi2 : ndarray (nt, n2, M)
+        Flowing components at the state nodes, g/l.
+    inlet : ndarray (nt, n2)
+        Inlet concentrations, g/l.
+    F : ndarray (nt,)
+        Flow rate, m^3/h.
+    nodes : ndarray (M+1,)
+        All node positions including the inlet, m.
+    z_fine : ndarray (nz,)
+        Fine grid for the continuous profiles, m.
+    fixed_profile, flowing_profile : ndarray (nt, n1, nz), (nt, n2, nz)
+        Profiles on ``z_fine`` through the scheme's interpolant, g/l.
+    fixed_names, flowing_names : tuple of str
+    label : str
+        The discretisation, e.g. "collocation p=4, alpha=0, beta=4".
+    signals : dict of str -> ndarray (nt,)
+        Further time series: the setpoint ``S_star`` and, for controlled
+        runs, controller signals.
+    info : dict
+        Solver statistics: ``wall_time`` (s), ``nfev``, ``njev``, ``method``...
+    """
+
+    t: np.ndarray
+    xi1: np.ndarray
+    xi2: np.ndarray
+    inlet: np.ndarray
+    F: np.ndarray
+    nodes: np.ndarray
+    z_fine: np.ndarray
+    fixed_profile: np.ndarray
+    flowing_profile: np.ndarray
+    fixed_names: tuple
+    flowing_names: tuple
+    label: str
+    signals: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+
+    @property
+    def z(self) -> np.ndarray:
+        """State node positions (inlet excluded), m."""
+        return self.nodes[1:]
+
+    @property
+    def outlet(self) -> np.ndarray:
+        """Flowing components at the outlet, (nt, n2), g/l."""
+        return self.xi2[:, :, -1]
+
+    @property
+    def S_out(self) -> np.ndarray:
+        """First flowing component at the outlet, (nt,), g/l."""
+        return self.xi2[:, 0, -1]
+
+    @property
+    def Sin(self) -> np.ndarray:
+        """First inlet concentration, (nt,), g/l."""
+        return self.inlet[:, 0]
+
+    def columns(self) -> dict:
+        """The time series as named columns (the CSV/JSON export).
+
+        ``t``, ``S_out``, ``F``, ``Sin``, ``S_star``, the other flowing
+        components' outlet and inlet values (``<name>_out``, ``<name>_in``),
+        then the signals.
+        """
+        cols = {"t": self.t, "S_out": self.S_out, "F": self.F, "Sin": self.Sin}
+        cols["S_star"] = self.signals.get("S_star", np.full_like(self.t, np.nan))
+        for k, name in enumerate(self.flowing_names[1:], start=1):
+            cols[f"{name}_out"] = self.outlet[:, k]
+            cols[f"{name}_in"] = self.inlet[:, k]
+        for key, val in self.signals.items():
+            if key not in cols:
+                cols[key] = val
+        return cols
+
+    def to_csv(self) -> str:
+        """CSV text with a header row; numbers with 10 significant digits."""
+        cols = self.columns()
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(cols.keys())
+        data = np.column_stack([np.asarray(v, float) for v in cols.values()])
+        for row in data:
+            w.writerow([f"{x:.10g}" for x in row])
+        return buf.getvalue()
+
+    def to_json(self) -> str:
+        """JSON with the columns, the nodes, the node values and the run's label."""
+        payload = {
+            "label": self.label,
+            "columns": {k: np.asarray(v, float).tolist() for k, v in self.columns().items()},
+            "nodes": self.nodes.tolist(),
+            "fixed": {n: self.xi1[:, i, :].tolist() for i, n in enumerate(self.fixed_names)},
+            "flowing": {n: self.xi2[:, i, :].tolist() for i, n in enumerate(self.flowing_names)},
+            "info": {k: v for k, v in self.info.items() if isinstance(v, (int, float, str, bool))},
+        }
+        return json.dumps(payload)
+
+    def is_finite(self) -> bool:
+        """True when every state value is finite."""
+        return bool(np.all(np.isfinite(self.xi1)) and np.all(np.isfinite(self.xi2)))

@@ -1,0 +1,130 @@
+"""From :class:`Settings` to a result: model -> discretised system -> simulation.
+
+This is the path the CLI and the dashboard share.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .characteristics import characteristics_simulate
+from .discretise import DiscreteSystem, make_scheme
+from .inputs import Constant, Ramp, Step
+from .model import Digester
+from .results import SimulationResult
+from .settings import Settings
+from .simulate import Inputs, SimulationError, simulate
+from .stability import Spectrum, spectrum
+from .steady import discrete_steady_state
+
+__all__ = ["digester_of", "system_of", "inputs_of", "initial_state", "run", "spectrum_of", "setpoint_of",
+           "UnstableDiscretisation", "check_stability", "largest_stable_p"]
+
+
+class UnstableDiscretisation(SimulationError):
+    """The discretised system is unstable at its steady state: a simulation would diverge."""
+
+
+def digester_of(s: Settings) -> Digester:
+    """The digester preset with the settings' model parameters."""
+    return Digester(A=s.A, H=s.H, k1=s.k1, kd=s.kd, mumax=s.mumax, Kc=s.Kc)
+
+
+def system_of(s: Settings, method: str | None = None, p=None, alpha=None, beta=None, N=None) -> DiscreteSystem:
+    """The discretised digester for the settings (a method-of-lines scheme).
+
+    For ``method = characteristics`` this is the upwind1 grid of the same N,
+    used for its nodes and interpolation.
+    """
+    method = method or s.method
+    if method == "characteristics":
+        method = "upwind1"
+    scheme = make_scheme(method, s.H, p=s.p if p is None else p, alpha=s.alpha if alpha is None else alpha,
+                         beta=s.beta if beta is None else beta, N=s.N if N is None else N)
+    return DiscreteSystem(digester_of(s).network(), scheme)
+
+
+def inputs_of(s: Settings) -> Inputs:
+    """Open-loop inputs: constant F0 and the Sin ramp (a step when Sin_t0 == Sin_t1)."""
+    if s.Sin_t0 == s.Sin_t1:
+        sin = Step(s.Sin0, s.Sin1, s.Sin_t0)
+    else:
+        sin = Ramp(s.Sin0, s.Sin1, s.Sin_t0, s.Sin_t1)
+    return Inputs(F=Constant(s.F0), inlet=(sin,))
+
+
+def initial_state(s: Settings, system: DiscreteSystem) -> np.ndarray:
+    """Steady state at F0 and Sin0: exact profile at the nodes, or the discrete one (``init``)."""
+    X, S = digester_of(s).exact_steady_state(system.scheme.z, s.F0, s.Sin0)
+    x = system.pack(X[None, :], S[None, :])
+    if s.init == "discrete":
+        x = discrete_steady_state(system, s.F0, [s.Sin0], x0=x)
+    return x
+
+
+def setpoint_of(s: Settings, S_out0: float):
+    """The setpoint schedule S*(t): S_star0 (default the initial outlet) then S_star1 from S_star_t."""
+    s0 = S_out0 if s.S_star0 is None else s.S_star0
+    s1 = s0 if s.S_star1 is None else s.S_star1
+    return Step(s0, s1, s.S_star_t) if s.S_star_t > 0 else Constant(s1)
+
+
+def run(s: Settings, check: bool = True) -> SimulationResult:
+    """Simulate the settings; see :func:`fbr_core.simulate.simulate` for tolerances.
+
+    With ``check`` (the default) an unstable discretisation is refused with
+    :class:`UnstableDiscretisation` before anything is integrated.
+    """
+    if s.method == "characteristics":
+        d = digester_of(s)
+        grid = np.linspace(0.0, s.H, s.N + 1)
+        X, S = d.exact_steady_state(grid, s.F0, s.Sin0)
+        res = characteristics_simulate(d.network(), inputs_of(s), X[None], S[None], s.t_end, s.dt_out, N=s.N)
+    else:
+        system = system_of(s)
+        if check:
+            check_stability(s, system)
+        x0 = initial_state(s, system)
+        res = simulate(system, inputs_of(s), x0, s.t_end, s.dt_out)
+    res.signals["S_star"] = np.asarray(setpoint_of(s, float(res.S_out[0]))(res.t), float) * np.ones_like(res.t)
+    return res
+
+
+def spectrum_of(s: Settings) -> Spectrum:
+    """Spectrum of the settings' discretisation at its discrete steady state (F0, Sin0)."""
+    if s.method == "characteristics":
+        raise ValueError("method=characteristics is a reference solver, not an ODE system: it has no spectrum; "
+                         "choose collocation, upwind1 or upwind2")
+    system = system_of(s)
+    return spectrum(system, s.F0, [s.Sin0])
+
+
+def largest_stable_p(s: Settings, p_max: int = 30) -> int | None:
+    """Largest p <= p_max (counting up from 1) before collocation with the settings' alpha, beta turns unstable."""
+    best = None
+    for p in range(1, p_max + 1):
+        try:
+            sp_ = spectrum(system_of(s, method="collocation", p=p), s.F0, [s.Sin0])
+        except Exception:
+            break
+        if not sp_.stable:
+            break
+        best = p
+    return best
+
+
+def check_stability(s: Settings, system: DiscreteSystem | None = None) -> Spectrum:
+    """Spectrum of the settings' discretisation; raise :class:`UnstableDiscretisation` if unstable."""
+    system = system or system_of(s)
+    sp_ = spectrum(system, s.F0, [s.Sin0])
+    if not sp_.stable:
+        if s.method == "collocation":
+            pmax = largest_stable_p(s, p_max=s.p - 1)
+            hint = (f"use p <= {pmax} or other alpha, beta (e.g. alpha=1, beta=1)" if pmax
+                    else "use other alpha, beta (e.g. alpha=1, beta=1)")
+            what = f"collocation with alpha={s.alpha:g}, beta={s.beta:g}, p={s.p}"
+        else:
+            hint = "use another scheme or N"
+            what = system.label
+        raise UnstableDiscretisation(f"{what} is unstable (max Re lambda = {sp_.max_real:.3g} 1/h); {hint}")
+    return sp_
