@@ -47,20 +47,27 @@ def living_fixed_root(network: ReactionNetwork, xi2: np.ndarray, guess: np.ndarr
             )
         guess = network.fixed_guess(xi2)
     x1 = np.array(guess, float).reshape(network.n1, -1)
-    for _ in range(100):
+    # Deflated Newton (Farrell, Birkisson & Funke 2015): the washed-out root xi1 = 0 also solves
+    # K1 phi = 0 when growth is autocatalytic; G = g (1/|xi1|^2 + 1) removes it from the iteration.
+    for _ in range(200):
         r = network.rates(x1, xi2)
         g = network.K1 @ r  # (n1, M)
         J1, _ = network.jacobian_of_rates(x1, xi2)
         Jg = np.einsum("ar,rbj->jab", network.K1, J1)  # (M, n1, n1)
+        nrm2 = np.maximum(np.sum(x1 * x1, axis=0), 1e-300)  # (M,)
+        mfac = 1.0 / nrm2 + 1.0
+        grad_m = -2.0 * x1 / nrm2**2  # (n1, M)
+        JG = mfac[:, None, None] * Jg + np.einsum("aj,bj->jab", g, grad_m)
         try:
-            step = np.linalg.solve(Jg, g.T[..., None])[..., 0].T
+            step = np.linalg.solve(JG, (mfac * g).T[..., None])[..., 0].T
         except np.linalg.LinAlgError as exc:
             raise SteadyStateError(f"singular biomass balance while solving K1 phi = 0: {exc}") from exc
-        x1 = np.maximum(x1 - step, 0.0)
-        if np.all(np.abs(step) <= 1e-12 * (1.0 + np.abs(x1))):
+        x_new = x1 - step
+        x1 = np.where(x_new > 0, x_new, 0.5 * x1)
+        if np.all(np.abs(step) <= 1e-13 * (1.0 + np.abs(x1))):
             break
     else:
-        raise SteadyStateError("Newton's method for K1 phi(xi1, xi2) = 0 did not converge in 100 iterations")
+        raise SteadyStateError("Newton's method for K1 phi(xi1, xi2) = 0 did not converge in 200 iterations")
     return x1
 
 
