@@ -120,6 +120,32 @@ def _cmd_spectrum(args):
         print(sp_.verdict)
 
 
+def _cmd_bench(args):
+    from . import bench as b
+    from .settings import InputError
+
+    methods = tuple(args.method or ("collocation", "upwind1", "upwind2"))
+    if args.plot is not None:
+        if not args.plot.lower().endswith(".html"):
+            raise InputError("--plot", args.plot, "a path ending in .html")
+        folder = os.path.dirname(os.path.abspath(args.plot))
+        if not os.path.isdir(folder) or not os.access(folder, os.W_OK):
+            raise InputError("--plot", args.plot, "a file in an existing, writable directory")
+    cases = b.quick_cases(methods) if args.quick else b.all_cases(methods)
+
+    def progress(row):
+        if args.verbose:
+            print(b.rows_to_table([row]).splitlines()[1], file=sys.stderr)
+
+    rows = b.bench(cases, repeats=args.repeats, progress=progress)
+    if args.plot is not None:
+        b.write_plot(rows, args.plot)
+    if args.json:
+        print(b.rows_to_json(rows))
+    else:
+        sys.stdout.write(b.rows_to_table(rows))
+
+
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="fbr", description="Fixed-bed bioreactor models: collocation, simulation, spectra.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -144,6 +170,15 @@ def _parser() -> argparse.ArgumentParser:
     sp_.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a setting (repeatable)")
     sp_.add_argument("--json", action="store_true", help="JSON with max_real (1/h) and stable")
     sp_.set_defaults(func=_cmd_spectrum)
+    b = sub.add_parser("bench", help="work-precision study of the Figs 3-4 experiment (error vs seconds)")
+    b.add_argument("--json", action="store_true", help="JSON list of rows (method p alpha beta N error seconds stable)")
+    b.add_argument("--plot", metavar="FILE.html", help="write the work-precision chart (Bokeh, opens offline)")
+    b.add_argument("--quick", action="store_true", help="a fast subset of the rows")
+    b.add_argument("--method", action="append", choices=("collocation", "upwind1", "upwind2"),
+                   help="only this method (repeatable)")
+    b.add_argument("--repeats", type=int, default=3, help="timed runs per row after one warm-up (default 3)")
+    b.add_argument("--verbose", action="store_true", help="print each row to stderr as it finishes")
+    b.set_defaults(func=_cmd_bench)
     return p
 
 
