@@ -3,7 +3,9 @@
 For upwind finite differences every node depends only on itself and on
 upstream nodes, so in node-major order the Jacobian is block lower
 triangular and its eigenvalues are those of the (n1+n2) x (n1+n2) diagonal
-blocks: exact and O(N).  For collocation (dense, a few dozen states) the
+blocks: exact and O(N).  (A dense eigensolver would be wrong here, not only
+slow: the upwind transport matrix is nearly a Jordan block, and LAPACK's
+eigenvalues of it scatter by about 1 1/h for N = 30.)  For collocation (dense, a few dozen states) the
 full eigenvalue problem is solved.
 """
 
