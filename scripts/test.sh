@@ -8,7 +8,9 @@ if [ ! -x /usr/bin/chromium ]; then
   if command -v apt-get >/dev/null 2>&1; then
     SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
     $SUDO apt-get update -qq >/dev/null 2>&1 || true
-    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium >/dev/null
+    echo "scripts/test.sh: installing Debian's chromium for the browser tests" >&2
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium >/dev/null \
+      || { echo "scripts/test.sh: apt-get install chromium failed; the browser tests need /usr/bin/chromium" >&2; exit 1; }
   fi
 fi
 exec .venv/bin/python -m pytest "$@"
