@@ -18,7 +18,7 @@ from .stability import Spectrum, spectrum
 from .steady import discrete_steady_state
 
 __all__ = ["digester_of", "system_of", "inputs_of", "initial_state", "run", "spectrum_of", "setpoint_of",
-           "UnstableDiscretisation", "check_stability", "largest_stable_p"]
+           "UnstableDiscretisation", "check_stability", "largest_stable_p", "check_non_negative"]
 
 
 class UnstableDiscretisation(SimulationError):
@@ -87,7 +87,31 @@ def run(s: Settings, check: bool = True) -> SimulationResult:
         x0 = initial_state(s, system)
         res = simulate(system, inputs_of(s), x0, s.t_end, s.dt_out)
     res.signals["S_star"] = np.asarray(setpoint_of(s, float(res.S_out[0]))(res.t), float) * np.ones_like(res.t)
+    check_non_negative(res)
     return res
+
+
+#: concentrations below -NEGATIVE_TOLERANCE x (largest inlet or state value) are reported as unphysical
+NEGATIVE_TOLERANCE = 1e-6
+
+
+def check_non_negative(res: SimulationResult) -> None:
+    """Raise :class:`SimulationError` when a concentration of the run is clearly negative.
+
+    Upwind2 and collocation are not positivity-preserving: on a coarse grid
+    with fast reactions their discrete solution (even their steady state) can
+    dip below zero.  That is reported, with the place, rather than shown.
+    """
+    scale = max(float(np.max(np.abs(res.inlet))), float(np.max(np.abs(res.xi2))), 1e-12)
+    for name_set, arr in ((res.flowing_names, res.xi2), (res.fixed_names, res.xi1)):
+        lo = float(np.min(arr))
+        if lo < -NEGATIVE_TOLERANCE * max(scale, float(np.max(np.abs(arr)))):
+            k = np.unravel_index(int(np.argmin(arr)), arr.shape)
+            raise SimulationError(
+                f"{res.label} gives a negative concentration: {name_set[k[1]]} = {lo:.3g} g/l at z = "
+                f"{res.z[k[2]]:.3g} m, t = {res.t[k[0]]:.3g} h (the scheme is not positivity-preserving on "
+                "this grid); refine the grid (larger N or p) or use upwind1"
+            )
 
 
 def spectrum_of(s: Settings) -> Spectrum:
