@@ -1,0 +1,1 @@
+"""The fbr dashboard (served by ``panel serve app``)."""

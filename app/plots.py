@@ -1,0 +1,242 @@
+"""Bokeh figures of the dashboard, built once, and the column data that feeds them.
+
+The ``*_data`` functions are pure (result in, dict of equal-length columns
+out) so that the tests can check them without a browser.  :class:`Plots`
+owns the figures and their named ``ColumnDataSource`` objects; updating a
+view only ever assigns ``source.data`` (and a few ranges or spans), never
+a new figure.  Source names the tests read: ``outlet`` (t, S_out, ...),
+``profile`` (z, S, X), ``nodes``, ``heatmap``, ``compare``,
+``spectrum_collocation``, ``spectrum_fd``, ``spectrum_zero``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from bokeh.models import ColumnDataSource, HoverTool, LinearColorMapper, ColorBar, Range1d, Span
+from bokeh.palettes import Viridis256
+from bokeh.plotting import figure
+
+from fbr_core.results import SimulationResult
+
+__all__ = ["OUTLET_COLUMNS", "CONTROLLER_COLORS", "outlet_data", "profile_data", "nodes_data", "heatmap_data",
+           "comparison_data", "spectrum_data", "Plots"]
+
+CONTROLLER_COLORS = {"adaptive": "#1f77b4", "pi": "#d62728", "open": "#7f7f7f"}
+CONTROLLER_NAMES = {"adaptive": "adaptive linearizing", "pi": "PI", "open": "open loop"}
+_SIGNALS = ("rho_hat", "Z_hat", "Z_true")
+
+#: columns of the ``outlet`` source
+OUTLET_COLUMNS = ("t", "S_out", "S_star", "F", "Sin", *(f"S_out_{c}" for c in CONTROLLER_COLORS),
+                  *(f"F_{c}" for c in CONTROLLER_COLORS), *_SIGNALS)
+
+_TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
+
+
+def _nan(n: int) -> np.ndarray:
+    return np.full(n, np.nan)
+
+
+def outlet_data(result: SimulationResult, controller: str, companions: dict | None = None) -> dict:
+    """Columns of the ``outlet`` source: the run itself, the companions' S_out and F, the estimator signals.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run of the settings (controller ``controller``).
+    controller : str
+        Its controller ("open", "adaptive", "pi").
+    companions : dict, optional
+        controller -> SimulationResult (or a message string) on the same output grid.
+    """
+    t = result.t
+    n = t.size
+    cols = {"t": t, "S_out": result.S_out, "S_star": result.signals.get("S_star", _nan(n)), "F": result.F,
+            "Sin": result.Sin}
+    runs = {controller: result}
+    for c, r in (companions or {}).items():
+        if isinstance(r, SimulationResult) and r.t.shape == t.shape:
+            runs[c] = r
+    for c in CONTROLLER_COLORS:
+        r = runs.get(c)
+        cols[f"S_out_{c}"] = r.S_out if r is not None else _nan(n)
+        cols[f"F_{c}"] = r.F if r is not None else _nan(n)
+    adaptive = runs.get("adaptive")
+    for key in _SIGNALS:
+        src = result if key in result.signals else adaptive
+        cols[key] = np.asarray(src.signals[key], float) if src is not None and key in src.signals else _nan(n)
+    return {k: np.asarray(v, float) for k, v in cols.items()}
+
+
+def time_index(result: SimulationResult, t: float) -> int:
+    """Index of the output time nearest to t (h)."""
+    return int(np.clip(np.searchsorted(result.t, t), 0, result.t.size - 1))
+
+
+def profile_data(result: SimulationResult, k: int) -> dict:
+    """Columns of the ``profile`` source at output index k: z (m), S and X (g/l) through the interpolant."""
+    return {"z": result.z_fine, "S": result.flowing_profile[k, 0, :], "X": result.fixed_profile[k, 0, :]}
+
+
+def nodes_data(result: SimulationResult, k: int) -> dict:
+    """Columns of the ``nodes`` source: the node positions with S (the inlet included) and X (not at z = 0)."""
+    S = np.concatenate([[result.inlet[k, 0]], result.xi2[k, 0, :]])
+    X = np.concatenate([[np.nan], result.xi1[k, 0, :]])
+    return {"z": result.nodes, "S": S, "X": X}
+
+
+def heatmap_data(result: SimulationResult, max_columns: int = 400) -> dict:
+    """The ``heatmap`` image of S(t, z): rows are z (fine grid), columns are t (at most ``max_columns``)."""
+    step = max(1, int(np.ceil(result.t.size / max_columns)))
+    img = result.flowing_profile[::step, 0, :].T
+    return {"image": [np.ascontiguousarray(img)], "x": [float(result.t[0])], "y": [0.0],
+            "dw": [float(result.t[-1] - result.t[0]) or 1.0], "dh": [float(result.z_fine[-1])]}
+
+
+def comparison_data(cmp_) -> dict:
+    """Columns of the ``compare`` source: reference, collocation and FD outlets, and their errors (g/l)."""
+    ref = cmp_.reference
+    n = ref.t.size
+    cols = {"t": ref.t, "S_ref": ref.S_out}
+    for key, entry in (("colloc", cmp_.collocation), ("fd", cmp_.fd)):
+        if entry.result is not None:
+            cols[f"S_{key}"] = entry.result.S_out
+            cols[f"err_{key}"] = entry.result.S_out - ref.S_out
+        else:
+            cols[f"S_{key}"] = _nan(n)
+            cols[f"err_{key}"] = _nan(n)
+    return {k: np.asarray(v, float) for k, v in cols.items()}
+
+
+def spectrum_data(eigenvalues) -> dict:
+    """Columns re, im (1/h) of a spectrum; empty when there is none."""
+    if eigenvalues is None:
+        return {"re": np.zeros(0), "im": np.zeros(0)}
+    ev = np.asarray(eigenvalues, complex)
+    return {"re": ev.real.copy(), "im": ev.imag.copy()}
+
+
+def _fig(title, x_label, y_label, **kw):
+    f = figure(title=title, x_axis_label=x_label, y_axis_label=y_label, tools=_TOOLS, sizing_mode="stretch_width",
+               height=kw.pop("height", 260), **kw)
+    f.toolbar.logo = None
+    return f
+
+
+def _legend(f):
+    f.legend.click_policy = "hide"
+    f.legend.background_fill_alpha = 0.6
+    f.add_layout(f.legend[0], "right")
+
+
+class Plots:
+    """Every figure and data source of one session (build once, then update the data)."""
+
+    def __init__(self):
+        self.outlet = ColumnDataSource({k: np.zeros(0) for k in OUTLET_COLUMNS}, name="outlet")
+        self.profile = ColumnDataSource({"z": np.zeros(0), "S": np.zeros(0), "X": np.zeros(0)}, name="profile")
+        self.nodes = ColumnDataSource({"z": np.zeros(0), "S": np.zeros(0), "X": np.zeros(0)}, name="nodes")
+        self.heatmap = ColumnDataSource({"image": [np.zeros((1, 1))], "x": [0.0], "y": [0.0], "dw": [1.0],
+                                         "dh": [1.0]}, name="heatmap")
+        self.compare = ColumnDataSource({k: np.zeros(0) for k in ("t", "S_ref", "S_colloc", "S_fd", "err_colloc",
+                                                                  "err_fd")}, name="compare")
+        self.spec = {k: ColumnDataSource(spectrum_data(None), name=f"spectrum_{k}")
+                     for k in ("collocation", "fd", "zero")}
+        self._build_closed_loop()
+        self._build_profiles()
+        self._build_comparison()
+
+    # ---- closed loop
+    def _build_closed_loop(self):
+        src = self.outlet
+        fs = _fig("Outlet substrate S(t) against the setpoint S*", "t (h)", "S_out (g COD/l)", height=300)
+        for c, color in CONTROLLER_COLORS.items():
+            fs.line("t", f"S_out_{c}", source=src, color=color, line_width=2, legend_label=CONTROLLER_NAMES[c])
+        fs.line("t", "S_star", source=src, color="black", line_dash="dashed", line_width=1.5, legend_label="S*")
+        fs.add_tools(HoverTool(tooltips=[("t", "@t{0.00} h"), ("S_out", "@S_out{0.0000}"), ("S*", "@S_star{0.0000}")],
+                               mode="vline", renderers=[fs.renderers[0]]))
+        _legend(fs)
+        ff = _fig("Flow rate F(t)", "t (h)", "F (m^3/h)", x_range=fs.x_range, height=220)
+        for c, color in CONTROLLER_COLORS.items():
+            ff.line("t", f"F_{c}", source=src, color=color, line_width=2, legend_label=CONTROLLER_NAMES[c])
+        _legend(ff)
+        fin = _fig("Inlet substrate Sin(t) (the disturbance)", "t (h)", "Sin (g COD/l)", x_range=fs.x_range, height=180)
+        fin.line("t", "Sin", source=src, color="#2ca02c", line_width=2)
+        frho = _fig("Estimated rho(t) (adaptive)", "t (h)", "rho_hat (l/g/h)", x_range=fs.x_range, height=220)
+        frho.line("t", "rho_hat", source=src, color=CONTROLLER_COLORS["adaptive"], line_width=2)
+        fz = _fig("Observer: Z_hat(t) against the true Z = S_out + k1 X_out", "t (h)", "Z (g/l)", x_range=fs.x_range,
+                  height=220)
+        fz.line("t", "Z_true", source=src, color="black", line_width=2, legend_label="Z (true)")
+        fz.line("t", "Z_hat", source=src, color=CONTROLLER_COLORS["adaptive"], line_width=2, line_dash="dashed",
+                legend_label="Z_hat")
+        _legend(fz)
+        self.closed_loop = {"S": fs, "F": ff, "Sin": fin, "rho": frho, "Z": fz}
+
+    # ---- profiles
+    def _build_profiles(self):
+        fS = _fig("Substrate S(z) at the chosen time", "z (m)", "S (g COD/l)", height=300)
+        fS.line("z", "S", source=self.profile, color="#1f77b4", line_width=2, legend_label="Lagrange interpolant")
+        fS.scatter("z", "S", source=self.nodes, size=9, color="#ff7f0e", legend_label="nodes")
+        _legend(fS)
+        fX = _fig("Biomass X(z) at the chosen time", "z (m)", "X (g VSS/l)", x_range=fS.x_range, height=300)
+        fX.line("z", "X", source=self.profile, color="#2ca02c", line_width=2, legend_label="interpolant")
+        fX.scatter("z", "X", source=self.nodes, size=9, color="#ff7f0e", legend_label="nodes")
+        _legend(fX)
+        self.color_mapper = LinearColorMapper(palette=Viridis256, low=0.0, high=1.0)
+        fH = _fig("S(t, z) (g COD/l)", "t (h)", "z (m)", height=300, x_range=Range1d(0, 1), y_range=Range1d(0, 1))
+        fH.image(image="image", x="x", y="y", dw="dw", dh="dh", source=self.heatmap, color_mapper=self.color_mapper)
+        fH.add_layout(ColorBar(color_mapper=self.color_mapper, width=10), "right")
+        self.time_marker = Span(location=0.0, dimension="height", line_color="white", line_width=2,
+                                line_dash="dashed")
+        fH.add_layout(self.time_marker)
+        self.profiles = {"S": fS, "X": fX, "heatmap": fH}
+
+    # ---- comparison
+    def _build_comparison(self):
+        src = self.compare
+        fo = _fig("Open-loop outlet S(t): collocation and finite differences against the reference", "t (h)",
+                  "S_out (g COD/l)", height=280)
+        fo.line("t", "S_ref", source=src, color="black", line_width=3, alpha=0.5, legend_label="reference")
+        fo.line("t", "S_colloc", source=src, color="#1f77b4", line_width=2, legend_label="collocation")
+        fo.line("t", "S_fd", source=src, color="#d62728", line_width=2, line_dash="dashed",
+                legend_label="finite differences")
+        _legend(fo)
+        fe = _fig("Error against the reference", "t (h)", "S_out - S_ref (g COD/l)", x_range=fo.x_range, height=220)
+        fe.line("t", "err_colloc", source=src, color="#1f77b4", line_width=2, legend_label="collocation")
+        fe.line("t", "err_fd", source=src, color="#d62728", line_width=2, legend_label="finite differences")
+        _legend(fe)
+        fsp = _fig("Spectra at the steady state", "Re lambda (1/h)", "Im lambda (1/h)", height=300)
+        fsp.scatter("re", "im", source=self.spec["collocation"], size=8, color="#1f77b4", legend_label="collocation")
+        fsp.scatter("re", "im", source=self.spec["fd"], size=5, marker="x", color="#d62728",
+                    legend_label="finite differences")
+        fsp.scatter("re", "im", source=self.spec["zero"], size=9, marker="triangle", color="#9467bd",
+                    legend_label="zero dynamics")
+        fsp.add_layout(Span(location=0.0, dimension="height", line_color="black", line_width=1))
+        _legend(fsp)
+        self.comparison = {"outlet": fo, "error": fe, "spectrum": fsp}
+
+    # ---- updates
+    def update_outlet(self, result: SimulationResult, controller: str, companions: dict | None = None):
+        self.outlet.data = outlet_data(result, controller, companions)
+
+    def update_heatmap(self, result: SimulationResult):
+        data = heatmap_data(result)
+        img = data["image"][0]
+        self.color_mapper.update(low=float(np.nanmin(img)), high=float(np.nanmax(img)))
+        fH = self.profiles["heatmap"]
+        fH.x_range.update(start=data["x"][0], end=data["x"][0] + data["dw"][0])
+        fH.y_range.update(start=0.0, end=data["dh"][0])
+        self.heatmap.data = data
+
+    def update_profile(self, result: SimulationResult, k: int):
+        self.profile.data = profile_data(result, k)
+        self.nodes.data = nodes_data(result, k)
+        self.time_marker.location = float(result.t[k])
+
+    def update_comparison(self, cmp_):
+        self.compare.data = comparison_data(cmp_)
+        for key, entry in (("collocation", cmp_.collocation), ("fd", cmp_.fd)):
+            ev = entry.spectrum.eigenvalues if entry.spectrum is not None else None
+            self.spec[key].data = spectrum_data(ev)
+
+    def update_zero_dynamics(self, eigenvalues):
+        self.spec["zero"].data = spectrum_data(eigenvalues)

@@ -1,0 +1,334 @@
+"""The dashboard's state: the settings, the last good results, the message. No widgets.
+
+Everything here runs without a server (the tests drive it directly).  The
+flat keys of :class:`fbr_core.settings.Settings` (and their ranges, units
+and meanings in :data:`fbr_core.settings.FIELDS`) are the only names used;
+:data:`CONTROLS` adds, per key, the slider range a user sensibly explores
+(always inside the range :data:`FIELDS` allows).
+
+The work of one change is split into stages so that the view can show the
+main run first and the slower companions later:
+
+1. :func:`compute_main` — the run of the settings themselves (and its verdicts);
+2. :func:`compute_companions` — the same settings under the other controllers;
+3. :func:`compute_comparison` — collocation and finite differences against the reference.
+
+Each stage is a pure function of the settings; :class:`DashboardState`
+accepts their outcomes.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+import urllib.parse
+from dataclasses import dataclass, field, fields, replace
+
+import numpy as np
+import param
+
+from fbr_core.compare import FD_SCHEMES, REFERENCE_N, Comparison, compare, reference_settings
+from fbr_core.results import SimulationResult
+from fbr_core.run import UnstableDiscretisation, run, spectrum_of
+from fbr_core.scenarios import SCENARIOS
+from fbr_core.settings import FIELDS, InputError, Settings
+from fbr_core.simulate import SimulationError
+from fbr_core.stability import Spectrum
+from fbr_core.steady import SteadyStateError
+
+__all__ = ["CONTROLS", "GROUPS", "SPECS", "DashboardState", "MainOutcome", "compute_main", "compute_companions",
+           "compute_comparison", "default_scenario", "describe_failure", "settings_to_query", "query_to_values"]
+
+SPECS = {f.key: f for f in FIELDS}
+
+#: slider range (start, end, step) per key; only keys present in FIELDS become controls
+CONTROLS: dict[str, tuple] = {
+    # discretisation
+    "p": (1, 14, 1), "alpha": (-0.5, 8.0, 0.5), "beta": (-0.5, 8.0, 0.5), "N": (10, 2000, 10),
+    # model
+    "k1": (0.1, 1.0, 0.05), "kd": (0.01, 0.2, 0.005), "mumax": (0.1, 1.0, 0.01), "Kc": (0.1, 2.0, 0.05),
+    # inputs: flow, Sin disturbance, setpoint
+    "F0": (0.0005, 0.006, 0.0001), "Sin0": (1.0, 10.0, 0.1), "Sin1": (1.0, 10.0, 0.1),
+    "Sin_t0": (0.0, 300.0, 0.5), "Sin_t1": (0.0, 300.0, 0.5),
+    "S_star1": (0.05, 2.0, 0.01), "S_star_t": (0.0, 300.0, 1.0),
+    # adaptive linearizing controller
+    "lam": (0.1, 10.0, 0.1), "omega": (0.05, 5.0, 0.05), "gamma": (0.0, 1.0, 0.01), "Gamma0": (0.1, 100.0, 0.1),
+    "rho0": (0.01, 1.0, 0.005), "Z0": (0.1, 10.0, 0.01), "kd_ctrl": (0.01, 0.2, 0.005),
+    # PI
+    "Kp": (0.0, 0.5, 0.005), "Ti": (0.1, 10.0, 0.1),
+    # digital implementation and actuator
+    "Ts": (0.0, 2.0, 0.05), "noise": (0.0, 0.05, 0.001), "delay": (0.0, 2.0, 0.05),
+    "Fmin": (0.0, 0.002, 0.0001), "Fmax": (0.002, 0.02, 0.0005),
+    # plant
+    "plant_p": (1, 14, 1), "plant_alpha": (-0.5, 8.0, 0.5), "plant_beta": (-0.5, 8.0, 0.5),
+    "plant_N": (50, 2000, 10),
+    # run
+    "t_end": (10.0, 400.0, 5.0),
+}
+
+#: control groups in display order: (title, keys); select keys (choices) are included by name
+GROUPS: tuple = (
+    ("Discretisation", ("method", "p", "alpha", "beta", "N", "init")),
+    ("Controller", ("controller", "lam", "omega", "gamma", "Gamma0", "rho0", "Z0", "kd_ctrl")),
+    ("PI regulator", ("Kp", "Ti")),
+    ("Digital implementation and flow bounds", ("Ts", "noise", "delay", "seed", "Fmin", "Fmax")),
+    ("Plant", ("plant", "plant_p", "plant_alpha", "plant_beta", "plant_N")),
+    ("Setpoint and Sin disturbance", ("S_star1", "S_star_t", "Sin0", "Sin1", "Sin_t0", "Sin_t1", "F0")),
+    ("Model", ("k1", "kd", "mumax", "Kc")),
+    ("Run", ("t_end",)),
+)
+
+_SETTINGS_KEYS = tuple(f.name for f in fields(Settings))
+
+
+def available(key: str) -> bool:
+    """True when ``key`` is a setting of this fbr_core (the controller keys arrive with the controllers)."""
+    return key in SPECS and key in _SETTINGS_KEYS
+
+
+def default_scenario() -> str:
+    """The preset the dashboard opens with: the paper's adaptive-control run when it exists."""
+    for name in ("fig5", "fig3"):
+        if name in SCENARIOS:
+            return name
+    return next(iter(SCENARIOS))
+
+
+def controllers() -> tuple:
+    """The controller choices this fbr_core offers."""
+    return SPECS["controller"].choices if "controller" in SPECS else ("open",)
+
+
+# ---------------------------------------------------------------- URL
+
+def settings_to_query(s: Settings, scenario: str, extra: dict | None = None) -> str:
+    """``?scenario=NAME&key=value...`` with only the keys that differ from the scenario's settings."""
+    base = SCENARIOS[scenario].settings() if scenario in SCENARIOS else Settings()
+    pairs = [("scenario", scenario)]
+    for key in _SETTINGS_KEYS:
+        v, b = getattr(s, key), getattr(base, key)
+        if v != b:
+            pairs.append((key, "auto" if v is None else (f"{v:.10g}" if isinstance(v, float) else str(v))))
+    for key, v in (extra or {}).items():
+        pairs.append((key, str(v)))
+    return "?" + urllib.parse.urlencode(pairs)
+
+
+def query_to_values(query: dict) -> tuple[str | None, dict, dict]:
+    """Split URL query arguments into (scenario, settings overrides, other arguments).
+
+    ``query`` maps a name to a string, bytes, or a list of them (the last one wins).
+    """
+    def last(v):
+        if isinstance(v, (list, tuple)):
+            v = v[-1] if v else ""
+        return v.decode() if isinstance(v, bytes) else str(v)
+
+    flat = {k: last(v) for k, v in query.items()}
+    scenario = flat.pop("scenario", None)
+    overrides = {k: v for k, v in flat.items() if k in _SETTINGS_KEYS}
+    others = {k: v for k, v in flat.items() if k not in _SETTINGS_KEYS}
+    return scenario, overrides, others
+
+
+# ---------------------------------------------------------------- stages
+
+def describe_failure(exc: BaseException) -> str:
+    """One message for a failed run: what happened and what to change."""
+    if isinstance(exc, InputError):
+        return f"Bad setting: {exc}. Change {exc.key}."
+    if isinstance(exc, UnstableDiscretisation):
+        return f"Unstable discretisation, not simulated: {exc}."
+    if isinstance(exc, SteadyStateError):
+        return f"No steady state to start from: {exc}. Change the model or the discretisation."
+    if isinstance(exc, SimulationError):
+        return f"The simulation failed: {exc}."
+    return f"The computation failed ({type(exc).__name__}): {exc}."
+
+
+@dataclass
+class MainOutcome:
+    """Stage 1: the run of the settings and the verdicts that go with it."""
+
+    settings: Settings
+    result: SimulationResult | None
+    spectrum: Spectrum | None
+    error: str = ""
+    warnings: tuple = ()
+    elapsed: float = 0.0
+    extras: dict = field(default_factory=dict)
+
+
+def _bound_warnings(s: Settings, res: SimulationResult) -> tuple:
+    """Warn when F sits on a bound (the controller asks for more than the pump gives)."""
+    out = []
+    if s.controller == "open":
+        return ()
+    dt = np.diff(res.t, prepend=res.t[0])
+    for key, word, hint in (("Fmax", "upper", "raise Fmax or slow the controller down (smaller lam / Kp)"),
+                            ("Fmin", "lower", "lower Fmin or slow the controller down")):
+        if not available(key):
+            continue
+        bound = getattr(s, key)
+        on = np.abs(res.F - bound) <= 1e-9 + 1e-6 * abs(bound)
+        if bound is not None and np.any(on):
+            hours = float(np.sum(dt[on]))
+            out.append(f"F sat on its {word} bound {key} = {bound:g} m^3/h for {hours:.3g} h "
+                       f"(first at t = {res.t[on][0]:.4g} h): {hint}.")
+    return tuple(out)
+
+
+def compute_main(s: Settings) -> MainOutcome:
+    """Stage 1: ``run(s)`` and the spectrum of its discretisation; failures become a message."""
+    start = time.perf_counter()
+    spec = None
+    try:
+        if s.method != "characteristics":
+            spec = spectrum_of(s)
+        res = run(s)
+        if not res.is_finite():
+            raise SimulationError(f"{res.label}: the solution is not finite; choose a stable discretisation")
+    except (InputError, SimulationError, SteadyStateError, np.linalg.LinAlgError, ValueError) as exc:
+        return MainOutcome(s, None, spec, error=describe_failure(exc), elapsed=time.perf_counter() - start)
+    return MainOutcome(s, res, spec, warnings=_bound_warnings(s, res), elapsed=time.perf_counter() - start)
+
+
+def compute_companions(s: Settings) -> dict:
+    """Stage 2: the settings under every other controller, ``{controller: result or message}``."""
+    out = {}
+    for c in controllers():
+        if c == s.controller:
+            continue
+        try:
+            res = run(replace(s, controller=c))
+            out[c] = res if res.is_finite() else "the solution is not finite"
+        except (InputError, SimulationError, SteadyStateError, np.linalg.LinAlgError, ValueError) as exc:
+            out[c] = describe_failure(exc)
+    return out
+
+
+@functools.lru_cache(maxsize=8)
+def _reference(s_ref: Settings) -> SimulationResult:
+    # a pure function of frozen settings: sessions share the cache, never state
+    return run(s_ref)
+
+
+def compute_comparison(s: Settings, fd_scheme: str) -> Comparison | str:
+    """Stage 3: collocation and ``fd_scheme`` against the reference; a message if the reference fails."""
+    try:
+        ref = _reference(reference_settings(s, REFERENCE_N))
+        return compare(s, fd_scheme, reference=ref)
+    except (InputError, SimulationError, SteadyStateError, np.linalg.LinAlgError, ValueError) as exc:
+        return describe_failure(exc)
+
+
+# ---------------------------------------------------------------- state
+
+class DashboardState(param.Parameterized):
+    """Settings of one session and the last good outcome of each stage.
+
+    ``values`` holds the raw control values (what the widgets show, possibly
+    invalid together); ``settings`` is the last valid combination and
+    ``result`` the last good run.  ``message`` says what went wrong, empty
+    when all is well.
+    """
+
+    scenario = param.Selector(objects=list(SCENARIOS), default=default_scenario(), doc="the preset applied last")
+    fd_scheme = param.Selector(objects=list(FD_SCHEMES), default="upwind1",
+                               doc="finite-difference scheme of the comparison view")
+    values = param.Dict(default={}, doc="raw control values, key -> value")
+    settings = param.ClassSelector(class_=Settings, doc="the last valid settings")
+    result = param.ClassSelector(class_=SimulationResult, doc="the last good run of the settings")
+    result_settings = param.ClassSelector(class_=Settings, doc="the settings that produced result")
+    spectrum = param.ClassSelector(class_=Spectrum, doc="spectrum of the discretisation of result")
+    companions = param.Dict(default={}, doc="controller -> result (or message) for the same settings")
+    comparison = param.ClassSelector(class_=Comparison, doc="collocation vs FD vs reference")
+    message = param.String(default="", doc="what went wrong and what to change; empty when all is well")
+    warnings = param.List(default=[], doc="warnings about the last good run (F on a bound, ...)")
+    comparison_message = param.String(default="")
+
+    def __init__(self, scenario: str | None = None, overrides: dict | None = None, **params):
+        super().__init__(**params)
+        self.apply_scenario(scenario or self.scenario, overrides or {})
+
+    # ---- changes
+    def apply_scenario(self, name: str, overrides: dict | None = None) -> Settings | None:
+        """Set every value from scenario ``name`` (then ``overrides``); returns the settings or None if invalid."""
+        if name not in SCENARIOS:
+            self.message = describe_failure(InputError("scenario", name, "one of " + ", ".join(SCENARIOS)))
+            name = self.scenario
+        base = SCENARIOS[name].settings()
+        self.scenario = name
+        self.values = {**base.to_dict(), **(overrides or {})}
+        if self.settings is None:
+            self.settings = base
+        return self.validate()
+
+    def set_values(self, **changes) -> Settings | None:
+        """Change raw values; returns the new valid settings, or None (and a message) if they are invalid."""
+        unknown = [k for k in changes if k not in _SETTINGS_KEYS]
+        if unknown:
+            self.message = describe_failure(InputError(unknown[0], changes[unknown[0]], "a settings key"))
+            return None
+        self.values = {**self.values, **changes}
+        if "method" in changes and changes["method"] in FD_SCHEMES:
+            self.fd_scheme = changes["method"]
+        return self.validate()
+
+    def validate(self) -> Settings | None:
+        """Settings from ``values``; on a bad value keep the old settings and say what to change."""
+        try:
+            s = Settings.from_mapping(self.values)
+        except InputError as exc:
+            self.message = describe_failure(exc)
+            return None
+        self.settings = s
+        return s
+
+    # ---- outcomes
+    def accept_main(self, out: MainOutcome) -> bool:
+        """Take a stage-1 outcome; a failure keeps the last good run. Returns True if the run is new."""
+        if out.error:
+            self.message = out.error + (" The plots show the last good run." if self.result is not None else "")
+            return False
+        self.message = ""
+        self.warnings = list(out.warnings)
+        self.spectrum = out.spectrum
+        self.result_settings = out.settings
+        self.result = out.result
+        return True
+
+    def accept_companions(self, companions: dict):
+        self.companions = companions
+
+    def accept_comparison(self, cmp_: Comparison | str):
+        if isinstance(cmp_, str):
+            self.comparison_message = cmp_
+            return
+        self.comparison_message = ""
+        self.comparison = cmp_
+
+    def recompute(self) -> bool:
+        """All stages, synchronously (headless use). Returns True if the main run succeeded."""
+        s = self.validate()
+        if s is None:
+            return False
+        ok = self.accept_main(compute_main(s))
+        if ok:
+            self.accept_companions(compute_companions(s))
+            self.accept_comparison(compute_comparison(s, self.fd_scheme))
+        return ok
+
+    # ---- exports
+    def run_csv(self) -> str:
+        """CSV of the last good run (``SimulationResult.to_csv``)."""
+        return self.result.to_csv() if self.result is not None else ""
+
+    def settings_json(self) -> str:
+        """JSON of the current valid settings, accepted back by ``fbr simulate`` (``Settings.to_json``)."""
+        return self.settings.to_json()
+
+    def query(self) -> str:
+        """URL query that reproduces the view (scenario + the keys that differ from it)."""
+        extra = {} if self.fd_scheme == "upwind1" else {"fd_scheme": self.fd_scheme}
+        return settings_to_query(self.settings, self.scenario, extra)
