@@ -73,8 +73,15 @@ def run(s: Settings, check: bool = True) -> SimulationResult:
     """Simulate the settings; see :func:`fbr_core.simulate.simulate` for tolerances.
 
     With ``check`` (the default) an unstable discretisation is refused with
-    :class:`UnstableDiscretisation` before anything is integrated.
+    :class:`UnstableDiscretisation` before anything is integrated.  With
+    ``controller`` = adaptive or pi the closed loop is simulated
+    (:func:`fbr_core.control.run_closed_loop`): ``F`` is then the applied
+    flow and ``signals`` holds the controller's signals.
     """
+    if s.controller != "open":
+        from .control import run_closed_loop
+
+        return run_closed_loop(s, check=check)
     if s.method == "characteristics":
         d = digester_of(s)
         grid = np.linspace(0.0, s.H, s.N + 1)

@@ -130,7 +130,37 @@ FIELDS: tuple[FieldSpec, ...] = (
     # run
     _f("t_end", 80.0, "h", "horizon", 0, 1e5, lo_open=True, group="run"),
     _f("dt_out", 0.05, "h", "output interval", 0, 1e5, lo_open=True, group="run"),
-    _c("controller", "open", ("open",), "controller (open loop)", group="control"),
+    _c("controller", "open", ("open", "adaptive", "pi"),
+       "controller: open loop, adaptive linearizing (paper eqs 18, 23, 24) or PI", group="control"),
+    # adaptive linearizing controller (paper §4-5; SPEC §5)
+    _f("lam", 2.0, "1/h", "rate of the reference model dY/dt = lam (S* - Y)", 0, 1e3, lo_open=True, group="control"),
+    _f("omega", 0.5, "1/h", "filter constant of the least-squares estimator", 0, 1e3, lo_open=True, group="control"),
+    _f("gamma", 0.1, "1/h", "forgetting rate of the least-squares estimator", 0, 1e3, group="control"),
+    _f("Gamma0", 1.0, "(l/g COD)^4/h^3", "initial gain of the least-squares estimator", 0, 1e9, lo_open=True,
+       group="control"),
+    _f("rho0", 0.181, "l/(g COD h)", "initial estimate of rho = mu_out / S_out", 0, 1e3, group="control"),
+    _f("Z0", 1.59, "g COD/l", "initial estimate of Z = S_out + k1 X_out", 0, 1e4, group="control"),
+    _f("kd_ctrl", None, "1/h", "death rate used inside the controller (auto: kd)", 0, 10, lo_open=True,
+       kind="optional_float", group="control"),
+    # PI regulator (paper §5, Figs 8-9)
+    _f("Kp", 0.1, "m^3/h per g COD/l", "PI gain (F = F0 + Kp (e + int e / Ti), e = S* - S_out)", 0, 100,
+       group="control"),
+    _f("Ti", 2.0, "h", "PI integral time", 0, 1e5, lo_open=True, group="control"),
+    # digital implementation and actuator
+    _f("Fmin", 0.0, "m^3/h", "lower bound of the flow rate", 0, 10, group="control"),
+    _f("Fmax", 0.01, "m^3/h", "upper bound of the flow rate", 0, 10, lo_open=True, group="control"),
+    _f("Ts", 0.0, "h", "sampling period of the controller (0: continuous)", 0, 1e4, group="control"),
+    _f("noise", 0.0, "g COD/l", "standard deviation of the measurement noise (needs Ts > 0)", 0, 100,
+       group="control"),
+    _f("delay", 0.0, "h", "analyser delay of the measurements (needs Ts > 0)", 0, 1e4, group="control"),
+    _f("seed", 0, "", "seed of the measurement noise", 0, 2**31 - 1, kind="int", group="control"),
+    # the plant the controller acts on (default: its own model, as in the paper)
+    _c("plant", "same", ("same", "collocation", "upwind1", "upwind2"),
+       "discretisation simulating the plant (same: the controller's model)", group="plant"),
+    _f("plant_p", 4, "", "plant: interior collocation points", 1, 30, kind="int", group="plant"),
+    _f("plant_alpha", 0.0, "", "plant: Jacobi exponent of (1 - z)", -1, 50, lo_open=True, group="plant"),
+    _f("plant_beta", 4.0, "", "plant: Jacobi exponent of z", -1, 50, lo_open=True, group="plant"),
+    _f("plant_N", 400, "", "plant: finite-difference grid points", 2, 20000, kind="int", group="plant"),
 )
 
 _SPECS = {f.key: f for f in FIELDS}
@@ -163,6 +193,26 @@ class Settings:
     t_end: float = 80.0
     dt_out: float = 0.05
     controller: str = "open"
+    lam: float = 2.0
+    omega: float = 0.5
+    gamma: float = 0.1
+    Gamma0: float = 1.0
+    rho0: float = 0.181
+    Z0: float = 1.59
+    kd_ctrl: float | None = None
+    Kp: float = 0.1
+    Ti: float = 2.0
+    Fmin: float = 0.0
+    Fmax: float = 0.01
+    Ts: float = 0.0
+    noise: float = 0.0
+    delay: float = 0.0
+    seed: int = 0
+    plant: str = "same"
+    plant_p: int = 4
+    plant_alpha: float = 0.0
+    plant_beta: float = 4.0
+    plant_N: int = 400
 
     def __post_init__(self):
         for f in fields(self):
@@ -176,6 +226,21 @@ class Settings:
             raise InputError("dt_out", self.dt_out, f"must be > 0 and <= t_end = {self.t_end:g} h")
         if self.t_end / self.dt_out > 2_000_000:
             raise InputError("dt_out", self.dt_out, f"gives more than 2e6 output rows for t_end = {self.t_end:g} h")
+        if self.Fmin >= self.Fmax:
+            raise InputError("Fmin", self.Fmin, f"must be >= 0 and < Fmax = {self.Fmax:g} m^3/h")
+        if self.controller != "open":
+            if not self.Fmin <= self.F0 <= self.Fmax:
+                raise InputError("F0", self.F0, f"must lie in [Fmin, Fmax] = [{self.Fmin:g}, {self.Fmax:g}] m^3/h "
+                                 "for a closed-loop run")
+            if self.method == "characteristics":
+                raise InputError("method", self.method, "collocation, upwind1 or upwind2 for a closed-loop run "
+                                 "(the characteristics solver needs a constant flow rate)")
+            if self.Ts > self.t_end:
+                raise InputError("Ts", self.Ts, f"must be >= 0 and <= t_end = {self.t_end:g} h")
+            for key in ("noise", "delay"):
+                if getattr(self, key) > 0 and self.Ts == 0:
+                    raise InputError(key, getattr(self, key), "0 for a continuous controller (Ts = 0); a noisy or "
+                                     "delayed analyser samples: set Ts > 0")
 
     @classmethod
     def from_mapping(cls, values: dict, base: "Settings | None" = None) -> "Settings":

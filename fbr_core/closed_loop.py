@@ -1,0 +1,376 @@
+"""Plant + controller: closed-loop simulation and the linearised stability verdict.
+
+The loop reads as the three lines of any control textbook::
+
+    m = sensor.measure(x_plant, S_in)        # the controller's view of the plant
+    F = digital.clip(controller.law(m))      # the flow asked for, within [Fmin, Fmax]
+    x_plant' = plant.rhs(x_plant, F, S_in)   # the plant, any discretisation
+
+The plant (a :class:`~fbr_core.discretise.DiscreteSystem`) is not the
+controller's model: the sensor interpolates the plant's profile at the
+controller's own nodes (see :class:`~fbr_core.controllers.digital.Sensor`).
+
+* Continuous controller (Ts = 0): one ODE for the joint state
+  ``[x_plant, x_controller]``, integrated by DOP853 for a collocation plant
+  (a few dozen non-stiff states) or by BDF with the joint sparsity pattern
+  for a finite-difference plant (stiff), split at every breakpoint of the
+  inlet and the setpoint.
+* Sampled controller (Ts > 0): at each t_k = k Ts the sensor is read (with
+  noise and delay), F_k is computed, clipped and held; over [t_k, t_k+1) the
+  plant and the controller's own states are integrated together with the
+  measurements held (the controller's ODEs are thus discretised exactly for
+  held inputs, and the loop tends to the continuous one as Ts -> 0).
+
+:func:`closed_loop_spectrum` linearises plant + controller at an operating
+point: the eigenvalues of the joint Jacobian for Ts = 0, the multipliers of
+the one-period map (zero-order hold, exact matrix exponential) for Ts > 0.
+"""
+
+from __future__ import annotations
+
+import bisect
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+from .controllers.digital import Digital, Sensor
+from .discretise import DiscreteSystem
+from .results import SimulationResult
+from .simulate import DEFAULT_ATOL, DEFAULT_RTOL, Inputs, SimulationError, build_result, output_times
+from .steady import discrete_steady_state
+
+__all__ = ["simulate_closed_loop", "operating_point", "closed_loop_spectrum", "ClosedLoopSpectrum",
+           "flow_derivative"]
+
+
+def _breaks(funcs, t_end):
+    pts = set()
+    for f in funcs:
+        pts.update(getattr(f, "breakpoints", ()))
+    return sorted(b for b in pts if 0.0 < b < t_end)
+
+
+def _joint_sparsity(plant: DiscreteSystem, sensor: Sensor, nc: int):
+    n = plant.n
+    P = sp.csr_matrix(plant.jac_sparsity)
+    rows_F = np.arange(plant.network.n1 * plant.M, n + nc)
+    cols = np.concatenate([sensor.state_columns(), np.arange(n, n + nc)])
+    R, C = np.meshgrid(rows_F, cols, indexing="ij")
+    dense = sp.csr_matrix((np.ones(R.size), (R.ravel(), C.ravel())), shape=(n + nc, n + nc))
+    return ((sp.block_diag([P, sp.csr_matrix((nc, nc))]) + dense) != 0).astype(float)
+
+
+def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inputs: Inputs, setpoint,
+                         x0: np.ndarray, t_end: float, dt_out: float, digital: Digital = Digital(), *,
+                         rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, method: str = "auto",
+                         nz: int = 101, xc0: np.ndarray | None = None) -> SimulationResult:
+    """Simulate the plant under ``controller``.
+
+    Parameters
+    ----------
+    plant : DiscreteSystem
+        The simulated plant.
+    sensor : Sensor
+        The controller's measurements on the plant (its node positions).
+    controller : object
+        A controller following the contract of :mod:`fbr_core.controllers`.
+    inputs : Inputs
+        The inlet concentrations (``inputs.F`` is ignored: the controller sets F).
+    setpoint : callable
+        S*(t), g/l, with optional ``breakpoints``.
+    x0 : ndarray (n,)
+        Initial plant state.
+    t_end, dt_out : float
+        Horizon and output interval, h.
+    digital : Digital
+        Sampling period, noise, delay and flow bounds.
+    rtol, atol : float
+        Integrator tolerances.
+    method : str
+        "auto" (DOP853 for a dense plant, BDF for a sparse one) or a solve_ivp method.
+    nz : int
+        Points of the fine profile grid.
+    xc0 : ndarray, optional
+        Initial controller state (default ``controller.initial_state``).
+
+    Returns
+    -------
+    SimulationResult
+        The plant's trajectory; ``F`` is the applied flow; ``signals`` holds
+        ``S_star`` and the controller's signals; ``info`` the solver
+        statistics, the sample count and the number of samples at a bound.
+    """
+    n, nc = plant.n, controller.n_states
+    comp = sensor.component
+    x0 = np.asarray(x0, float)
+    if x0.shape != (n,):
+        raise ValueError(f"x0 must have {n} entries for {plant.label}, got shape {x0.shape}")
+    t_out = output_times(t_end, dt_out)
+    meth = method if method != "auto" else ("BDF" if plant.scheme.sparse else "DOP853")
+    clip = digital.clip
+    m0 = sensor.measure(x0, inputs.inlet_at(0.0)[comp])
+    r0 = float(setpoint(0.0))
+    xc = controller.initial_state(m0, r0) if xc0 is None else np.asarray(xc0, float)
+    kwargs = {}
+    if meth in ("BDF", "Radau", "LSODA") and plant.scheme.sparse:
+        kwargs["jac_sparsity"] = _joint_sparsity(plant, sensor, nc)
+    stats = {"nfev": 0, "njev": 0, "nlu": 0}
+    Y = np.empty((t_out.size, n + nc))
+    Y[0] = np.concatenate([x0, xc])
+    filled = np.zeros(t_out.size, bool)
+    filled[0] = True
+    y = Y[0].copy()
+    start = time.perf_counter()
+
+    def integrate(fun, a, b, dense=False):
+        sel = (t_out > a) & (t_out <= b) & ~filled
+        t_eval = t_out[sel]
+        if t_eval.size == 0 or t_eval[-1] < b:
+            t_eval = np.append(t_eval, b)
+        sol = solve_ivp(fun, (a, b), y, method=meth, t_eval=t_eval, rtol=rtol, atol=atol,
+                        dense_output=dense, **kwargs)
+        stats["nfev"] += sol.nfev
+        stats["njev"] += sol.njev
+        stats["nlu"] += sol.nlu
+        if sol.status != 0 or sol.y.shape[1] != t_eval.size:
+            raise SimulationError(
+                f"{plant.label} under {controller.label}: the integrator ({meth}) gave up between t = {a:g} h "
+                f"and {b:g} h: {sol.message}; the loop may be unstable: change the controller's tuning")
+        yb = sol.y[:, -1]
+        if not np.all(np.isfinite(yb)):
+            raise SimulationError(f"{plant.label} under {controller.label}: the closed loop became non-finite "
+                                  f"before t = {b:g} h")
+        Y[sel] = sol.y[:, : int(sel.sum())].T
+        filled[sel] = True
+        return yb, sol
+
+    if not digital.sampled:
+        edges = [0.0, *_breaks([*inputs.inlet, setpoint], t_end), t_end]
+
+        def fun(t, yy):
+            xp, xcc = yy[:n], yy[n:]
+            xin = inputs.inlet_at(t)
+            m = sensor.measure(xp, xin[comp])
+            r = setpoint(t)
+            Fl = controller.law(t, xcc, m, r)
+            F = clip(Fl)
+            return np.concatenate([plant.rhs(t, xp, F, xin), controller.derivative(t, xcc, m, r, F, Fl)])
+
+        for a, b in zip(edges[:-1], edges[1:]):
+            if b > a:
+                y, _ = integrate(fun, a, b)
+        Xp, Xc = Y[:, :n], Y[:, n:]
+        sin_out = inputs.inlet_at(t_out).reshape(t_out.size, -1)[:, comp]
+        M = sensor.measure(Xp.T, sin_out)
+        R = np.asarray(setpoint(t_out), float) * np.ones(t_out.size)
+        F_out = clip(controller.law(t_out, Xc.T, M, R))
+        n_samples, n_bound = 0, int(np.sum((F_out <= digital.Fmin) | (F_out >= digital.Fmax)))
+    else:
+        Ts = digital.Ts
+        K = int(np.ceil(t_end / Ts - 1e-9))
+        t_samp = np.arange(K) * Ts
+        edges = sorted(set(t_samp.tolist()) | set(_breaks(inputs.inlet, t_end)) | {float(t_end)})
+        rng = digital.rng()
+        history_a: list = []
+        history_sol: list = []
+        held_m = np.empty((K, sensor.n))
+        held_F = np.empty(K)
+        held_r = np.empty(K)
+        n_bound = 0
+        k = -1
+        need_dense = digital.delay > 0
+
+        def plant_at(tau):
+            if tau <= 0.0:
+                return x0
+            j = bisect.bisect_right(history_a, tau) - 1
+            return history_sol[j](tau)[:n]
+
+        for a, b in zip(edges[:-1], edges[1:]):
+            if k + 1 < K and abs(a - t_samp[k + 1]) <= 1e-9 * max(1.0, Ts):
+                k += 1
+                tau = a - digital.delay
+                xm = y[:n] if digital.delay == 0 else plant_at(tau)
+                m = sensor.measure(xm, inputs.inlet_at(max(tau, 0.0))[comp])
+                if digital.noise > 0:
+                    m = np.maximum(m + rng.normal(0.0, digital.noise, m.shape), 0.0)
+                r = float(setpoint(a))
+                Fl = float(controller.law(a, y[n:], m, r))
+                F = float(clip(Fl))
+                held_m[k], held_F[k], held_r[k] = m, F, r
+                n_bound += int(F <= digital.Fmin or F >= digital.Fmax)
+
+                def fun(t, yy, m=m, r=r, F=F, Fl=Fl):
+                    return np.concatenate([plant.rhs(t, yy[:n], F, inputs.inlet_at(t)),
+                                           controller.derivative(t, yy[n:], m, r, F, Fl)])
+
+            if b > a:
+                if need_dense:
+                    history_a.append(a)
+                y, sol = integrate(fun, a, b, dense=need_dense)
+                if need_dense:
+                    history_sol.append(sol.sol)
+        idx = np.clip(np.floor(t_out / Ts + 1e-9).astype(int), 0, K - 1)
+        Xc = Y[:, n:]
+        M = held_m[idx].T
+        R = held_r[idx]
+        F_out = held_F[idx]
+        n_samples = K
+    wall = time.perf_counter() - start
+    sig = {"S_star": R}
+    for key, val in controller.signals(Xc.T, M, R).items():
+        sig[key] = np.asarray(val, float) * np.ones(t_out.size)
+    res = build_result(plant, inputs, t_out, Y[:, :n], nz=nz, F_values=F_out, extra=sig,
+                       info={"wall_time": wall, "method": meth, "rtol": rtol, "atol": atol, "Ts": digital.Ts,
+                             "samples": n_samples, "samples_at_bound": n_bound, **stats})
+    res.label = f"{plant.label} under {controller.label}" + (f", Ts={digital.Ts:g} h" if digital.sampled else "")
+    res.info["controller_states"] = Xc
+    return res
+
+
+# --- operating point and linearisation ---
+
+def operating_point(plant: DiscreteSystem, S_star: float, xi2_in, F_guess: float, component: int = 0):
+    """Flow F (m^3/h) and discrete steady state x at which the plant's outlet equals ``S_star`` (g/l).
+
+    Solved by Brent's method on F, each evaluation a discrete steady state;
+    raises ValueError when no flow in (F_guess/20, 20 F_guess) reaches S_star.
+    """
+    iy = plant.outlet_index(component)
+    xin = np.asarray(xi2_in, float).reshape(-1)
+    cache = {}
+
+    def out(F):
+        x = discrete_steady_state(plant, F, xin, x0=cache.get("x"))
+        cache["x"] = x
+        return x[iy] - S_star
+
+    lo, hi = F_guess, F_guess
+    f0 = out(F_guess)
+    if abs(f0) <= 1e-13 * max(1.0, S_star):
+        return F_guess, cache["x"]
+    # the outlet rises with the flow (shorter residence time)
+    for _ in range(40):
+        if f0 < 0:
+            hi *= 1.25
+            if out(hi) > 0:
+                break
+        else:
+            lo /= 1.25
+            if out(lo) < 0:
+                break
+    else:
+        raise ValueError(f"no flow rate near {F_guess:g} m^3/h gives an outlet concentration of {S_star:g} g/l")
+    cache.pop("x", None)
+    F = brentq(out, lo, hi, xtol=1e-15, rtol=1e-13)
+    x = discrete_steady_state(plant, F, xin)
+    return float(F), x
+
+
+def flow_derivative(plant: DiscreteSystem, x: np.ndarray, xi2_in) -> np.ndarray:
+    """d(rhs)/dF at state x, (n,), g/l/h per m^3/h: ``-(1/A) d xi2/dz`` on the flowing rows."""
+    net = plant.network
+    xi1, xi2 = plant.unpack(x)
+    dF = np.zeros(plant.n)
+    dF[net.n1 * plant.M :] = (-(1.0 / net.A) * plant.transport(xi2, np.asarray(xi2_in, float))).ravel()
+    return dF
+
+
+@dataclass(frozen=True)
+class ClosedLoopSpectrum:
+    """Stability verdict of plant + controller linearised at an operating point.
+
+    Attributes
+    ----------
+    eigenvalues : ndarray complex
+        Continuous loop: eigenvalues of the joint Jacobian, 1/h.  Sampled
+        loop: ``log(multiplier) / Ts``, the equivalent continuous rates, 1/h.
+    multipliers : ndarray complex or None
+        Sampled loop: eigenvalues of the one-period map (stable inside the unit circle).
+    max_real : float
+        Largest real part of ``eigenvalues``, 1/h.
+    stable : bool
+    Ts : float
+        Sampling period, h (0: continuous).
+    F : float
+        Flow at the operating point, m^3/h.
+    """
+
+    eigenvalues: np.ndarray
+    multipliers: np.ndarray | None
+    max_real: float
+    stable: bool
+    Ts: float
+    F: float
+
+
+def _fd(fun, v, h_rel=1e-6):
+    v = np.asarray(v, float)
+    f0 = np.atleast_1d(np.asarray(fun(v), float))
+    J = np.empty((f0.size, v.size))
+    for j in range(v.size):
+        h = h_rel * max(1.0, abs(v[j]))
+        vp, vm = v.copy(), v.copy()
+        vp[j] += h
+        vm[j] -= h
+        J[:, j] = (np.atleast_1d(fun(vp)) - np.atleast_1d(fun(vm))) / (2 * h)
+    return J
+
+
+def closed_loop_spectrum(plant: DiscreteSystem, sensor: Sensor, controller, x_op: np.ndarray, xc_op: np.ndarray,
+                         F_op: float, r: float, xi2_in, Ts: float = 0.0, max_states: int = 4000) -> ClosedLoopSpectrum:
+    """Linearised closed loop at the operating point (x_op, xc_op, F_op) with setpoint r (g/l).
+
+    The flow bounds are not active at an operating point; the analyser delay
+    and the noise are not part of the linear verdict.
+    """
+    n, nc = plant.n, controller.n_states
+    if n + nc > max_states:
+        raise ValueError(f"the closed-loop verdict needs a dense {n + nc}-state eigenproblem; "
+                         f"use a plant with fewer than {max_states} states")
+    xin = np.asarray(xi2_in, float).reshape(-1)
+    comp = sensor.component
+    A = plant.jacobian(x_op, F_op)
+    A = A.toarray() if sp.issparse(A) else np.array(A, float)
+    B = flow_derivative(plant, x_op, xin)
+    mx = np.zeros((sensor.n, n))
+    sl = sensor._slice
+    mx[:, sl] = sensor.L[:, 1:] if not sensor.identity else np.eye(sensor.n)[:, 1:]
+    m_op = sensor.measure(x_op, xin[comp])
+    xc_op = np.asarray(xc_op, float)
+    nm = m_op.size
+    F_c = _fd(lambda v: controller.law(0.0, v, m_op, r), xc_op)[0]
+    F_m = _fd(lambda v: controller.law(0.0, xc_op, v, r), m_op)[0]
+    g_c = _fd(lambda v: controller.derivative(0.0, v, m_op, r, F_op, F_op), xc_op)
+    g_m = _fd(lambda v: controller.derivative(0.0, xc_op, v, r, F_op, F_op), m_op)
+    g_F = _fd(lambda v: controller.derivative(0.0, xc_op, m_op, r, v[0], v[0]), np.array([F_op]))[:, 0]
+    if Ts == 0:
+        J = np.block([[A + np.outer(B, F_m @ mx), np.outer(B, F_c)],
+                      [np.outer(g_F, F_m @ mx) + g_m @ mx, g_c + np.outer(g_F, F_c)]])
+        ev = np.linalg.eigvals(J)
+        mr = float(np.max(ev.real))
+        return ClosedLoopSpectrum(ev, None, mr, bool(mr < -1e-9), 0.0, float(F_op))
+    N = n + nc + 1 + nm
+    Mx = np.zeros((N, N))
+    Mx[:n, :n] = A
+    Mx[:n, n + nc] = B
+    Mx[n : n + nc, n : n + nc] = g_c
+    Mx[n : n + nc, n + nc] = g_F
+    Mx[n : n + nc, n + nc + 1 :] = g_m
+    Phi = sla.expm(Mx * Ts)
+    Kf = np.zeros((1 + nm, n + nc))
+    Kf[0, :n] = F_m @ mx
+    Kf[0, n:] = F_c
+    Kf[1:, :n] = mx
+    Map = Phi[: n + nc, : n + nc] + Phi[: n + nc, n + nc :] @ Kf
+    mu = np.linalg.eigvals(Map)
+    with np.errstate(divide="ignore"):
+        ev = np.log(mu.astype(complex)) / Ts
+    ev = np.where(np.abs(mu) == 0, -np.inf + 0j, ev)
+    mr = float(np.max(ev.real))
+    return ClosedLoopSpectrum(ev, mu, mr, bool(np.max(np.abs(mu)) < 1 - 1e-12), float(Ts), float(F_op))
