@@ -33,13 +33,26 @@ def _settings(args):
     from .scenarios import scenario_settings
     from .settings import Settings, parse_assignment
 
+    from .settings import InputError, settings_from_json
+
     overrides = {}
     for item in args.set or []:
         key, value = parse_assignment(item)
         overrides[key] = value
     if getattr(args, "scenario", None):
-        return scenario_settings(args.scenario, overrides)
-    return Settings.from_mapping(overrides)
+        base = scenario_settings(args.scenario)
+    else:
+        base = Settings()
+    if getattr(args, "settings", None):
+        try:
+            with open(args.settings, encoding="utf-8") as fh:
+                text = fh.read(1_000_001)
+        except OSError as exc:
+            raise InputError("--settings", args.settings, f"a readable JSON file ({exc.strerror})") from None
+        if len(text) > 1_000_000:
+            raise InputError("--settings", args.settings, "a settings file of at most 1 MB")
+        base = settings_from_json(text, base, source=args.settings)
+    return Settings.from_mapping(overrides, base) if overrides else base
 
 
 def _cmd_collocation(args):
@@ -161,6 +174,7 @@ def _parser() -> argparse.ArgumentParser:
     s = sub.add_parser("simulate", help="one simulation run")
     s.add_argument("--scenario", help="a named experiment (fig3, fig4, reference, ...)")
     s.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a setting (repeatable)")
+    s.add_argument("--settings", metavar="FILE.json", help="settings file (JSON object of KEY: VALUE), e.g. from the dashboard")
     s.add_argument("--out", default="-", help="output file (.csv or .json) or - for CSV on stdout")
     s.add_argument("--repeat", type=int, default=1, help="run N times (timing); writes the last")
     s.set_defaults(func=_cmd_simulate)
@@ -168,6 +182,7 @@ def _parser() -> argparse.ArgumentParser:
     sp_ = sub.add_parser("spectrum", help="stability of the discretised system at its steady state")
     sp_.add_argument("--scenario", help="a named experiment")
     sp_.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a setting (repeatable)")
+    sp_.add_argument("--settings", metavar="FILE.json", help="settings file (JSON object of KEY: VALUE)")
     sp_.add_argument("--json", action="store_true", help="JSON with max_real (1/h) and stable")
     sp_.set_defaults(func=_cmd_spectrum)
     b = sub.add_parser("bench", help="work-precision study of the Figs 3-4 experiment (error vs seconds)")

@@ -271,12 +271,16 @@ def parse_assignment(text: str) -> tuple[str, str]:
     return key, value.strip()
 
 
-def settings_from_json(text: str, base: Settings | None = None) -> Settings:
-    """Settings from JSON text (an object of key -> value); malformed JSON names its line and column."""
+def settings_from_json(text: str, base: Settings | None = None, source: str | None = None) -> Settings:
+    """Settings from JSON text (an object of key -> value); malformed JSON names its line and column.
+
+    ``source`` (e.g. the file name) is what the error message quotes; by default the text's start.
+    """
+    shown = source if source is not None else text[:40]
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise InputError("settings", text[:40], f"valid JSON (error at line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+        raise InputError("settings", shown, f"valid JSON (error at line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
     if not isinstance(data, dict):
-        raise InputError("settings", type(data).__name__, "a JSON object of KEY: VALUE pairs")
+        raise InputError("settings", shown, f"a JSON object of KEY: VALUE pairs, not a {type(data).__name__}")
     return Settings.from_mapping(data, base)

@@ -113,3 +113,32 @@ def test_unstable_discretisation_exits_3_and_prints_no_numbers():
     line = err.strip()
     assert len(line.splitlines()) == 1
     assert "unstable" in line and "p <= 7" in line and "nan" not in line.lower()
+
+
+def test_settings_file_round_trip(tmp_path):
+    from fbr_core import Settings
+
+    s = Settings(p=6, alpha=1, beta=1, t_end=10, dt_out=1)
+    f = tmp_path / "s.json"
+    f.write_text(s.to_json())
+    code, out, err = fbr("simulate", "--settings", str(f), "--out", "-")
+    assert code == 0, err
+    rows = list(csv.DictReader(io.StringIO(out)))
+    assert len(rows) == 11
+    code2, out2, _ = fbr("simulate", "--set", "p=6", "--set", "alpha=1", "--set", "beta=1", "--set", "t_end=10",
+                         "--set", "dt_out=1", "--out", "-")
+    assert out == out2
+
+
+@pytest.mark.parametrize("content,needle", [
+    ('{"p": 4,\n "alpha": }', "line 2, column"),
+    ("[1, 2]", "JSON object"),
+    ('{"p": -3}', "p=-3"),
+    ('{"evil": "__import__(\'os\')"}', "unknown key"),
+])
+def test_bad_settings_file_exits_2_naming_the_problem(tmp_path, content, needle):
+    f = tmp_path / "bad.json"
+    f.write_text(content)
+    code, out, err = fbr("simulate", "--settings", str(f))
+    assert code == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1 and needle in err
