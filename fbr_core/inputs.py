@@ -7,6 +7,7 @@ stops at each so that a step or a ramp corner is never stepped over.
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,7 +54,21 @@ class PiecewiseLinear:
     def breakpoints(self):
         return tuple(sorted(set(self.times)))
 
+    def _scalar(self, t: float) -> float:
+        # the same rule as the array path, without numpy overhead (integrators call this per step)
+        tt, vv = self.times, self.values
+        if len(tt) == 1 or t < tt[0]:
+            return vv[0]
+        if t >= tt[-1]:
+            return vv[-1]
+        k = min(max(bisect.bisect_right(tt, t), 1), len(tt) - 1)
+        t0, t1, v0, v1 = tt[k - 1], tt[k], vv[k - 1], vv[k]
+        frac = min(max((t - t0) / (t1 - t0), 0.0), 1.0) if t1 > t0 else 1.0
+        return v0 + frac * (v1 - v0)
+
     def __call__(self, t):
+        if np.ndim(t) == 0:
+            return self._scalar(float(t))
         tt = np.asarray(self.times)
         vv = np.asarray(self.values)
         ta = np.asarray(t, float)
