@@ -127,10 +127,45 @@ def _cmd_spectrum(args):
         "stable": sp_.stable,
         "eigenvalues": [[float(e.real), float(e.imag)] for e in sorted(sp_.eigenvalues, key=lambda e: -e.real)],
     }
+    lines = [sp_.verdict]
+    lines += _control_verdicts(s, payload)
     if args.json:
         print(json.dumps(payload))
     else:
-        print(sp_.verdict)
+        print("\n".join(lines))
+
+
+#: largest state count for which the dense zero-dynamics / closed-loop eigenproblems are solved
+_DENSE_LIMIT = 3000
+
+
+def _control_verdicts(s, payload: dict) -> list:
+    """Add the zero-dynamics and (with a controller) closed-loop verdicts to ``payload``; return text lines."""
+    from .control import closed_loop_verdict_of, plant_of, zero_dynamics_of
+    from .run import system_of
+
+    lines = []
+    if system_of(s).n <= _DENSE_LIMIT:
+        zd = zero_dynamics_of(s)
+        payload["zero_dynamics_max_real"] = zd.max_real
+        payload["minimum_phase"] = zd.minimum_phase
+        lines.append(zd.verdict)
+    else:
+        payload["zero_dynamics_max_real"] = None
+        payload["minimum_phase"] = None
+        lines.append(f"zero dynamics not computed: more than {_DENSE_LIMIT} states")
+    if s.controller != "open":
+        if plant_of(s).n <= _DENSE_LIMIT:
+            cl = closed_loop_verdict_of(s)
+            payload["closed_loop_max_real"] = cl.max_real
+            payload["closed_loop_stable"] = cl.stable
+            lines.append(f"closed loop ({s.controller}{', Ts = %g h' % s.Ts if s.Ts > 0 else ', continuous'}): "
+                         f"{'stable' if cl.stable else 'UNSTABLE'} (max Re lambda = {cl.max_real:.4g} 1/h)")
+        else:
+            payload["closed_loop_max_real"] = None
+            payload["closed_loop_stable"] = None
+            lines.append(f"closed loop not computed: the plant has more than {_DENSE_LIMIT} states")
+    return lines
 
 
 def _cmd_bench(args):
@@ -157,6 +192,18 @@ def _cmd_bench(args):
         print(b.rows_to_json(rows))
     else:
         sys.stdout.write(b.rows_to_table(rows))
+
+
+def _cmd_reproduce(args):
+    from .reproduce import reproduce
+
+    if args.N < 10 or args.N > 5000:
+        from .settings import InputError
+
+        raise InputError("--faithful-N", args.N, "an integer from 10 to 5000")
+    reproduce(args.out, faithful_N=args.N, progress=(lambda msg: print(f"fbr reproduce: {msg}", file=sys.stderr))
+              if args.verbose else None)
+    print(os.path.join(args.out, "summary.md"))
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -194,6 +241,13 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--repeats", type=int, default=3, help="timed runs per row after one warm-up (default 3)")
     b.add_argument("--verbose", action="store_true", help="print each row to stderr as it finishes")
     b.set_defaults(func=_cmd_bench)
+
+    rp = sub.add_parser("reproduce", help="the paper's Figs 3-9 as HTML pages + CSV, and summary.md")
+    rp.add_argument("--out", required=True, help="output directory (created if missing)")
+    rp.add_argument("--faithful-N", dest="N", type=int, default=400,
+                    help="grid of the faithful upwind2 plant the closed loops are also run on")
+    rp.add_argument("--verbose", action="store_true", help="print progress on stderr")
+    rp.set_defaults(func=_cmd_reproduce)
     return p
 
 

@@ -68,7 +68,7 @@ def _joint_sparsity(plant: DiscreteSystem, sensor: Sensor, nc: int):
 def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inputs: Inputs, setpoint,
                          x0: np.ndarray, t_end: float, dt_out: float, digital: Digital = Digital(), *,
                          rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, method: str = "auto",
-                         nz: int = 101, xc0: np.ndarray | None = None) -> SimulationResult:
+                         nz: int = 101, xc0: np.ndarray | None = None, on_failure: str = "raise") -> SimulationResult:
     """Simulate the plant under ``controller``.
 
     Parameters
@@ -97,6 +97,10 @@ def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inpu
         Points of the fine profile grid.
     xc0 : ndarray, optional
         Initial controller state (default ``controller.initial_state``).
+    on_failure : {"raise", "truncate"}
+        What to do when the loop fails (the law becomes undefined, the
+        integrator gives up): raise :class:`SimulationError`, or return the run
+        up to the last output time reached with the message in ``info["failure"]``.
 
     Returns
     -------
@@ -105,8 +109,11 @@ def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inpu
         ``S_star`` and the controller's signals; ``info`` the solver
         statistics, the sample count and the number of samples at a bound.
     """
+    if on_failure not in ("raise", "truncate"):
+        raise ValueError(f"on_failure must be 'raise' or 'truncate', got {on_failure!r}")
     n, nc = plant.n, controller.n_states
     comp = sensor.component
+    failure = ""
     x0 = np.asarray(x0, float)
     if x0.shape != (n,):
         raise ValueError(f"x0 must have {n} entries for {plant.label}, got shape {x0.shape}")
@@ -127,16 +134,34 @@ def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inpu
     y = Y[0].copy()
     start = time.perf_counter()
 
-    def integrate(fun, a, b, dense=False):
+    guard = getattr(controller, "guard", None)
+    events = None
+    if guard is not None:
+        def event(t, yy):
+            xp = yy[:n]
+            return guard(t, yy[n:], sensor.measure(xp, inputs.inlet_at(t)[comp]))
+
+        event.terminal = True
+        event.direction = -1
+        events = event
+
+    def integrate(fun, a, b, dense=False, use_events=False):
         sel = (t_out > a) & (t_out <= b) & ~filled
         t_eval = t_out[sel]
         if t_eval.size == 0 or t_eval[-1] < b:
             t_eval = np.append(t_eval, b)
         sol = solve_ivp(fun, (a, b), y, method=meth, t_eval=t_eval, rtol=rtol, atol=atol,
-                        dense_output=dense, **kwargs)
+                        dense_output=dense, events=events if use_events else None, **kwargs)
         stats["nfev"] += sol.nfev
         stats["njev"] += sol.njev
         stats["nlu"] += sol.nlu
+        idx = np.nonzero(sel)[0][: sol.y.shape[1]]
+        Y[idx] = sol.y[:, : idx.size].T
+        filled[idx] = True
+        if sol.status == 1:
+            te = float(sol.t_events[0][0])
+            ye = sol.y_events[0][0]
+            controller.check(te, ye[n:], sensor.measure(ye[:n], inputs.inlet_at(te)[comp]))
         if sol.status != 0 or sol.y.shape[1] != t_eval.size:
             raise SimulationError(
                 f"{plant.label} under {controller.label}: the integrator ({meth}) gave up between t = {a:g} h "
@@ -145,8 +170,6 @@ def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inpu
         if not np.all(np.isfinite(yb)):
             raise SimulationError(f"{plant.label} under {controller.label}: the closed loop became non-finite "
                                   f"before t = {b:g} h")
-        Y[sel] = sol.y[:, : int(sel.sum())].T
-        filled[sel] = True
         return yb, sol
 
     if not digital.sampled:
@@ -161,9 +184,15 @@ def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inpu
             F = clip(Fl)
             return np.concatenate([plant.rhs(t, xp, F, xin), controller.derivative(t, xcc, m, r, F, Fl)])
 
-        for a, b in zip(edges[:-1], edges[1:]):
-            if b > a:
-                y, _ = integrate(fun, a, b)
+        try:
+            for a, b in zip(edges[:-1], edges[1:]):
+                if b > a:
+                    y, _ = integrate(fun, a, b, use_events=events is not None)
+        except SimulationError as exc:
+            if on_failure == "raise":
+                raise
+            failure = str(exc)
+            t_out, Y = _truncate(t_out, Y, filled)
         Xp, Xc = Y[:, :n], Y[:, n:]
         sin_out = inputs.inlet_at(t_out).reshape(t_out.size, -1)[:, comp]
         M = sensor.measure(Xp.T, sin_out)
@@ -184,6 +213,7 @@ def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inpu
         n_bound = 0
         k = -1
         need_dense = digital.delay > 0
+        done = [-1]
 
         def plant_at(tau):
             if tau <= 0.0:
@@ -191,30 +221,43 @@ def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inpu
             j = bisect.bisect_right(history_a, tau) - 1
             return history_sol[j](tau)[:n]
 
-        for a, b in zip(edges[:-1], edges[1:]):
-            if k + 1 < K and abs(a - t_samp[k + 1]) <= 1e-9 * max(1.0, Ts):
-                k += 1
-                tau = a - digital.delay
-                xm = y[:n] if digital.delay == 0 else plant_at(tau)
-                m = sensor.measure(xm, inputs.inlet_at(max(tau, 0.0))[comp])
-                if digital.noise > 0:
-                    m = np.maximum(m + rng.normal(0.0, digital.noise, m.shape), 0.0)
-                r = float(setpoint(a))
-                Fl = float(controller.law(a, y[n:], m, r))
-                F = float(clip(Fl))
-                held_m[k], held_F[k], held_r[k] = m, F, r
-                n_bound += int(F <= digital.Fmin or F >= digital.Fmax)
+        def _sampled_loop():
+            nonlocal y, k, n_bound, fun
+            for a, b in zip(edges[:-1], edges[1:]):
+                if k + 1 < K and abs(a - t_samp[k + 1]) <= 1e-9 * max(1.0, Ts):
+                    k += 1
+                    tau = a - digital.delay
+                    xm = y[:n] if digital.delay == 0 else plant_at(tau)
+                    m = sensor.measure(xm, inputs.inlet_at(max(tau, 0.0))[comp])
+                    if digital.noise > 0:
+                        m = np.maximum(m + rng.normal(0.0, digital.noise, m.shape), 0.0)
+                    r = float(setpoint(a))
+                    if guard is not None:
+                        controller.check(a, y[n:], m)
+                    Fl = float(controller.law(a, y[n:], m, r))
+                    F = float(clip(Fl))
+                    held_m[k], held_F[k], held_r[k] = m, F, r
+                    done[0] = k
+                    n_bound += int(F <= digital.Fmin or F >= digital.Fmax)
 
-                def fun(t, yy, m=m, r=r, F=F, Fl=Fl):
-                    return np.concatenate([plant.rhs(t, yy[:n], F, inputs.inlet_at(t)),
-                                           controller.derivative(t, yy[n:], m, r, F, Fl)])
+                    def fun(t, yy, m=m, r=r, F=F, Fl=Fl):
+                        return np.concatenate([plant.rhs(t, yy[:n], F, inputs.inlet_at(t)),
+                                               controller.derivative(t, yy[n:], m, r, F, Fl)])
 
-            if b > a:
-                if need_dense:
-                    history_a.append(a)
-                y, sol = integrate(fun, a, b, dense=need_dense)
-                if need_dense:
-                    history_sol.append(sol.sol)
+                if b > a:
+                    if need_dense:
+                        history_a.append(a)
+                    y, sol = integrate(fun, a, b, dense=need_dense)
+                    if need_dense:
+                        history_sol.append(sol.sol)
+        try:
+            _sampled_loop()
+        except SimulationError as exc:
+            if on_failure == "raise":
+                raise
+            failure = str(exc)
+            keep = filled & (np.floor(t_out / Ts + 1e-9).astype(int) <= done[0])
+            t_out, Y = _truncate(t_out, Y, keep)
         idx = np.clip(np.floor(t_out / Ts + 1e-9).astype(int), 0, K - 1)
         Xc = Y[:, n:]
         M = held_m[idx].T
@@ -227,10 +270,17 @@ def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inpu
         sig[key] = np.asarray(val, float) * np.ones(t_out.size)
     res = build_result(plant, inputs, t_out, Y[:, :n], nz=nz, F_values=F_out, extra=sig,
                        info={"wall_time": wall, "method": meth, "rtol": rtol, "atol": atol, "Ts": digital.Ts,
-                             "samples": n_samples, "samples_at_bound": n_bound, **stats})
+                             "samples": n_samples, "samples_at_bound": n_bound, "failure": failure, **stats})
     res.label = f"{plant.label} under {controller.label}" + (f", Ts={digital.Ts:g} h" if digital.sampled else "")
     res.info["controller_states"] = Xc
     return res
+
+
+def _truncate(t_out, Y, keep):
+    """The longest prefix of the output grid whose rows are all in ``keep``."""
+    nf = int(np.argmin(keep)) if not keep.all() else keep.size
+    nf = max(nf, 1)
+    return t_out[:nf], Y[:nf]
 
 
 # --- operating point and linearisation ---

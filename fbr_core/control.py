@@ -27,7 +27,7 @@ from .stability import spectrum
 from .zero_dynamics import ZeroDynamics, zero_dynamics
 
 __all__ = ["plant_of", "controller_of", "digital_of", "gradient_weights", "run_closed_loop", "operating_point_of",
-           "zero_dynamics_of", "closed_loop_verdict_of", "linearizing_law_at"]
+           "zero_dynamics_of", "closed_loop_verdict_of", "linearizing_law_at", "performance_of"]
 
 
 def plant_of(s: Settings) -> DiscreteSystem:
@@ -66,13 +66,15 @@ def digital_of(s: Settings) -> Digital:
     return Digital(Ts=s.Ts, Fmin=s.Fmin, Fmax=s.Fmax, noise=s.noise, delay=s.delay, seed=s.seed)
 
 
-def run_closed_loop(s: Settings, check: bool = True) -> SimulationResult:
+def run_closed_loop(s: Settings, check: bool = True, on_failure: str = "raise") -> SimulationResult:
     """Simulate the settings' plant under the settings' controller.
 
     With ``check`` an unstable plant discretisation is refused before
     integrating.  For adaptive runs the signals hold ``rho_hat``, ``Z_hat``,
     ``Gamma``, ``G`` (the outlet gradient the controller computes), and the
     plant's truth ``Z_true = S_out + k1 X_out`` and ``rho_true = mu_out / S_out``.
+    ``on_failure = "truncate"`` returns a failed loop up to the failure
+    (message in ``info["failure"]``) instead of raising.
     """
     from .run import UnstableDiscretisation, check_stability, initial_state, inputs_of, setpoint_of, system_of
 
@@ -94,7 +96,8 @@ def run_closed_loop(s: Settings, check: bool = True) -> SimulationResult:
     inputs = inputs_of(s)
     S_out0 = float(x0[plant.outlet_index()])
     setpoint = setpoint_of(s, S_out0)
-    res = simulate_closed_loop(plant, sensor, ctrl, inputs, setpoint, x0, s.t_end, s.dt_out, digital_of(s))
+    res = simulate_closed_loop(plant, sensor, ctrl, inputs, setpoint, x0, s.t_end, s.dt_out, digital_of(s),
+                               on_failure=on_failure)
     X_out, S_out = res.xi1[:, 0, -1], res.S_out
     if s.controller == "adaptive":
         res.signals["Z_true"] = S_out + s.k1 * X_out
@@ -169,3 +172,13 @@ def closed_loop_verdict_of(s: Settings) -> ClosedLoopSpectrum:
         ctrl, xc = linearizing_law_at(s, model, m_op, F)
     return closed_loop_spectrum(plant, sensor, ctrl, x, xc, F, r, [s.Sin0], Ts=s.Ts)
 
+
+
+def performance_of(s: Settings, res: SimulationResult, band: float = 0.01):
+    """Performance indices of a run over the window after the disturbance (t >= Sin_t0).
+
+    See :mod:`fbr_core.performance`; ``band`` is the settling band as a fraction of S*.
+    """
+    from .performance import performance
+
+    return performance(res, t_from=min(s.Sin_t0, float(res.t[-2])), band=band)

@@ -31,7 +31,8 @@ initial values used here).  The control law makes dY/dt = lam (S* - Y):
     F = A [lam (S* - Y) - theta^^T phi] / (-G)          (eq 23)
 
 It is undefined when G >= 0 (the measured profile no longer decreases
-towards the outlet); :class:`ControlLawError` is raised then.
+towards the outlet); the closed loop stops with :class:`ControlLawError`
+once -G falls below ``G_MIN``.
 """
 
 from __future__ import annotations
@@ -225,18 +226,29 @@ class AdaptiveLinearizingController:
         """Outlet gradient G = w @ m (g/l/m), vectorised along the last axis of m."""
         return self.w @ m
 
+    #: the law is declared undefined once -G falls below this, g/l/m
+    G_MIN = 1e-4
+
+    def guard(self, t, xc, m):
+        """-G - G_MIN: must stay positive (the closed loop stops with :class:`ControlLawError` when it crosses 0)."""
+        return -(self.w @ m) - self.G_MIN
+
+    def check(self, t, xc, m):
+        """Raise :class:`ControlLawError` when the outlet gradient is too close to zero or positive."""
+        G = self.w @ m
+        if np.any(-G < 1.001 * self.G_MIN):
+            raise ControlLawError(
+                f"the linearizing law is undefined at t = {float(np.max(t)):.4g} h: the outlet gradient G has "
+                f"risen to {float(np.max(G)):.3g} g/l/m (it must stay below -{self.G_MIN:g} g/l/m: the measured "
+                "profile no longer decreases towards the outlet); the loop is unstable on this plant: lower lam, "
+                "use the PI controller or a minimum-phase discretisation")
+
     def law(self, t, xc, m, r):
         Y = m[-1]
         G = self.w @ m
-        if np.any(G >= 0):
-            bad = float(np.max(G))
-            raise ControlLawError(
-                f"the linearizing law is undefined at t = {np.max(t):g} h: the outlet gradient G = {bad:.3g} g/l/m "
-                "is not negative (the measured profile no longer decreases towards the outlet); "
-                "lower lam, use the PI controller or a minimum-phase discretisation")
         phi = self.regressor(Y, xc[0], m)
         th = self.theta(xc)
-        return self.A * (self.lam * (r - Y) - np.sum(th * phi, axis=0)) / (-G)
+        return self.A * (self.lam * (r - Y) - np.sum(th * phi, axis=0)) / np.maximum(-G, self.G_MIN)
 
     def derivative(self, t, xc, m, r, F, F_law):
         Y = m[-1]
