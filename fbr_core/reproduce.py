@@ -325,7 +325,11 @@ def summary_markdown(m: dict) -> str:
     for k, v in f3.items():
         L.append(f"| {k} | {v['rms_error']:.3e} | {v['wall_time']:.3f} |")
     best = min(f3, key=lambda k: f3[k]["rms_error"])
-    L += ["", f"Measured: the most accurate is {best}.", ""]
+    mp = m["minimum_phase"]
+    L += ["", f"Measured: the most accurate is {best}. Of the three only (0, 4) is minimum phase at p = 4 "
+          f"(zero-dynamics max Re {mp[(0, 4, 4)]:+.3f} 1/h against {mp[(0, 0, 4)]:+.3f} for (0, 0) and "
+          f"{mp[(2, 2, 4)]:+.3f} for (2, 2)): the paper's choice suits the linearizing controller more than "
+          "the accuracy of the open-loop simulation.", ""]
     L += ["## Fig. 4 (open loop, upwind1 finite differences)", "",
           "Paper: about N = 500 points are needed to look as good as collocation p = 4, at more than ten times "
           "the computing time.", "",
@@ -398,7 +402,6 @@ def summary_markdown(m: dict) -> str:
           "Zero-dynamics max Re (1/h) of collocation at the steady state F0 = 0.002, Sin = 5; negative = minimum "
           "phase.", "", "| (alpha, beta) | " + " | ".join(f"p={p}" for p in range(1, 9)) + " |",
           "| --- |" + " --- |" * 8]
-    mp = m["minimum_phase"]
     for ab in sorted({(k[0], k[1]) for k in mp}):
         L.append(f"| {ab} | " + " | ".join(f"{mp[(ab[0], ab[1], p)]:+.3f}" for p in range(1, 9)) + " |")
     L += ["", "Only a few (alpha, beta, p) are minimum phase; the paper's (0, 4) with p <= 4 is among them, "
