@@ -76,7 +76,8 @@ def run_closed_loop(s: Settings, check: bool = True, on_failure: str = "raise") 
     ``on_failure = "truncate"`` returns a failed loop up to the failure
     (message in ``info["failure"]``) instead of raising.
     """
-    from .run import UnstableDiscretisation, check_stability, initial_state, inputs_of, setpoint_of, system_of
+    from .run import (UnstableDiscretisation, check_non_negative, check_stability, initial_state, inputs_of,
+                      setpoint_of, system_of)
 
     model = system_of(s)
     plant = plant_of(s)
@@ -107,6 +108,8 @@ def run_closed_loop(s: Settings, check: bool = True, on_failure: str = "raise") 
     res.info["plant"] = plant.label
     res.info["model"] = model.label
     res.info["controller"] = ctrl.label
+    if "failure" not in res.info:
+        check_non_negative(res)
     return res
 
 
