@@ -49,9 +49,8 @@ def contois(S, X, mumax, Kc):
     S = _pos(np.asarray(S, dtype=float))
     X = _pos(np.asarray(X, dtype=float))
     den = Kc * X + S
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mu = np.where(den > 0, mumax * S / np.where(den > 0, den, 1.0), 0.0)
-    return mu
+    # den = 0 only where S = X = 0: dividing by inf there gives mu = 0 without a warning
+    return mumax * S / np.where(den > 0, den, np.inf)
 
 
 def contois_partials(S, X, mumax, Kc):

@@ -57,6 +57,11 @@ class ReactionNetwork:
         ``fixed_guess`` is used.
     fixed_guess : callable, optional
         ``fixed_guess(xi2) -> xi1`` initial guess for that Newton iteration.
+    sources : callable, optional
+        ``sources(xi1, xi2) -> (K1 phi, K2 phi)``, shapes (n1, M) and (n2, M),
+        g/l/h: the same numbers as :meth:`source_terms` computes from ``rates``,
+        fused into fewer array operations for speed (the right-hand side is
+        the inner loop of every simulation).
     name : str
         Short label.
     """
@@ -71,6 +76,7 @@ class ReactionNetwork:
     rates_jacobian: Callable | None = None
     fixed_steady: Callable | None = None
     fixed_guess: Callable | None = None
+    sources: Callable | None = None
     name: str = "network"
 
     def __post_init__(self):
@@ -104,6 +110,13 @@ class ReactionNetwork:
     @property
     def m(self) -> int:
         return self.K1.shape[1]
+
+    def source_terms(self, xi1: np.ndarray, xi2: np.ndarray):
+        """``(K1 phi, K2 phi)``, shapes (n1, M) and (n2, M), g/l/h."""
+        if self.sources is not None:
+            return self.sources(xi1, xi2)
+        r = self.rates(xi1, xi2)
+        return self.K1 @ r, self.K2 @ r
 
     def jacobian_of_rates(self, xi1: np.ndarray, xi2: np.ndarray):
         """``(dphi/dxi1 (m, n1, M), dphi/dxi2 (m, n2, M))``, analytical or by central differences."""
@@ -172,7 +185,10 @@ class Digester:
 
         def rates(xi1, xi2):
             X, S = xi1[0], xi2[0]
-            return np.stack([kinetics.contois(S, X, mumax, Kc) * X, kd * X])
+            out = np.empty((2,) + np.shape(X))
+            np.multiply(kinetics.contois(S, X, mumax, Kc), X, out=out[0])
+            np.multiply(kd, X, out=out[1])
+            return out
 
         def rates_jacobian(xi1, xi2):
             X, S = xi1[0], xi2[0]
@@ -181,6 +197,11 @@ class Digester:
             J1 = np.stack([mu + dX * X, np.full_like(X, kd)])[:, None, :]
             J2 = np.stack([dS * X, np.zeros_like(X)])[:, None, :]
             return J1, J2
+
+        def sources(xi1, xi2):
+            X = xi1[0]
+            muX = kinetics.contois(xi2[0], X, mumax, Kc) * X
+            return (muX - kd * X)[None], (-k1 * muX)[None]
 
         ratio = self.biomass_to_substrate
 
@@ -191,6 +212,7 @@ class Digester:
             K2=[[-k1, 0.0]],
             rates=rates,
             rates_jacobian=rates_jacobian,
+            sources=sources,
             fixed_steady=lambda xi2: ratio * np.maximum(xi2[:1], 0.0),
             A=self.A,
             H=self.H,

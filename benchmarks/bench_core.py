@@ -1,0 +1,124 @@
+"""Speed table of the core: each target of issue 5 against its measurement.
+
+Every case is timed in-process: one warm-up, then ``--repeats`` runs
+(default 15); the table gives the median and the spread (min - max), in ms.
+The machine has 2 cores and other processes may run at the same time, so
+look at the minimum as well as the median.
+
+Cases
+-----
+* ``colloc_p4``: collocation p = 4, alpha = 0, beta = 4, 80 h open loop
+  (scenario fig3), :func:`fbr_core.simulate.simulate` from the prepared
+  initial state (what ``fbr bench`` times) and :func:`fbr_core.run.run`
+  (settings to result, including the steady state and the stability check).
+* ``upwind1_N500``: the same with upwind1, N = 500 (scenario fig4); target
+  150 ms per run.
+* ``fig5``: ``run(scenario fig5)``, adaptive control, p = 4, 250 h; target
+  10 ms per run (only when the scenario exists).
+* ``dashboard``: what the dashboard computes on one slider move of its
+  default view (``app.state.DashboardState.recompute`` after a warm-up,
+  i.e. with the reference solution cached, as in a live session); target
+  50 ms (only when ``app/`` is importable).
+
+Run from the repository root: ``.venv/bin/python benchmarks/bench_core.py``
+(``--json`` for machine-readable output, ``--only NAME`` to run one case).
+Pointing ``PYTHONPATH`` at another checkout measures that one (how the
+"before" column of the README was taken).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+TARGETS_MS = {"upwind1_N500 run": 150.0, "fig5 run": 10.0, "dashboard recompute": 50.0}
+
+
+def _time(fn, repeats: int) -> dict:
+    fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(1e3 * (time.perf_counter() - t0))
+    return {"median_ms": float(np.median(times)), "min_ms": float(min(times)), "max_ms": float(max(times)),
+            "repeats": repeats}
+
+
+def _open_loop_cases(repeats: int) -> dict:
+    from fbr_core.run import initial_state, inputs_of, run, system_of
+    from fbr_core.scenarios import scenario_settings
+    from fbr_core.simulate import simulate
+
+    out = {}
+    for name, scen in (("colloc_p4", "fig3"), ("upwind1_N500", "fig4")):
+        s = scenario_settings(scen)
+        system = system_of(s)
+        x0 = initial_state(s, system)
+        inputs = inputs_of(s)
+        out[f"{name} simulate"] = _time(lambda: simulate(system, inputs, x0, s.t_end, s.dt_out), repeats)
+        out[f"{name} run"] = _time(lambda: run(s), repeats)
+    return out
+
+
+def _fig5(repeats: int) -> dict:
+    from fbr_core.run import run
+    from fbr_core.scenarios import SCENARIOS, scenario_settings
+
+    if "fig5" not in SCENARIOS:
+        return {}
+    s = scenario_settings("fig5")
+    return {"fig5 run": _time(lambda: run(s), repeats)}
+
+
+def _dashboard(repeats: int) -> dict:
+    if ROOT not in sys.path:
+        sys.path.insert(0, ROOT)
+    try:
+        from app.state import DashboardState
+    except ImportError:
+        return {}
+    state = DashboardState()
+    out = {"dashboard recompute": _time(state.recompute, repeats)}
+    out["dashboard recompute"]["scenario"] = state.scenario
+    return out
+
+
+CASES = {"open_loop": _open_loop_cases, "fig5": _fig5, "dashboard": _dashboard}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--only", choices=tuple(CASES), action="append")
+    args = ap.parse_args(argv)
+    results = {}
+    for key, fn in CASES.items():
+        if args.only and key not in args.only:
+            continue
+        results.update(fn(args.repeats))
+    if args.json:
+        print(json.dumps(results))
+        return 0
+    import fbr_core
+
+    print(f"# fbr_core from {os.path.dirname(fbr_core.__file__)}, {args.repeats} repeats after one warm-up")
+    print(f"| case | target (ms) | median (ms) | min - max (ms) |")
+    print("| --- | ---: | ---: | ---: |")
+    for key, r in results.items():
+        target = TARGETS_MS.get(key)
+        tgt = f"<= {target:g}" if target else "-"
+        print(f"| {key} | {tgt} | {r['median_ms']:.1f} | {r['min_ms']:.1f} - {r['max_ms']:.1f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
