@@ -12,6 +12,7 @@ import json
 import os
 import sys
 import time
+import warnings
 
 import numpy as np
 
@@ -263,7 +264,10 @@ def main(argv=None) -> int:
 
     try:
         args = _parser().parse_args(argv)
-        with np.errstate(all="ignore"):
+        # numerical warnings (ill-conditioned steps, overflow in a diverging trial) are not messages for the
+        # user: what matters is reported once, as the result or as the one-line error
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
             args.func(args)
         return EXIT_OK
     except _InputExit as exc:
