@@ -22,6 +22,7 @@ from functools import partial
 import numpy as np
 import panel as pn
 import param
+from panel.io.document import hold
 from panel.io.state import set_curdoc
 
 from fbr_core.compare import FD_SCHEMES, REFERENCE_N
@@ -30,7 +31,7 @@ from fbr_core.scenarios import SCENARIOS
 
 from .plots import Plots, time_index
 from .state import (CONTROLS, GROUPS, SPECS, DashboardState, available, compute_comparison, compute_companions,
-                    compute_main, query_to_values)
+                    compute_main, compute_verdicts, query_to_values)
 from . import verdicts
 
 __all__ = ["Dashboard", "create_app"]
@@ -41,6 +42,15 @@ _CSS = """
 .fbr-table th, .fbr-table td { border-bottom: 1px solid #ddd; padding: 3px 8px; text-align: right; }
 .fbr-table th:first-child, .fbr-table td:first-child { text-align: left; }
 """
+
+
+class _FloatSlider(pn.widgets.FloatSlider):
+    # process a key press at once instead of after Panel's 50 ms debounce (the work is already off the loop)
+    _priority_changes = ["value", "value_throttled"]
+
+
+class _IntSlider(pn.widgets.IntSlider):
+    _priority_changes = ["value", "value_throttled"]
 
 
 def _decimals(step: float) -> int:
@@ -67,7 +77,9 @@ class Dashboard(pn.viewable.Viewer):
         self._location = pn.state.location if self._doc is not None else None
         self._gen = 0
         self._lock = threading.Lock()
-        self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fbr-session")
+        # one worker for the run the user waits for, one for the slower stages behind it
+        self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fbr-main")
+        self._background = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fbr-background")
         self._syncing = False
         self._t_view = None  # time (h) shown by the profiles view
         self.plots = Plots()
@@ -76,16 +88,32 @@ class Dashboard(pn.viewable.Viewer):
         self._layout = self._build_layout()
         self._queue = collections.deque()
         if self._live():
-            pn.state.on_session_destroyed(lambda ctx: self._executor.shutdown(wait=False, cancel_futures=True))
-            pn.state.onload(self.schedule)
+            # the first run is part of the page (no empty plots); the slower stages follow once it has loaded
+            pn.state.on_session_destroyed(self._shutdown)
+            self._gen = 1
+            s, fd = self.state.settings, self.state.fd_scheme
+            main = compute_main(s)
+            self._apply_main(1, main)
+            pn.state.onload(lambda: self._executor.submit(self._work, 1, s, fd, main))
         else:
             self.schedule()
+
+    def _shutdown(self, session_context):
+        self._gen += 1  # whatever still runs is stale from now on
+        for ex in (self._executor, self._background):
+            ex.shutdown(wait=False, cancel_futures=True)
 
     # ------------------------------------------------------------ widgets
     def _display_value(self, key, value):
         """Value a slider shows for an 'auto' (None) setting, computed by fbr_core."""
-        if value is not None:
+        if SPECS[key].kind == "choice":
+            return value if value in SPECS[key].choices else SPECS[key].default
+        if value is not None and not isinstance(value, str):
             return value
+        if isinstance(value, str):  # an unparsable value from the URL: the message names it
+            value = SPECS[key].default
+            if value is not None:
+                return value
         s = self.state.settings
         if key == "kd_ctrl":
             return s.kd
@@ -107,9 +135,9 @@ class Dashboard(pn.viewable.Viewer):
         shown = self._display_value(key, value)
         start, end = min(start, shown), max(end, shown)
         if spec.kind == "int":
-            w = pn.widgets.IntSlider(start=int(start), end=int(end), step=int(step), value=int(shown), **common)
+            w = _IntSlider(start=int(start), end=int(end), step=int(step), value=int(shown), **common)
         else:
-            w = pn.widgets.FloatSlider(start=float(start), end=float(end), step=float(step), value=float(shown),
+            w = _FloatSlider(start=float(start), end=float(end), step=float(step), value=float(shown),
                                        format="0." + "0" * _decimals(step) if _decimals(step) else "0", **common)
         w.param.watch(partial(self._on_control, key), "value_throttled")
         return w
@@ -162,7 +190,6 @@ class Dashboard(pn.viewable.Viewer):
         self.spinner = pn.indicators.LoadingSpinner(value=False, size=22, name="", css_classes=["fbr-busy"])
         self.status = pn.pane.Str("", css_classes=["fbr-status"], sizing_mode="stretch_width")
         self.cl_verdicts = pn.pane.HTML("", css_classes=["fbr-verdicts-closed-loop"], sizing_mode="stretch_width")
-        self.cl_table = pn.pane.HTML("", css_classes=["fbr-table", "fbr-performance"], sizing_mode="stretch_width")
         self.player = pn.widgets.Player(name="time index", start=0, end=1, value=0, interval=120,
                                         loop_policy="once", show_loop_controls=False, css_classes=["fbr-time"],
                                         width=420)
@@ -178,7 +205,6 @@ class Dashboard(pn.viewable.Viewer):
                    pn.pane.Bokeh(cl["Sin"], sizing_mode="stretch_width"), sizing_mode="stretch_width"),
             pn.Row(pn.pane.Bokeh(cl["rho"], sizing_mode="stretch_width"),
                    pn.pane.Bokeh(cl["Z"], sizing_mode="stretch_width"), sizing_mode="stretch_width"),
-            pn.pane.Markdown("**Performance indices** (from `fbr_core.performance`)"), self.cl_table,
             sizing_mode="stretch_width", name="Closed loop")
         pr = P.profiles
         self.tab_profiles = pn.Column(
@@ -264,7 +290,7 @@ class Dashboard(pn.viewable.Viewer):
                     w.value = v
                     continue
                 w.param.update(start=min(w.start, v), end=max(w.end, v))
-                w.param.update(value=v, value_throttled=v)
+                w.value = v
             self.fd_select.value = self.state.fd_scheme
             self.preset.value = self.state.scenario
         finally:
@@ -299,34 +325,63 @@ class Dashboard(pn.viewable.Viewer):
 
     def _drain(self):
         # Bokeh may run next-tick callbacks out of order; the queue keeps the stages in order
-        with set_curdoc(self._doc):
+        with set_curdoc(self._doc), hold(self._doc):  # one message for all the changes of a stage
             while self._queue:
                 fn, args = self._queue.popleft()
                 fn(*args)
 
-    def _work(self, gen, s, fd):
+    def _work(self, gen, s, fd, main=None):
+        """Stage 1 (on the main worker), then hand stages 2 and 3 to the background worker."""
         try:
             if self._stale(gen):
                 return
-            main = compute_main(s)
-            self._to_ui(self._apply_main, gen, main)
+            if main is None:
+                main = compute_main(s)
+                self._to_ui(self._apply_main, gen, main)
             if main.error or self._stale(gen):
                 self._to_ui(self._finish, gen)
                 return
-            self._to_ui(self._busy, True, "simulating the other controllers and the verdicts ...")
+            # started from the event loop, after the main run's patch has gone out, so that it does not
+            # compete with that patch for the interpreter
+            self._to_ui(self._start_background, gen, s, fd)
+        except Exception as exc:  # the session must keep working whatever happens in a stage
+            self._crashed(gen, exc)
+
+    def _start_background(self, gen, s, fd):
+        if self._stale(gen):
+            return
+        if self._live():
+            self._doc.add_timeout_callback(lambda: self._background.submit(self._work_rest, gen, s, fd), 30)
+        else:
+            self._work_rest(gen, s, fd)
+
+    def _work_rest(self, gen, s, fd):
+        """Stages 2 and 3; a newer change makes them stop at the next stage boundary."""
+        try:
+            if self._stale(gen):
+                return
+            self._to_ui(self._busy_for, gen, "simulating the other controllers and the verdicts ...")
             companions = compute_companions(s)
-            checks = verdicts.closed_loop_verdicts(s)
+            if self._stale(gen):
+                return
+            checks = compute_verdicts(s)
             self._to_ui(self._apply_companions, gen, companions, checks)
             if self._stale(gen):
                 return
-            self._to_ui(self._busy, True, f"collocation vs {fd} vs reference (characteristics N={REFERENCE_N}) ...")
+            self._to_ui(self._busy_for, gen, f"collocation vs {fd} vs reference (characteristics N={REFERENCE_N}) ...")
             cmp_ = compute_comparison(s, fd)
             self._to_ui(self._apply_comparison, gen, cmp_)
             self._to_ui(self._finish, gen)
-        except Exception as exc:  # the session must keep working whatever happens in a stage
-            text = f"Internal error ({type(exc).__name__}): {exc}"
-            traceback.print_exc()
-            self._to_ui(self._internal_error, gen, text)
+        except Exception as exc:
+            self._crashed(gen, exc)
+
+    def _crashed(self, gen, exc):
+        traceback.print_exc()
+        self._to_ui(self._internal_error, gen, f"Internal error ({type(exc).__name__}): {exc}")
+
+    def _busy_for(self, gen, text):
+        if not self._stale(gen):
+            self._busy(True, text)
 
     def _busy(self, on, text=""):
         self.spinner.value = bool(on)
@@ -377,12 +432,11 @@ class Dashboard(pn.viewable.Viewer):
     def _apply_companions(self, gen, companions, checks):
         if self._stale(gen):
             return
-        self.state.accept_companions(companions)
+        self.state.accept_companions(companions, checks)
         r, s = self.state.result, self.state.result_settings
         self.plots.update_outlet(r, s.controller, companions)
         self.plots.update_zero_dynamics(checks.get("zero_dynamics_eigenvalues"))
         self.cl_verdicts.object = verdicts.closed_loop_html(s, self.state.spectrum, checks, companions)
-        self.cl_table.object = verdicts.performance_html(s, r, companions)
         self.cmp_verdicts.object = verdicts.zero_dynamics_html(checks)
 
     def _apply_comparison(self, gen, cmp_):

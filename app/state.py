@@ -27,7 +27,7 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 import param
 
-from fbr_core.compare import FD_SCHEMES, REFERENCE_N, Comparison, compare, reference_settings
+from fbr_core.compare import FD_SCHEMES, REFERENCE_N, Comparison, compare, open_loop_settings, reference_settings
 from fbr_core.results import SimulationResult
 from fbr_core.run import UnstableDiscretisation, run, spectrum_of
 from fbr_core.scenarios import SCENARIOS
@@ -37,7 +37,7 @@ from fbr_core.stability import Spectrum
 from fbr_core.steady import SteadyStateError
 
 __all__ = ["CONTROLS", "GROUPS", "SPECS", "DashboardState", "MainOutcome", "compute_main", "compute_companions",
-           "compute_comparison", "default_scenario", "describe_failure", "settings_to_query", "query_to_values"]
+           "compute_comparison", "compute_verdicts", "default_scenario", "describe_failure", "settings_to_query", "query_to_values"]
 
 SPECS = {f.key: f for f in FIELDS}
 
@@ -97,6 +97,14 @@ def default_scenario() -> str:
 def controllers() -> tuple:
     """The controller choices this fbr_core offers."""
     return SPECS["controller"].choices if "controller" in SPECS else ("open",)
+
+
+def _coerced(key: str, value):
+    """The value parsed as the setting ``key`` expects (a URL gives strings); unparsable values stay raw."""
+    try:
+        return SPECS[key].coerce(value) if key in SPECS else value
+    except InputError:
+        return value
 
 
 # ---------------------------------------------------------------- URL
@@ -178,6 +186,33 @@ def _bound_warnings(s: Settings, res: SimulationResult) -> tuple:
     return tuple(out)
 
 
+_ADAPTIVE_KEYS = ("lam", "omega", "gamma", "Gamma0", "rho0", "Z0", "kd_ctrl")
+_PI_KEYS = ("Kp", "Ti")
+_LOOP_KEYS = ("Fmin", "Fmax", "Ts", "noise", "delay", "seed", "plant", "plant_p", "plant_alpha", "plant_beta",
+              "plant_N")
+_UNUSED = {"open": _ADAPTIVE_KEYS + _PI_KEYS + _LOOP_KEYS, "adaptive": _PI_KEYS, "pi": _ADAPTIVE_KEYS}
+
+
+def run_key(s: Settings) -> Settings:
+    """``s`` with every key its controller does not read reset to the default: equal keys, equal runs.
+
+    So a change of lam re-runs the adaptive loop but finds the PI and the
+    open-loop runs in the cache.
+    """
+    unused = [k for k in _UNUSED.get(s.controller, ()) if available(k)]
+    return replace(s, **{k: SPECS[k].default for k in unused})
+
+
+@functools.lru_cache(maxsize=24)
+def _cached_run(key: Settings) -> SimulationResult:
+    return run(key)
+
+
+def cached_run(s: Settings) -> SimulationResult:
+    """``run(s)`` through a cache keyed by :func:`run_key` (pure: sessions share results, never state)."""
+    return _cached_run(run_key(s))
+
+
 def compute_main(s: Settings) -> MainOutcome:
     """Stage 1: ``run(s)`` and the spectrum of its discretisation; failures become a message."""
     start = time.perf_counter()
@@ -185,7 +220,7 @@ def compute_main(s: Settings) -> MainOutcome:
     try:
         if s.method != "characteristics":
             spec = spectrum_of(s)
-        res = run(s)
+        res = cached_run(s)
         if not res.is_finite():
             raise SimulationError(f"{res.label}: the solution is not finite; choose a stable discretisation")
     except (InputError, SimulationError, SteadyStateError, np.linalg.LinAlgError, ValueError) as exc:
@@ -200,10 +235,62 @@ def compute_companions(s: Settings) -> dict:
         if c == s.controller:
             continue
         try:
-            res = run(replace(s, controller=c))
+            res = cached_run(replace(s, controller=c))
             out[c] = res if res.is_finite() else "the solution is not finite"
         except (InputError, SimulationError, SteadyStateError, np.linalg.LinAlgError, ValueError) as exc:
             out[c] = describe_failure(exc)
+    return out
+
+
+#: largest state count for which the dense zero-dynamics and closed-loop eigenproblems are solved
+VERDICT_MAX_STATES = 1000
+
+_FAILURES = (InputError, SimulationError, SteadyStateError, np.linalg.LinAlgError, ValueError, RuntimeError)
+
+
+def compute_verdicts(s: Settings, max_states: int = VERDICT_MAX_STATES) -> dict:
+    """Stage 2 (with the companions): the verdicts that say whether to trust a design.
+
+    Returns a dict with ``zero_dynamics`` (:class:`~fbr_core.zero_dynamics.ZeroDynamics`
+    of the controller's model at the operating point, or a message string),
+    ``zero_dynamics_eigenvalues`` (or None), and ``closed_loop`` (controller ->
+    :class:`~fbr_core.closed_loop.ClosedLoopSpectrum` or a message) for the
+    adaptive law (adaptation frozen) and the PI on the settings' plant.
+    """
+    from fbr_core.control import closed_loop_verdict_of, plant_of, zero_dynamics_of
+    from fbr_core.run import system_of
+
+    out = {"zero_dynamics": "", "zero_dynamics_eigenvalues": None, "closed_loop": {}}
+    if s.method == "characteristics":
+        out["zero_dynamics"] = ("method=characteristics is a reference solver, not a model a controller can use: "
+                                "choose collocation, upwind1 or upwind2")
+        return out
+    try:
+        n_model, n_plant = system_of(s).n, plant_of(s).n
+    except _FAILURES as exc:
+        out["zero_dynamics"] = describe_failure(exc)
+        return out
+    if n_model > max_states:
+        out["zero_dynamics"] = (f"not computed: the model has {n_model} states (more than {max_states}); "
+                                "lower N to get the minimum-phase verdict")
+    else:
+        try:
+            zd = zero_dynamics_of(s)
+            out["zero_dynamics"] = zd
+            out["zero_dynamics_eigenvalues"] = zd.eigenvalues
+        except _FAILURES as exc:
+            out["zero_dynamics"] = describe_failure(exc)
+    for c in controllers():
+        if c == "open":
+            continue
+        if n_model + n_plant > max_states:
+            out["closed_loop"][c] = (f"not computed: plant and model have {n_model + n_plant} states "
+                                     f"(more than {max_states}); lower N or plant_N")
+            continue
+        try:
+            out["closed_loop"][c] = closed_loop_verdict_of(replace(s, controller=c))
+        except _FAILURES as exc:
+            out["closed_loop"][c] = describe_failure(exc)
     return out
 
 
@@ -213,11 +300,15 @@ def _reference(s_ref: Settings) -> SimulationResult:
     return run(s_ref)
 
 
+@functools.lru_cache(maxsize=16)
+def _comparison(key: Settings, fd_scheme: str) -> Comparison:
+    return compare(key, fd_scheme, reference=_reference(reference_settings(key, REFERENCE_N)))
+
+
 def compute_comparison(s: Settings, fd_scheme: str) -> Comparison | str:
     """Stage 3: collocation and ``fd_scheme`` against the reference; a message if the reference fails."""
     try:
-        ref = _reference(reference_settings(s, REFERENCE_N))
-        return compare(s, fd_scheme, reference=ref)
+        return _comparison(run_key(open_loop_settings(s)), fd_scheme)
     except (InputError, SimulationError, SteadyStateError, np.linalg.LinAlgError, ValueError) as exc:
         return describe_failure(exc)
 
@@ -246,6 +337,8 @@ class DashboardState(param.Parameterized):
     message = param.String(default="", doc="what went wrong and what to change; empty when all is well")
     warnings = param.List(default=[], doc="warnings about the last good run (F on a bound, ...)")
     comparison_message = param.String(default="")
+    input_message = param.String(default="", doc="what is wrong with values (empty when they are valid)")
+    checks = param.Dict(default={}, doc="verdicts of compute_verdicts for result_settings")
 
     def __init__(self, scenario: str | None = None, overrides: dict | None = None, **params):
         super().__init__(**params)
@@ -259,7 +352,7 @@ class DashboardState(param.Parameterized):
             name = self.scenario
         base = SCENARIOS[name].settings()
         self.scenario = name
-        self.values = {**base.to_dict(), **(overrides or {})}
+        self.values = {**base.to_dict(), **{k: _coerced(k, v) for k, v in (overrides or {}).items()}}
         if self.settings is None:
             self.settings = base
         return self.validate()
@@ -270,7 +363,7 @@ class DashboardState(param.Parameterized):
         if unknown:
             self.message = describe_failure(InputError(unknown[0], changes[unknown[0]], "a settings key"))
             return None
-        self.values = {**self.values, **changes}
+        self.values = {**self.values, **{k: _coerced(k, v) for k, v in changes.items()}}
         if "method" in changes and changes["method"] in FD_SCHEMES:
             self.fd_scheme = changes["method"]
         return self.validate()
@@ -280,8 +373,10 @@ class DashboardState(param.Parameterized):
         try:
             s = Settings.from_mapping(self.values)
         except InputError as exc:
-            self.message = describe_failure(exc)
+            self.input_message = describe_failure(exc)
+            self.message = self.input_message
             return None
+        self.input_message = ""
         self.settings = s
         return s
 
@@ -291,15 +386,16 @@ class DashboardState(param.Parameterized):
         if out.error:
             self.message = out.error + (" The plots show the last good run." if self.result is not None else "")
             return False
-        self.message = ""
+        self.message = self.input_message
         self.warnings = list(out.warnings)
         self.spectrum = out.spectrum
         self.result_settings = out.settings
         self.result = out.result
         return True
 
-    def accept_companions(self, companions: dict):
+    def accept_companions(self, companions: dict, checks: dict | None = None):
         self.companions = companions
+        self.checks = checks or {}
 
     def accept_comparison(self, cmp_: Comparison | str):
         if isinstance(cmp_, str):
@@ -315,7 +411,7 @@ class DashboardState(param.Parameterized):
             return False
         ok = self.accept_main(compute_main(s))
         if ok:
-            self.accept_companions(compute_companions(s))
+            self.accept_companions(compute_companions(s), compute_verdicts(s))
             self.accept_comparison(compute_comparison(s, self.fd_scheme))
         return ok
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from fbr_core.settings import Settings
 
-__all__ = ["closed_loop_verdicts", "closed_loop_html", "performance_html", "zero_dynamics_html", "comparison_html"]
+__all__ = ["closed_loop_html", "zero_dynamics_html", "comparison_html"]
 
 
 def _fmt(x, digits=3) -> str:
@@ -23,31 +23,55 @@ def _badge(ok: bool, yes: str, no: str) -> str:
     return f'<b style="color:{color}">{html.escape(yes if ok else no)}</b>'
 
 
-def closed_loop_verdicts(s: Settings) -> dict:
-    """Verdicts that decide whether to trust a design at the operating point of ``s``."""
-    return {}
+def _esc(x) -> str:
+    return html.escape(str(x))
+
+
+def _loop_line(name: str, v, s: Settings) -> str:
+    if isinstance(v, str):
+        return f"{_esc(name)}: {_esc(v)}"
+    how = f"sampled, Ts = {v.Ts:g} h" if v.Ts > 0 else "continuous"
+    measure = (f"max |multiplier| = {np.max(np.abs(v.multipliers)):.4g}" if v.multipliers is not None
+               else f"max Re λ = {v.max_real:.3g} 1/h")
+    return (f"{_esc(name)} ({how}, F* = {v.F:.4g} m³/h): {_badge(v.stable, 'stable', 'UNSTABLE')} ({measure})")
 
 
 def closed_loop_html(s: Settings, spectrum, checks: dict, companions: dict) -> str:
-    """The verdict line of the closed-loop view."""
+    """The verdict lines of the closed-loop view: discretisation, minimum phase, linearised loops."""
     parts = []
     if spectrum is not None:
-        parts.append(f"Discretisation ({html.escape(spectrum.label)}): "
+        parts.append(f"Controller's model ({_esc(spectrum.label)}), open loop: "
                      f"{_badge(spectrum.stable, 'stable', 'unstable')} (max Re λ = {spectrum.max_real:.3g} 1/h)")
+    zd = checks.get("zero_dynamics")
+    if isinstance(zd, str) and zd:
+        parts.append(f"Minimum phase: {_esc(zd)}")
+    elif zd is not None and not isinstance(zd, str):
+        parts.append(f"Zero dynamics of the model at the operating point: "
+                     f"{_badge(zd.minimum_phase, 'minimum phase', 'NOT minimum phase')} "
+                     f"(max Re λ = {zd.max_real:.3g} 1/h)")
+        if not zd.minimum_phase:
+            parts.append('<b style="color:#cf222e">The adaptive linearizing controller is built on a non-minimum-phase '
+                         "model: the law would drive the remaining states unstable; this is not a working design "
+                         "(change p, alpha, beta or N).</b>")
+    names = {"adaptive": "Adaptive law linearised (adaptation frozen)", "pi": f"PI (Kp = {s.Kp:g}, Ti = {s.Ti:g} h)"}
+    for c, v in checks.get("closed_loop", {}).items():
+        parts.append(_loop_line(names.get(c, c), v, s))
+    if s.plant != "same":
+        parts.append(f"Plant: {_esc(s.plant)} (the controller measures S at its own nodes on the plant's profile)")
     for c, r in companions.items():
         if isinstance(r, str):
-            parts.append(f"{html.escape(c)}: {html.escape(r)}")
+            parts.append(f"{_esc(c)} run: {_esc(r)}")
     return '<div class="fbr-verdicts">' + "<br>".join(parts) + "</div>"
-
-
-def performance_html(s: Settings, result, companions: dict) -> str:
-    """Table of performance indices side by side (empty until fbr_core provides them)."""
-    return ""
 
 
 def zero_dynamics_html(checks: dict) -> str:
     """The minimum-phase verdict beside the spectrum plot."""
-    return ""
+    zd = checks.get("zero_dynamics")
+    if zd is None or isinstance(zd, str):
+        return f"<p>Zero dynamics: {_esc(zd or 'not computed')}</p>"
+    return (f"<p>Zero dynamics ({_esc(zd.label)}, outlet held at the setpoint, F* = {zd.F:.4g} m³/h): "
+            f"{_badge(zd.minimum_phase, 'minimum phase', 'NOT minimum phase')}, "
+            f"max Re λ = {zd.max_real:.3g} 1/h.</p>")
 
 
 def comparison_html(cmp_) -> str:

@@ -1,0 +1,171 @@
+"""The dashboard's state and data, without a browser or a server."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from app.plots import OUTLET_COLUMNS, heatmap_data, nodes_data, outlet_data, profile_data
+from app.state import (CONTROLS, SPECS, DashboardState, compute_comparison, compute_main, compute_verdicts,
+                       query_to_values, run_key, settings_to_query)
+from fbr_core.compare import REFERENCE_N, compare
+from fbr_core.run import run
+from fbr_core.scenarios import SCENARIOS
+from fbr_core.settings import FIELDS, Settings, settings_from_json
+
+
+def test_every_slider_range_lies_inside_the_range_the_settings_allow():
+    for key, (start, end, step) in CONTROLS.items():
+        spec = SPECS[key]
+        assert start < end and step > 0, key
+        for v in (start, end):
+            assert spec.coerce(v) == pytest.approx(v), key
+
+
+def test_every_setting_the_issue_lists_has_a_slider():
+    listed = ["alpha", "beta", "p", "N", "lam", "omega", "gamma", "Gamma0", "Kp", "Ti", "Ts", "kd_ctrl", "S_star1",
+              "S_star_t", "Sin1", "Sin_t0", "Sin_t1", "Fmin", "Fmax", "t_end", "plant_N"]
+    keys = {f.key for f in FIELDS}
+    for key in listed:
+        assert key in CONTROLS and key in keys, key
+
+
+def test_state_opens_on_the_paper_adaptive_run_and_matches_fbr_core():
+    st = DashboardState()
+    assert st.scenario == "fig5"
+    assert st.settings == SCENARIOS["fig5"].settings()
+    assert st.recompute()
+    ref = run(SCENARIOS["fig5"].settings())
+    np.testing.assert_allclose(st.result.S_out, ref.S_out, rtol=0, atol=1e-12)
+    # the adaptive run reaches the setpoint 0.26 g/l set at t = 24 h well before the Sin ramp at 99 h
+    k = np.searchsorted(st.result.t, 95.0)
+    assert st.result.S_out[k] == pytest.approx(0.26, abs=2e-3)
+    assert set(st.companions) == {"open", "pi"}
+    assert st.checks["zero_dynamics"].minimum_phase
+    assert st.checks["closed_loop"]["adaptive"].stable and st.checks["closed_loop"]["pi"].stable
+
+
+def test_outlet_columns_are_complete_and_carry_the_companions():
+    st = DashboardState(scenario="fig5")
+    st.recompute()
+    data = outlet_data(st.result, "adaptive", st.companions)
+    assert set(data) == set(OUTLET_COLUMNS)
+    n = st.result.t.size
+    assert all(v.shape == (n,) for v in data.values())
+    np.testing.assert_array_equal(data["S_out_adaptive"], data["S_out"])
+    np.testing.assert_array_equal(data["S_out_pi"], st.companions["pi"].S_out)
+    assert np.all(np.isfinite(data["rho_hat"])) and np.all(np.isfinite(data["Z_true"]))
+    # the open-loop companion keeps F = F0
+    np.testing.assert_allclose(data["F_open"], st.settings.F0)
+
+
+def test_profile_and_nodes_come_from_the_run():
+    st = DashboardState(scenario="fig3")
+    st.recompute()
+    r = st.result
+    prof, nodes = profile_data(r, 10), nodes_data(r, 10)
+    assert prof["z"].shape == prof["S"].shape == prof["X"].shape == (101,)
+    assert nodes["z"].shape == (6,)  # inlet, 4 interior collocation nodes, outlet
+    np.testing.assert_allclose(nodes["z"][1:5], [0.31213, 0.5789, 0.81289, 0.9627], atol=5e-5)
+    # the Lagrange interpolant passes through the node values
+    np.testing.assert_allclose(np.interp(nodes["z"], prof["z"], prof["S"])[[0, -1]], nodes["S"][[0, -1]], atol=1e-9)
+    img = heatmap_data(r)["image"][0]
+    assert img.shape[0] == 101 and img.shape[1] <= 400
+
+
+def test_unstable_discretisation_keeps_the_last_good_run_and_says_what_to_change():
+    st = DashboardState(scenario="fig3")
+    st.recompute()
+    good = st.result
+    s = st.set_values(p=10, alpha=0.0, beta=4.0)
+    assert s is not None
+    assert not st.accept_main(compute_main(s))
+    assert st.result is good
+    assert "unstable" in st.message and "p <= 7" in st.message and "last good run" in st.message
+    st.set_values(p=4)
+    assert st.recompute() and st.message == ""
+
+
+def test_bad_value_names_the_key_and_keeps_the_settings():
+    st = DashboardState(scenario="fig3")
+    before = st.settings
+    assert st.set_values(Sin_t1=1.0) is None
+    assert "Sin_t1" in st.message and "Sin_t0" in st.message
+    assert st.settings == before
+
+
+def test_url_query_round_trip_reproduces_the_settings():
+    st = DashboardState(scenario="fig5")
+    st.set_values(lam=3.5, p=5, Sin1=7.0)
+    q = st.query()
+    assert q.startswith("?scenario=fig5&")
+    from urllib.parse import parse_qs
+
+    scenario, overrides, _ = query_to_values(parse_qs(q[1:]))
+    again = DashboardState(scenario=scenario, overrides=overrides)
+    assert again.settings == st.settings
+    assert settings_to_query(SCENARIOS["fig8"].settings(), "fig8") == "?scenario=fig8"
+
+
+def test_settings_json_is_accepted_back():
+    st = DashboardState(scenario="fig7")
+    st.set_values(lam=1.5)
+    assert settings_from_json(st.settings_json()) == st.settings
+
+
+def test_run_key_ignores_only_what_the_controller_does_not_read():
+    s = SCENARIOS["fig5"].settings()
+    assert run_key(replace(s, Kp=0.3)) == run_key(s)
+    assert run_key(replace(s, lam=3.0)) != run_key(s)
+    pi = replace(s, controller="pi")
+    assert run_key(replace(pi, lam=3.0)) == run_key(pi)
+    assert run_key(replace(pi, Kp=0.3)) != run_key(pi)
+
+
+def test_comparison_errors_against_the_reference():
+    s = SCENARIOS["fig3"].settings()
+    cmp_ = compute_comparison(s, "upwind1")
+    assert cmp_.reference.label == f"characteristics N={REFERENCE_N}"
+    c, f = cmp_.collocation, cmp_.fd
+    assert c.label == "collocation p=4, alpha=0, beta=4" and f.label == "upwind1 N=200"
+    # the numbers the comparison view shows for Fig. 3 (g COD/l)
+    assert c.outlet_rms_error == pytest.approx(0.0074, rel=0.1)
+    assert f.outlet_rms_error == pytest.approx(0.0076, rel=0.1)
+    assert c.spectrum.stable and f.spectrum.stable
+    # independent of the controller settings: the experiment is open loop
+    again = compute_comparison(replace(s, controller="pi", Kp=0.2), "upwind1")
+    assert again.collocation.outlet_rms_error == c.outlet_rms_error
+
+
+def test_comparison_reports_an_unstable_collocation_instead_of_failing():
+    s = replace(SCENARIOS["fig3"].settings(), p=10, t_end=20.0)
+    cmp_ = compare(s, "upwind2", N_ref=100)
+    assert cmp_.collocation.result is None and "unstable" in cmp_.collocation.failure
+    assert not cmp_.collocation.spectrum.stable
+    assert cmp_.fd.result is not None and cmp_.fd.outlet_rms_error < 0.05
+
+
+def test_verdicts_flag_a_non_minimum_phase_model():
+    s = replace(SCENARIOS["fig5"].settings(), method="upwind1", N=100)
+    checks = compute_verdicts(s)
+    zd = checks["zero_dynamics"]
+    assert zd.eigenvalues.size == 2 * 100 - 1
+    # at the Fig. 5 setpoint the upwind model is not minimum phase (fbr_core.control.zero_dynamics_of)
+    assert not zd.minimum_phase and zd.max_real == pytest.approx(0.0223, abs=2e-3)
+    assert compute_verdicts(replace(s, method="collocation", p=4))["zero_dynamics"].minimum_phase
+    assert not compute_verdicts(replace(s, method="collocation", p=6))["zero_dynamics"].minimum_phase
+    big = compute_verdicts(replace(s, N=2000))
+    assert isinstance(big["zero_dynamics"], str) and "lower N" in big["zero_dynamics"]
+
+
+def test_two_states_are_independent():
+    a, b = DashboardState(scenario="fig5"), DashboardState(scenario="fig5")
+    a.set_values(lam=4.0)
+    assert b.settings.lam == 2.0 and b.values["lam"] == 2.0
+    assert a.values is not b.values
+
+
+def test_default_settings_are_valid_for_every_preset():
+    for name in SCENARIOS:
+        st = DashboardState(scenario=name)
+        assert st.message == "" and isinstance(st.settings, Settings)
