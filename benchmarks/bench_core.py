@@ -16,9 +16,13 @@ Cases
 * ``fig5``: ``run(scenario fig5)``, adaptive control, p = 4, 250 h; target
   10 ms per run (only when the scenario exists).
 * ``dashboard``: what the dashboard computes on one slider move of its
-  default view (``app.state.DashboardState.recompute`` after a warm-up,
-  i.e. with the reference solution cached, as in a live session); target
-  50 ms (only when ``app/`` is importable).
+  default view (scenario fig5), ``app.state.DashboardState.recompute``
+  with the reference solution cached, as in a live session; target 50 ms
+  (only when ``app/`` is importable).  "lam move" sets a new lambda before
+  each recompute (the adaptive run and the verdicts are recomputed, the
+  PI and open-loop runs come from the dashboard's cache); "any move, runs
+  uncached" clears the dashboard's run cache first (a change of p, alpha,
+  beta or a model value: every run is recomputed).
 
 Run from the repository root: ``.venv/bin/python benchmarks/bench_core.py``
 (``--json`` for machine-readable output, ``--only NAME`` to run one case).
@@ -38,7 +42,8 @@ import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-TARGETS_MS = {"upwind1_N500 run": 150.0, "fig5 run": 10.0, "dashboard recompute": 50.0}
+TARGETS_MS = {"upwind1_N500 run": 150.0, "fig5 run": 10.0, "dashboard lam move": 50.0,
+              "dashboard any move, runs uncached": 50.0}
 
 
 def _time(fn, repeats: int) -> dict:
@@ -85,9 +90,23 @@ def _dashboard(repeats: int) -> dict:
         from app.state import DashboardState
     except ImportError:
         return {}
+    from app import state as app_state
+
     state = DashboardState()
-    out = {"dashboard recompute": _time(state.recompute, repeats)}
-    out["dashboard recompute"]["scenario"] = state.scenario
+    state.recompute()  # the reference solution of the comparison view is computed once per session
+    lams = iter(2.0 + 0.001 * np.arange(1, repeats + 2))
+
+    def lam_move():
+        state.set_values(lam=float(next(lams)))
+        state.recompute()
+
+    def uncached_move():
+        app_state._cached_run.cache_clear()
+        state.recompute()
+
+    out = {"dashboard lam move": _time(lam_move, repeats), "dashboard any move, runs uncached": _time(uncached_move, repeats)}
+    for v in out.values():
+        v["scenario"] = state.scenario
     return out
 
 

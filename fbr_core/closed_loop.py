@@ -30,18 +30,20 @@ from __future__ import annotations
 
 import bisect
 import time
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
-from scipy.integrate import solve_ivp
+from scipy.integrate import ODEintWarning, odeint, solve_ivp
 from scipy.optimize import brentq
 
 from .controllers.digital import Digital, Sensor
 from .discretise import DiscreteSystem
 from .results import SimulationResult
-from .simulate import DEFAULT_ATOL, DEFAULT_RTOL, Inputs, SimulationError, build_result, output_times
+from .simulate import (DEFAULT_ATOL, DEFAULT_RTOL, Inputs, SimulationError, build_result, output_times,
+                       segment_inlet, segment_input)
 from .steady import discrete_steady_state
 
 __all__ = ["simulate_closed_loop", "operating_point", "closed_loop_spectrum", "ClosedLoopSpectrum",
@@ -92,7 +94,13 @@ def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inpu
     rtol, atol : float
         Integrator tolerances.
     method : str
-        "auto" (DOP853 for a dense plant, BDF for a sparse one) or a solve_ivp method.
+        "auto" (LSODA through :func:`scipy.integrate.odeint` for a dense plant,
+        BDF for a sparse one), "LSODA", or a solve_ivp method.  LSODA runs the
+        continuous loop; its segments that fail, or whose output rows violate
+        the controller's guard, are redone by DOP853 with the guard as a
+        terminal event, so failures are reported exactly as by DOP853.  A
+        sampled loop (many short hold intervals, with dense output for the
+        analyser delay) is integrated by DOP853 for a dense plant.
     nz : int
         Points of the fine profile grid.
     xc0 : ndarray, optional
@@ -118,7 +126,8 @@ def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inpu
     if x0.shape != (n,):
         raise ValueError(f"x0 must have {n} entries for {plant.label}, got shape {x0.shape}")
     t_out = output_times(t_end, dt_out)
-    meth = method if method != "auto" else ("BDF" if plant.scheme.sparse else "DOP853")
+    meth = method if method != "auto" else ("BDF" if plant.scheme.sparse else "LSODA")
+    ivp_meth = ("BDF" if plant.scheme.sparse else "DOP853") if meth == "LSODA" else meth
     clip = digital.clip
     m0 = sensor.measure(x0, inputs.inlet_at(0.0)[comp])
     r0 = float(setpoint(0.0))
@@ -145,12 +154,41 @@ def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inpu
         event.direction = -1
         events = event
 
+    def integrate_lsoda(fun, a, b, use_events):
+        # the step loop in compiled code; None when the segment must be redone by solve_ivp
+        sel = np.nonzero((t_out > a) & (t_out <= b) & ~filled)[0]
+        t_eval = t_out[sel]
+        if t_eval.size == 0 or t_eval[-1] < b:
+            t_eval = np.append(t_eval, b)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ODEintWarning)
+            with np.errstate(all="ignore"):
+                out, info = odeint(fun, y, np.concatenate(([a], t_eval)), rtol=rtol, atol=atol, tcrit=[b],
+                                   full_output=True, tfirst=True, mxstep=50000)
+        out = out[1:]
+        if info["message"] != "Integration successful." or not np.all(np.isfinite(out)):
+            return None
+        if use_events:
+            sin = inputs.inlet_at(t_eval).reshape(t_eval.size, -1)[:, comp]
+            if np.any(guard(t_eval, out[:, n:].T, sensor.measure(out[:, :n].T, sin)) <= 0):
+                return None
+        stats["nfev"] += int(info["nfe"][-1])
+        stats["njev"] += int(info["nje"][-1])
+        stats["nlu"] += int(info["nje"][-1])
+        Y[sel] = out[: sel.size]
+        filled[sel] = True
+        return out[-1]
+
     def integrate(fun, a, b, dense=False, use_events=False):
+        if meth == "LSODA" and not digital.sampled:
+            yb = integrate_lsoda(fun, a, b, use_events)
+            if yb is not None:
+                return yb, None
         sel = (t_out > a) & (t_out <= b) & ~filled
         t_eval = t_out[sel]
         if t_eval.size == 0 or t_eval[-1] < b:
             t_eval = np.append(t_eval, b)
-        sol = solve_ivp(fun, (a, b), y, method=meth, t_eval=t_eval, rtol=rtol, atol=atol,
+        sol = solve_ivp(fun, (a, b), y, method=ivp_meth, t_eval=t_eval, rtol=rtol, atol=atol,
                         dense_output=dense, events=events if use_events else None, **kwargs)
         stats["nfev"] += sol.nfev
         stats["njev"] += sol.njev
@@ -164,7 +202,7 @@ def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inpu
             controller.check(te, ye[n:], sensor.measure(ye[:n], inputs.inlet_at(te)[comp]))
         if sol.status != 0 or sol.y.shape[1] != t_eval.size:
             raise SimulationError(
-                f"{plant.label} under {controller.label}: the integrator ({meth}) gave up between t = {a:g} h "
+                f"{plant.label} under {controller.label}: the integrator ({ivp_meth}) gave up between t = {a:g} h "
                 f"and {b:g} h: {sol.message}; the loop may be unstable: change the controller's tuning")
         yb = sol.y[:, -1]
         if not np.all(np.isfinite(yb)):
@@ -175,11 +213,13 @@ def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inpu
     if not digital.sampled:
         edges = [0.0, *_breaks([*inputs.inlet, setpoint], t_end), t_end]
 
+        seg = {}  # the inlet and the setpoint on the current segment (affine between breakpoints)
+
         def fun(t, yy):
             xp, xcc = yy[:n], yy[n:]
-            xin = inputs.inlet_at(t)
+            xin = seg["inlet"](t)
             m = sensor.measure(xp, xin[comp])
-            r = setpoint(t)
+            r = seg["setpoint"](t)
             Fl = controller.law(t, xcc, m, r)
             F = clip(Fl)
             return np.concatenate([plant.rhs(t, xp, F, xin), controller.derivative(t, xcc, m, r, F, Fl)])
@@ -187,6 +227,7 @@ def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inpu
         try:
             for a, b in zip(edges[:-1], edges[1:]):
                 if b > a:
+                    seg["inlet"], seg["setpoint"] = segment_inlet(inputs, a, b), segment_input(setpoint, a, b)[0]
                     y, _ = integrate(fun, a, b, use_events=events is not None)
         except SimulationError as exc:
             if on_failure == "raise":
@@ -316,9 +357,10 @@ def operating_point(plant: DiscreteSystem, S_star: float, xi2_in, F_guess: float
                 break
     else:
         raise ValueError(f"no flow rate near {F_guess:g} m^3/h gives an outlet concentration of {S_star:g} g/l")
-    cache.pop("x", None)
+    # every Newton solve starts from the previous one (the integration of the exact profile in z,
+    # the default start, costs more than the Newton iterations themselves)
     F = brentq(out, lo, hi, xtol=1e-15, rtol=1e-13)
-    x = discrete_steady_state(plant, F, xin)
+    x = discrete_steady_state(plant, F, xin, x0=cache["x"])
     return float(F), x
 
 

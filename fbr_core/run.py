@@ -147,7 +147,10 @@ def largest_stable_p(s: Settings, p_max: int = 30) -> int | None:
 def check_stability(s: Settings, system: DiscreteSystem | None = None) -> Spectrum:
     """Spectrum of the settings' discretisation; raise :class:`UnstableDiscretisation` if unstable."""
     system = system or system_of(s)
-    sp_ = spectrum(system, s.F0, [s.Sin0])
+    # Newton from the closed-form profile (the generic guess would integrate the steady profile in z)
+    X, S = digester_of(s).exact_steady_state(system.scheme.z, s.F0, s.Sin0)
+    x_ss = discrete_steady_state(system, s.F0, [s.Sin0], x0=system.pack(X[None, :], S[None, :]))
+    sp_ = spectrum(system, s.F0, [s.Sin0], x=x_ss)
     if not sp_.stable:
         if s.method == "collocation":
             pmax = largest_stable_p(s, p_max=s.p - 1)

@@ -40,7 +40,7 @@ from .discretise import DiscreteSystem
 from .inputs import Constant, PiecewiseLinear, as_input
 from .results import SimulationResult
 
-__all__ = ["Inputs", "simulate", "SimulationError", "output_times", "segment_input", "DEFAULT_RTOL",
+__all__ = ["Inputs", "simulate", "SimulationError", "output_times", "segment_input", "segment_inlet", "DEFAULT_RTOL",
            "DEFAULT_ATOL", "LSODA_RTOL", "LSODA_ATOL"]
 
 #: tolerances of the solve_ivp methods (``method`` other than "auto"/"LSODA"), relative and g/l
@@ -195,6 +195,20 @@ def simulate(system: DiscreteSystem, inputs: Inputs, x0: np.ndarray, t_end: floa
                         info={"wall_time": wall, "method": meth, "rtol": rtol, "atol": atol, **stats})
 
 
+def segment_inlet(inputs: Inputs, a: float, b: float):
+    """The inlet concentrations on the open interval (a, b) between breakpoints: ``f(t) -> (n2,)`` array, g/l.
+
+    Built from :func:`segment_input`; a constant inlet returns one
+    preallocated array (callers must not modify it).
+    """
+    ins = [segment_input(u, a, b) for u in inputs.inlet]
+    if all(c for _, c in ins):
+        const = np.array([f(a) for f, _ in ins], float)
+        return lambda t: const
+    fs = [f for f, _ in ins]
+    return lambda t: np.array([f(t) for f in fs], float)
+
+
 def _gave_up(system, meth, a, b, message):
     return SimulationError(
         f"{system.label}: the integrator ({meth}) gave up between t = {a:g} h and {b:g} h: {message}; "
@@ -205,16 +219,7 @@ def _gave_up(system, meth, a, b, message):
 def _lsoda_segment(system, inputs, x, a, b, t_eval, rtol, atol, stats):
     """Integrate (a, b] by LSODA; returns the states at t_eval, shape (len(t_eval), n)."""
     Ff, F_const = segment_input(inputs.F, a, b)
-    ins = [segment_input(u, a, b) for u in inputs.inlet]
-    n2 = len(ins)
-    if all(c for _, c in ins):
-        xin_const = np.array([f(a) for f, _ in ins], float)
-
-        def inlet(t):
-            return xin_const
-    else:
-        def inlet(t):
-            return np.array([f(t) for f, _ in ins], float).reshape(n2)
+    inlet = segment_inlet(inputs, a, b)
 
     bands = system.band_widths
     if bands is not None:

@@ -147,7 +147,8 @@ def discrete_steady_state(system: DiscreteSystem, F: float, xi2_in, x0: np.ndarr
     """
     xin = np.asarray(xi2_in, float).reshape(-1)
     if x0 is None:
-        xi1, xi2 = exact_steady_state(system.network, F, xin, system.scheme.z)
+        # only a start for Newton, whose root does not depend on it: a 1e-8 profile is enough
+        xi1, xi2 = exact_steady_state(system.network, F, xin, system.scheme.z, rtol=1e-8, atol=1e-11)
         x0 = system.pack(xi1, xi2)
     x = np.array(x0, float)
     scale = 1.0 + np.abs(x)
