@@ -243,7 +243,10 @@ class Dashboard(pn.viewable.Viewer):
     def _on_control(self, key, event):
         if self._syncing:
             return
-        s = self.state.set_values(**{key: event.new})
+        value = event.new
+        if isinstance(value, float) and key in CONTROLS:
+            value = round(value, _decimals(CONTROLS[key][2]) + 6)  # 2.0 + 0.1 steps give 2.1, not 2.1000000000000005
+        s = self.state.set_values(**{key: value})
         if key == "method" and event.new in FD_SCHEMES:
             self._set_quietly(self.fd_select, event.new)
         if s is None:

@@ -48,22 +48,30 @@ def outlet_data(result: SimulationResult, controller: str, companions: dict | No
     companions : dict, optional
         controller -> SimulationResult (or a message string) on the same output grid.
     """
-    t = result.t
-    n = t.size
-    cols = {"t": t, "S_out": result.S_out, "S_star": result.signals.get("S_star", _nan(n)), "F": result.F,
-            "Sin": result.Sin}
     runs = {controller: result}
     for c, r in (companions or {}).items():
-        if isinstance(r, SimulationResult) and r.t.shape == t.shape:
+        if isinstance(r, SimulationResult) and c in CONTROLLER_COLORS:
             runs[c] = r
+    # a loop that broke down is shorter: every column is padded with NaN to the longest run's times
+    longest = max(runs.values(), key=lambda r: r.t.size)
+    t = longest.t
+    n = t.size
+
+    def pad(v):
+        v = np.asarray(v, float)
+        return np.concatenate([v, _nan(n - v.size)]) if v.size < n else v[:n]
+
+    star = result if result is longest or "S_star" not in longest.signals else longest
+    cols = {"t": t, "S_out": pad(result.S_out), "S_star": pad(star.signals.get("S_star", _nan(star.t.size))),
+            "F": pad(result.F), "Sin": longest.Sin}
     for c in CONTROLLER_COLORS:
         r = runs.get(c)
-        cols[f"S_out_{c}"] = r.S_out if r is not None else _nan(n)
-        cols[f"F_{c}"] = r.F if r is not None else _nan(n)
+        cols[f"S_out_{c}"] = pad(r.S_out) if r is not None else _nan(n)
+        cols[f"F_{c}"] = pad(r.F) if r is not None else _nan(n)
     adaptive = runs.get("adaptive")
     for key in _SIGNALS:
         src = result if key in result.signals else adaptive
-        cols[key] = np.asarray(src.signals[key], float) if src is not None and key in src.signals else _nan(n)
+        cols[key] = pad(src.signals[key]) if src is not None and key in src.signals else _nan(n)
     return {k: np.asarray(v, float) for k, v in cols.items()}
 
 

@@ -116,7 +116,7 @@ def settings_to_query(s: Settings, scenario: str, extra: dict | None = None) -> 
     for key in _SETTINGS_KEYS:
         v, b = getattr(s, key), getattr(base, key)
         if v != b:
-            pairs.append((key, "auto" if v is None else (f"{v:.10g}" if isinstance(v, float) else str(v))))
+            pairs.append((key, "auto" if v is None else repr(v) if isinstance(v, float) else str(v)))
     for key, v in (extra or {}).items():
         pairs.append((key, str(v)))
     return "?" + urllib.parse.urlencode(pairs)
@@ -164,6 +164,7 @@ class MainOutcome:
     error: str = ""
     warnings: tuple = ()
     elapsed: float = 0.0
+    failure: str = ""  # a closed loop that broke down part way (the result holds it up to there)
     extras: dict = field(default_factory=dict)
 
 
@@ -205,6 +206,11 @@ def run_key(s: Settings) -> Settings:
 
 @functools.lru_cache(maxsize=24)
 def _cached_run(key: Settings) -> SimulationResult:
+    if key.controller != "open":
+        from fbr_core.control import run_closed_loop
+
+        # a loop that breaks down is shown up to the failure (info["failure"] says why), not hidden
+        return run_closed_loop(key, on_failure="truncate")
     return run(key)
 
 
@@ -225,7 +231,12 @@ def compute_main(s: Settings) -> MainOutcome:
             raise SimulationError(f"{res.label}: the solution is not finite; choose a stable discretisation")
     except (InputError, SimulationError, SteadyStateError, np.linalg.LinAlgError, ValueError) as exc:
         return MainOutcome(s, None, spec, error=describe_failure(exc), elapsed=time.perf_counter() - start)
-    return MainOutcome(s, res, spec, warnings=_bound_warnings(s, res), elapsed=time.perf_counter() - start)
+    failure = res.info.get("failure", "")
+    if failure:
+        failure = (f"The closed loop broke down at t = {res.t[-1]:.4g} h: {failure}. The plots show the run up to "
+                   "the failure: this is not a working design.")
+    return MainOutcome(s, res, spec, error="", warnings=_bound_warnings(s, res), elapsed=time.perf_counter() - start,
+                       failure=failure)
 
 
 def compute_companions(s: Settings) -> dict:
@@ -236,7 +247,11 @@ def compute_companions(s: Settings) -> dict:
             continue
         try:
             res = cached_run(replace(s, controller=c))
-            out[c] = res if res.is_finite() else "the solution is not finite"
+            if res.info.get("failure"):
+                out[c] = res
+                out[f"{c}_failure"] = f"broke down at t = {res.t[-1]:.4g} h: {res.info['failure']}"
+            else:
+                out[c] = res if res.is_finite() else "the solution is not finite"
         except (InputError, SimulationError, SteadyStateError, np.linalg.LinAlgError, ValueError) as exc:
             out[c] = describe_failure(exc)
     return out
@@ -386,7 +401,7 @@ class DashboardState(param.Parameterized):
         if out.error:
             self.message = out.error + (" The plots show the last good run." if self.result is not None else "")
             return False
-        self.message = self.input_message
+        self.message = self.input_message or out.failure
         self.warnings = list(out.warnings)
         self.spectrum = out.spectrum
         self.result_settings = out.settings

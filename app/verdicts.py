@@ -60,7 +60,8 @@ def closed_loop_html(s: Settings, spectrum, checks: dict, companions: dict) -> s
         parts.append(f"Plant: {_esc(s.plant)} (the controller measures S at its own nodes on the plant's profile)")
     for c, r in companions.items():
         if isinstance(r, str):
-            parts.append(f"{_esc(c)} run: {_esc(r)}")
+            c = c.removesuffix("_failure")
+            parts.append(f'<b style="color:#cf222e">{_esc(c)} run: {_esc(r)}</b>')
     return '<div class="fbr-verdicts">' + "<br>".join(parts) + "</div>"
 
 

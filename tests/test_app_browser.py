@@ -1,0 +1,308 @@
+"""The served dashboard in headless Chromium: rendering, live updates, bad settings, sessions, offline.
+
+A module fixture starts ``panel serve app`` on a free loopback port and
+always stops it; every page records its requests and console errors, and
+each test checks that none left the server and none was an error.
+"""
+
+import html
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+from fbr_core.scenarios import SCENARIOS
+from fbr_core.settings import settings_from_json
+
+pytestmark = pytest.mark.browser
+
+ROOT = Path(__file__).resolve().parent.parent
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+SLIDERS = ["alpha", "beta", "p", "N", "lam", "omega", "gamma", "Gamma0", "kd_ctrl", "Kp", "Ti", "Ts", "Fmin", "Fmax",
+           "S_star1", "S_star_t", "Sin1", "Sin_t0", "Sin_t1", "t_end", "plant_p", "plant_N"]
+SELECTS = ["method", "controller", "plant", "scenario", "fd_scheme"]
+
+# JavaScript helpers: data of a named source; the Bokeh models carrying a CSS class
+DATA = "([name, col]) => Array.from(Bokeh.documents[0].get_model_by_name(name).data[col])"
+BY_CLASS = ("(cls) => [...Bokeh.documents[0]._all_models.values()]"
+            ".filter(m => m.css_classes && m.css_classes.includes(cls))"
+            ".map(m => ({value: m.value ?? null, text: m.text ?? null, visible: m.visible}))")
+RENDERED = ("() => { const d = window.Bokeh && Bokeh.documents[0]; if (!d) return false;"
+            " const o = d.get_model_by_name('outlet'); return !!o && o.data.t.length > 0 &&"
+            " document.querySelectorAll('canvas').length + [...document.querySelectorAll('*')]"
+            ".filter(e => e.shadowRoot).length > 0 }")
+READY = ("() => [...Bokeh.documents[0]._all_models.values()].some(m => m.css_classes &&"
+         " m.css_classes.includes('fbr-status') && (m.text || '').includes('ready'))")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def server():
+    port = _free_port()
+    cmd = [str(ROOT / ".venv" / "bin" / "panel") if (ROOT / ".venv" / "bin" / "panel").exists() else "panel",
+           "serve", "app", "--address", "127.0.0.1", "--port", str(port),
+           "--allow-websocket-origin", f"127.0.0.1:{port}"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+    base = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                with urllib.request.urlopen(base + "/app", timeout=5) as r:
+                    if r.status == 200:
+                        break
+            except OSError:
+                pass
+            if proc.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError("panel serve did not answer: " + (proc.stdout.read() if proc.stdout else ""))
+            time.sleep(0.3)
+        yield {"base": base, "port": port, "proc": proc}
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+class Session:
+    """One browser context and page with its request and console log."""
+
+    def __init__(self, browser, server, query="", ready=True):
+        self.server = server
+        self.ctx = browser.new_context(accept_downloads=True, viewport={"width": 1400, "height": 1000})
+        self.page = self.ctx.new_page()
+        self.requests, self.errors = [], []
+        self.page.on("request", lambda r: self.requests.append(r.url))
+        self.page.on("console", lambda m: self.errors.append(m.text) if m.type == "error" else None)
+        self.page.on("pageerror", lambda e: self.errors.append(str(e)))
+        self.page.goto(server["base"] + "/app" + query)
+        self.page.wait_for_function(RENDERED, timeout=60000)
+        if ready:
+            self.wait_ready()
+
+    def wait_ready(self, timeout=60000):
+        self.page.wait_for_function(READY, timeout=timeout)
+
+    def data(self, name, col):
+        return self.page.evaluate(DATA, [name, col])
+
+    def models(self, cls):
+        return self.page.evaluate(BY_CLASS, cls)
+
+    def value(self, key):
+        return self.models(f"fbr-{key}")[0]["value"]
+
+    def press(self, key, button="ArrowRight"):
+        handle = self.page.locator(f".fbr-{key} .noUi-handle")
+        handle.focus()
+        handle.press(button)
+
+    def wait_change(self, name, col, before, timeout=30000):
+        self.page.wait_for_function(
+            "([name, col, before]) => { const d = Bokeh.documents[0].get_model_by_name(name).data[col];"
+            " return d.length !== before.length || Array.from(d).some((v, i) => v !== before[i]) }",
+            arg=[name, col, before], timeout=timeout)
+
+    def message(self):
+        """The visible error message as plain text (the model holds it HTML-escaped)."""
+        m = self.models("fbr-message")[0]
+        return html.unescape(html.unescape(m["text"])) if m["visible"] else ""
+
+    def check_clean(self):
+        port = self.server["port"]
+        own = (f"http://127.0.0.1:{port}/", f"ws://127.0.0.1:{port}/", f"blob:http://127.0.0.1:{port}/", "data:")
+        outside = [u for u in self.requests if not u.startswith(own)]
+        assert outside == [], f"requests outside the server: {outside}"
+        assert self.errors == [], f"console errors: {self.errors}"
+
+    def close(self):
+        self.ctx.close()
+
+
+@pytest.fixture
+def session(browser, server):
+    made = []
+
+    def open_(query="", ready=True):
+        s = Session(browser, server, query, ready)
+        made.append(s)
+        return s
+
+    yield open_
+    for s in made:
+        s.close()
+
+
+@pytest.fixture(scope="module")
+def default_page(browser, server):
+    """One page on the default scenario, for the tests that only look."""
+    s = Session(browser, server)
+    yield s
+    s.close()
+
+
+def test_page_renders_the_default_scenario(default_page):
+    s = default_page
+    t, S = s.data("outlet", "t"), s.data("outlet", "S_out")
+    cfg = SCENARIOS["fig5"].settings()
+    assert t[0] == 0.0 and t[-1] == pytest.approx(cfg.t_end)
+    assert len(S) == len(t) == round(cfg.t_end / cfg.dt_out) + 1
+    assert S[int(95 / cfg.dt_out)] == pytest.approx(0.26, abs=2e-3)  # tracks S* = 0.26 g/l set at 24 h
+    assert len(s.data("profile", "z")) == 101 and len(s.data("nodes", "z")) == 6
+    assert len(s.data("compare", "S_ref")) == len(t)
+    assert "minimum phase" in s.models("fbr-verdicts-closed-loop")[0]["text"]
+    assert s.message() == ""
+    s.check_clean()
+
+
+def test_every_listed_control_exists(default_page):
+    s = default_page
+    for key in SLIDERS:
+        assert s.page.locator(f".fbr-{key}").count() == 1, key
+        assert s.page.locator(f".fbr-{key} .noUi-handle").count() == 1, key
+    for key in SELECTS:
+        assert s.page.locator(f".fbr-{key} select").count() == 1, key
+    s.check_clean()
+
+
+def test_moving_lam_and_p_changes_the_data_and_the_url(session):
+    s = session(ready=False)
+    S0, rho0 = s.data("outlet", "S_out"), s.data("outlet", "rho_hat")
+    s.press("lam")
+    s.wait_change("outlet", "S_out", S0)
+    assert s.value("lam") == pytest.approx(2.1)
+    assert s.data("outlet", "rho_hat") != rho0
+    s.page.wait_for_function("() => window.location.search.includes('lam=2.1')")
+    prof = s.data("profile", "S")
+    s.press("p")
+    s.page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('nodes').data.z.length === 7")
+    assert s.data("profile", "S") != prof
+    s.page.wait_for_function("() => window.location.search.includes('p=5')")
+    # the link reproduces the view in a new session
+    url = s.page.url
+    assert "p=5" in url and "lam=2.1" in url
+    again = session(url[url.index("?"):], ready=False)
+    assert again.value("lam") == pytest.approx(2.1) and again.value("p") == 5
+    assert again.data("outlet", "S_out") == pytest.approx(s.data("outlet", "S_out"), abs=1e-12, nan_ok=True)
+    s.check_clean()
+    again.check_clean()
+
+
+def test_preset_switch_sets_the_controls(session):
+    s = session(ready=False)
+    s.page.locator(".fbr-scenario select").select_option(label="fig9: Fig. 9")
+    s.page.wait_for_function("() => window.location.search.includes('scenario=fig9')", timeout=60000)
+    cfg = SCENARIOS["fig9"].settings()
+    assert s.value("controller") == "pi"
+    assert s.value("Kp") == pytest.approx(cfg.Kp) and s.value("Ti") == pytest.approx(cfg.Ti)
+    assert s.value("Ts") == pytest.approx(cfg.Ts) and s.value("t_end") == pytest.approx(cfg.t_end)
+    assert s.data("outlet", "t")[-1] == pytest.approx(cfg.t_end)
+    s.check_clean()
+
+
+def test_unstable_setting_shows_the_message_and_the_page_keeps_working(session):
+    s = session("?scenario=fig3", ready=False)
+    good = s.data("outlet", "S_out")
+    s.press("p", "PageUp")  # p = 4 -> 9
+    s.page.wait_for_function("() => [...Bokeh.documents[0]._all_models.values()].some(m => m.css_classes &&"
+                             " m.css_classes.includes('fbr-message') && m.visible)", timeout=30000)
+    assert s.value("p") == 9
+    msg = s.message()
+    assert "Unstable discretisation" in msg and "p=9" in msg and "use p <= 7" in msg and "last good run" in msg
+    assert s.data("outlet", "S_out") == good  # the last good plots stay
+    s.press("p", "PageDown")  # back to p = 4: the message goes and the session works
+    s.page.wait_for_function("() => [...Bokeh.documents[0]._all_models.values()].some(m => m.css_classes &&"
+                             " m.css_classes.includes('fbr-message') && !m.visible)", timeout=30000)
+    s.press("Sin1")
+    s.wait_change("outlet", "S_out", good)
+    s.check_clean()
+
+
+def test_two_sessions_are_independent(session):
+    a, b = session(ready=False), session(ready=False)
+    Sb = b.data("outlet", "S_out")
+    Sa = a.data("outlet", "S_out")
+    assert Sa == Sb
+    a.press("lam", "ArrowLeft")
+    a.wait_change("outlet", "S_out", Sa)
+    time.sleep(0.5)
+    assert b.data("outlet", "S_out") == Sb
+    assert b.value("lam") == pytest.approx(2.0) and a.value("lam") == pytest.approx(1.9)
+    assert "lam" not in b.page.url
+    a.check_clean()
+    b.check_clean()
+
+
+def test_downloads_give_the_run_and_settings_fbr_accepts(session, tmp_path):
+    s = session("?scenario=fig8", ready=False)
+    with s.page.expect_download() as dl:
+        s.page.locator(".fbr-download-csv button").click()
+    lines = Path(dl.value.path()).read_text().splitlines()
+    assert lines[0].startswith("t,S_out,F,Sin,S_star")
+    assert len(lines) == len(s.data("outlet", "t")) + 1
+    assert float(lines[-1].split(",")[1]) == pytest.approx(s.data("outlet", "S_out")[-1], rel=1e-9)
+    with s.page.expect_download() as dl:
+        s.page.locator(".fbr-download-json button").click()
+    text = Path(dl.value.path()).read_text()
+    assert settings_from_json(text) == SCENARIOS["fig8"].settings()
+    path = tmp_path / "settings.json"
+    path.write_text(text)
+    fbr = ROOT / ".venv" / "bin" / "fbr"
+    out = subprocess.run([str(fbr) if fbr.exists() else "fbr", "simulate", "--settings", str(path), "--out", "-"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.splitlines()[-1] == lines[-1]
+    s.check_clean()
+
+
+def test_profiles_player_moves_the_profile_in_time(default_page):
+    s = default_page
+    s.page.get_by_text("Profiles", exact=True).first.click()
+    S0, marker = s.data("profile", "S"), s.page.evaluate(
+        "() => [...Bokeh.documents[0]._all_models.values()].find(m => m.type === 'Span' && m.line_color === 'white').location")
+    assert marker == pytest.approx(SCENARIOS["fig5"].settings().t_end)
+    s.page.locator(".fbr-time button.first").click()
+    s.wait_change("profile", "S", S0)
+    S_first = s.data("profile", "S")
+    assert S_first[0] == pytest.approx(SCENARIOS["fig5"].settings().Sin0)  # the inlet at t = 0
+    s.page.locator(".fbr-time button.play").click()
+    s.wait_change("profile", "S", S_first)  # playing moves the time on
+    s.page.locator(".fbr-time button.pause").click()
+    s.page.get_by_text("Closed loop", exact=True).first.click()
+    s.check_clean()
+
+
+def test_no_request_leaves_the_server_and_no_console_errors(default_page):
+    s = default_page
+    for tab in ("Profiles", "Collocation vs finite differences", "Closed loop"):
+        s.page.get_by_text(tab, exact=True).first.click()
+        s.page.wait_for_timeout(300)
+    assert s.requests and all("127.0.0.1" in u or u.startswith("data:") for u in s.requests)
+    s.check_clean()
