@@ -48,7 +48,7 @@ from .steady import SteadyStateError
 
 __all__ = ["BenchRow", "Case", "COLLOCATION_FAMILIES", "FD_GRIDS", "P_RANGE", "REFERENCE_N", "REFERENCE_ERROR",
            "all_cases", "quick_cases", "reference_outlet", "relative_rms", "run_case", "bench",
-           "rows_to_json", "rows_to_table", "family_of", "write_plot"]
+           "rows_to_json", "rows_to_table", "family_of", "write_plot", "equivalent_fd"]
 
 #: (alpha, beta) of the collocation families of the study
 COLLOCATION_FAMILIES = ((0.0, 0.0), (2.0, 2.0), (0.0, 4.0), (1.0, 1.0), (1.0, 0.0))
@@ -231,6 +231,26 @@ def bench(cases=None, repeats: int = 3, base: Settings | None = None, progress=N
         if progress is not None:
             progress(row)
     return rows
+
+
+def equivalent_fd(rows, row: BenchRow, scheme: str) -> tuple[float, float] | None:
+    """The ``scheme`` grid with the same error as ``row``: ``(N, seconds)`` by log-log interpolation.
+
+    Interpolates log N and log seconds against log error between the two
+    measured ``scheme`` rows that bracket ``row.error``.  Returns None when
+    no pair brackets it (the error is outside the scheme's measured range).
+    """
+    fd = sorted((r for r in rows if r.method == scheme and r.error is not None and r.seconds is not None),
+                key=lambda r: r.N)
+    for lo, hi in zip(fd[:-1], fd[1:]):
+        e1, e2 = np.log(lo.error), np.log(hi.error)
+        e = np.log(row.error)
+        if min(e1, e2) <= e <= max(e1, e2) and e1 != e2:
+            w = (e - e1) / (e2 - e1)
+            N = float(np.exp((1 - w) * np.log(lo.N) + w * np.log(hi.N)))
+            sec = float(np.exp((1 - w) * np.log(lo.seconds) + w * np.log(hi.seconds)))
+            return N, sec
+    return None
 
 
 def rows_to_json(rows) -> str:

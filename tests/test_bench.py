@@ -130,3 +130,27 @@ def test_relative_rms_definition():
     S = S_ref + np.array([0.1, -0.1, 0.1])
     assert B.relative_rms(S, S_ref) == pytest.approx(0.1 / 2.0)
     assert math.isclose(B.relative_rms(S_ref, S_ref), 0.0)
+
+
+def test_equivalent_upwind1_grid_of_collocation_p4_is_about_210_points():
+    # the paper: collocation p = 4 matches finite differences on about 500 points; here it is ~210
+    rows = B.bench([B.Case("collocation", p=4, alpha=0.0, beta=4.0), B.Case("upwind1", N=200),
+                    B.Case("upwind1", N=500), B.Case("upwind2", N=25), B.Case("upwind2", N=50)], repeats=1)
+    colloc = rows[0]
+    N, seconds = B.equivalent_fd(rows, colloc, "upwind1")
+    assert 200 < N < 225 and seconds > 0
+    # no upwind2 grid of the study is as inaccurate: even N = 25 is better
+    assert B.equivalent_fd(rows, colloc, "upwind2") is None
+    assert _row(rows, "upwind2", N=25).error < colloc.error
+
+
+@pytest.mark.parametrize("alpha, beta, p, expected_bias", [(0.0, 4.0, 4, 1.21e-2), (0.0, 0.0, 4, -3.98e-4)])
+def test_collocation_steady_outlet_bias(alpha, beta, p, expected_bias):
+    # the paper's (0, 4) nodes put the resting outlet 1.2 % above the exact 5 exp(-3) g/l: an error floor
+    from fbr_core.run import initial_state, system_of
+    from fbr_core.settings import Settings
+
+    s = Settings.from_mapping({"method": "collocation", "p": p, "alpha": alpha, "beta": beta})
+    system = system_of(s)
+    S_out = initial_state(s, system)[system.outlet_index()]
+    assert S_out / (5.0 * np.exp(-3.0)) - 1.0 == pytest.approx(expected_bias, rel=1e-2)
