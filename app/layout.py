@@ -31,7 +31,7 @@ from fbr_core.scenarios import SCENARIOS
 
 from .plots import Plots, time_index
 from .state import (CONTROLS, GROUPS, SPECS, DashboardState, available, compute_comparison, compute_companions,
-                    compute_main, compute_verdicts, query_to_values)
+                    compute_main, compute_performance, compute_verdicts, query_to_values)
 from . import verdicts
 
 __all__ = ["Dashboard", "create_app"]
@@ -94,6 +94,7 @@ class Dashboard(pn.viewable.Viewer):
             s, fd = self.state.settings, self.state.fd_scheme
             main = compute_main(s)
             self._apply_main(1, main)
+            self._update_url()
             pn.state.onload(lambda: self._executor.submit(self._work, 1, s, fd, main))
         else:
             self.schedule()
@@ -190,6 +191,7 @@ class Dashboard(pn.viewable.Viewer):
         self.spinner = pn.indicators.LoadingSpinner(value=False, size=22, name="", css_classes=["fbr-busy"])
         self.status = pn.pane.Str("", css_classes=["fbr-status"], sizing_mode="stretch_width")
         self.cl_verdicts = pn.pane.HTML("", css_classes=["fbr-verdicts-closed-loop"], sizing_mode="stretch_width")
+        self.cl_table = pn.pane.HTML("", css_classes=["fbr-table", "fbr-performance"], sizing_mode="stretch_width")
         self.player = pn.widgets.Player(name="time index", start=0, end=1, value=0, interval=120,
                                         loop_policy="once", show_loop_controls=False, css_classes=["fbr-time"],
                                         width=420)
@@ -203,6 +205,7 @@ class Dashboard(pn.viewable.Viewer):
             pn.pane.Bokeh(cl["S"], sizing_mode="stretch_width"),
             pn.Row(pn.pane.Bokeh(cl["F"], sizing_mode="stretch_width"),
                    pn.pane.Bokeh(cl["Sin"], sizing_mode="stretch_width"), sizing_mode="stretch_width"),
+            self.cl_table,
             pn.Row(pn.pane.Bokeh(cl["rho"], sizing_mode="stretch_width"),
                    pn.pane.Bokeh(cl["Z"], sizing_mode="stretch_width"), sizing_mode="stretch_width"),
             sizing_mode="stretch_width", name="Closed loop")
@@ -306,11 +309,17 @@ class Dashboard(pn.viewable.Viewer):
             self._gen += 1
             gen = self._gen
         s, fd = self.state.settings, self.state.fd_scheme
+        self._update_url()
         self._busy(True, f"simulating {s.controller} loop, {s.method} ...")
         if not self._live():
             self._work(gen, s, fd)
         else:
             self._executor.submit(self._work, gen, s, fd)
+
+    def _update_url(self):
+        """The valid settings in the address bar (even when their run fails: the link shows the message)."""
+        if self._location is not None:
+            self._location.search = self.state.query()
 
     def _stale(self, gen) -> bool:
         return gen != self._gen
@@ -341,34 +350,30 @@ class Dashboard(pn.viewable.Viewer):
             if main is None:
                 main = compute_main(s)
                 self._to_ui(self._apply_main, gen, main)
-            if main.error or self._stale(gen):
-                self._to_ui(self._finish, gen)
+            if self._stale(gen):
                 return
             # started from the event loop, after the main run's patch has gone out, so that it does not
             # compete with that patch for the interpreter
-            self._to_ui(self._start_background, gen, s, fd)
+            self._to_ui(self._start_background, gen, s, fd, main.result)
         except Exception as exc:  # the session must keep working whatever happens in a stage
             self._crashed(gen, exc)
 
-    def _start_background(self, gen, s, fd):
+    def _start_background(self, gen, s, fd, main_result):
         if self._stale(gen):
             return
         if self._live():
-            self._doc.add_timeout_callback(lambda: self._background.submit(self._work_rest, gen, s, fd), 30)
+            self._doc.add_timeout_callback(
+                lambda: self._background.submit(self._work_rest, gen, s, fd, main_result), 30)
         else:
-            self._work_rest(gen, s, fd)
+            self._work_rest(gen, s, fd, main_result)
 
-    def _work_rest(self, gen, s, fd):
-        """Stages 2 and 3; a newer change makes them stop at the next stage boundary."""
+    def _work_rest(self, gen, s, fd, main_result):
+        """Stages 2 (skipped when the main run failed) and 3; a newer change stops them at a stage boundary."""
         try:
             if self._stale(gen):
                 return
-            self._to_ui(self._busy_for, gen, "simulating the other controllers and the verdicts ...")
-            companions = compute_companions(s)
-            if self._stale(gen):
-                return
-            checks = compute_verdicts(s)
-            self._to_ui(self._apply_companions, gen, companions, checks)
+            if main_result is not None:
+                self._stage_two(gen, s, main_result)
             if self._stale(gen):
                 return
             self._to_ui(self._busy_for, gen, f"collocation vs {fd} vs reference (characteristics N={REFERENCE_N}) ...")
@@ -377,6 +382,15 @@ class Dashboard(pn.viewable.Viewer):
             self._to_ui(self._finish, gen)
         except Exception as exc:
             self._crashed(gen, exc)
+
+    def _stage_two(self, gen, s, main_result):
+        self._to_ui(self._busy_for, gen, "simulating the other controllers and the verdicts ...")
+        companions = compute_companions(s)
+        if self._stale(gen):
+            return
+        checks = compute_verdicts(s)
+        perf = compute_performance(s, {s.controller: main_result, **companions})
+        self._to_ui(self._apply_companions, gen, companions, checks, perf)
 
     def _crashed(self, gen, exc):
         traceback.print_exc()
@@ -423,19 +437,18 @@ class Dashboard(pn.viewable.Viewer):
         k = time_index(r, self._t_view if self._t_view is not None else r.t[-1])
         self._syncing = True
         try:
-            self.player.param.update(end=r.t.size - 1, step=max(1, r.t.size // 200), value=k)
+            self.player.param.update(end=r.t.size - 1, step=max(1, round((r.t.size - 1) / 250)), value=k)
         finally:
             self._syncing = False
         self._t_view = float(r.t[k])
         P.update_profile(r, k)
         self.time_label.object = f"t = {r.t[k]:.4g} h"
-        if self._location is not None:
-            self._location.search = self.state.query()
 
-    def _apply_companions(self, gen, companions, checks):
+    def _apply_companions(self, gen, companions, checks, perf):
         if self._stale(gen):
             return
-        self.state.accept_companions(companions, checks)
+        self.state.accept_companions(companions, checks, perf)
+        self.cl_table.object = verdicts.performance_html(self.state.result_settings, perf)
         r, s = self.state.result, self.state.result_settings
         self.plots.update_outlet(r, s.controller, companions)
         self.plots.update_zero_dynamics(checks.get("zero_dynamics_eigenvalues"))

@@ -37,7 +37,7 @@ from fbr_core.stability import Spectrum
 from fbr_core.steady import SteadyStateError
 
 __all__ = ["CONTROLS", "GROUPS", "SPECS", "DashboardState", "MainOutcome", "compute_main", "compute_companions",
-           "compute_comparison", "compute_verdicts", "default_scenario", "describe_failure", "settings_to_query", "query_to_values"]
+           "compute_comparison", "compute_performance", "compute_verdicts", "default_scenario", "describe_failure", "settings_to_query", "query_to_values"]
 
 SPECS = {f.key: f for f in FIELDS}
 
@@ -174,8 +174,10 @@ def _bound_warnings(s: Settings, res: SimulationResult) -> tuple:
     if s.controller == "open":
         return ()
     dt = np.diff(res.t, prepend=res.t[0])
-    for key, word, hint in (("Fmax", "upper", "raise Fmax or slow the controller down (smaller lam / Kp)"),
-                            ("Fmin", "lower", "lower Fmin or slow the controller down")):
+    slower = ("a smaller lam" if s.controller == "adaptive" else
+              "a smaller Kp, a larger Ti" + (" or a shorter Ts" if s.Ts > 0 else ""))
+    lower_hint = (f"lower Fmin or try {slower}" if s.Fmin > 0 else f"the loop asks for a negative flow: try {slower}")
+    for key, word, hint in (("Fmax", "upper", f"raise Fmax or try {slower}"), ("Fmin", "lower", lower_hint)):
         if not available(key):
             continue
         bound = getattr(s, key)
@@ -309,6 +311,30 @@ def compute_verdicts(s: Settings, max_states: int = VERDICT_MAX_STATES) -> dict:
     return out
 
 
+def compute_performance(s: Settings, runs: dict) -> dict:
+    """Indices per controller: ``{controller: (whole run, after the Sin disturbance)}`` or a message.
+
+    ``runs`` maps a controller to its result; both windows come from
+    :mod:`fbr_core.performance` (the second through ``fbr_core.control.performance_of``,
+    t >= Sin_t0).  A loop that broke down gets the reason instead.
+    """
+    from fbr_core.control import performance_of
+    from fbr_core.performance import performance
+
+    out = {}
+    for c, r in runs.items():
+        if not isinstance(r, SimulationResult):
+            continue
+        if r.info.get("failure"):
+            out[c] = f"broke down at t = {r.t[-1]:.4g} h"
+            continue
+        try:
+            out[c] = (performance(r, t_from=0.0), performance_of(replace(s, controller=c), r))
+        except _FAILURES as exc:
+            out[c] = describe_failure(exc)
+    return out
+
+
 @functools.lru_cache(maxsize=8)
 def _reference(s_ref: Settings) -> SimulationResult:
     # a pure function of frozen settings: sessions share the cache, never state
@@ -354,6 +380,7 @@ class DashboardState(param.Parameterized):
     comparison_message = param.String(default="")
     input_message = param.String(default="", doc="what is wrong with values (empty when they are valid)")
     checks = param.Dict(default={}, doc="verdicts of compute_verdicts for result_settings")
+    performance = param.Dict(default={}, doc="indices of compute_performance per controller")
 
     def __init__(self, scenario: str | None = None, overrides: dict | None = None, **params):
         super().__init__(**params)
@@ -408,9 +435,10 @@ class DashboardState(param.Parameterized):
         self.result = out.result
         return True
 
-    def accept_companions(self, companions: dict, checks: dict | None = None):
+    def accept_companions(self, companions: dict, checks: dict | None = None, performance: dict | None = None):
         self.companions = companions
         self.checks = checks or {}
+        self.performance = performance or {}
 
     def accept_comparison(self, cmp_: Comparison | str):
         if isinstance(cmp_, str):
@@ -426,7 +454,9 @@ class DashboardState(param.Parameterized):
             return False
         ok = self.accept_main(compute_main(s))
         if ok:
-            self.accept_companions(compute_companions(s), compute_verdicts(s))
+            comp = compute_companions(s)
+            self.accept_companions(comp, compute_verdicts(s),
+                                   compute_performance(s, {s.controller: self.result, **comp}))
             self.accept_comparison(compute_comparison(s, self.fd_scheme))
         return ok
 

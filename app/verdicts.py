@@ -9,7 +9,7 @@ import numpy as np
 
 from fbr_core.settings import Settings
 
-__all__ = ["closed_loop_html", "zero_dynamics_html", "comparison_html"]
+__all__ = ["closed_loop_html", "performance_html", "zero_dynamics_html", "comparison_html"]
 
 
 def _fmt(x, digits=3) -> str:
@@ -63,6 +63,33 @@ def closed_loop_html(s: Settings, spectrum, checks: dict, companions: dict) -> s
             c = c.removesuffix("_failure")
             parts.append(f'<b style="color:#cf222e">{_esc(c)} run: {_esc(r)}</b>')
     return '<div class="fbr-verdicts">' + "<br>".join(parts) + "</div>"
+
+
+_NAMES = {"adaptive": "adaptive linearizing", "pi": "PI", "open": "open loop"}
+
+
+def performance_html(s: Settings, perf: dict) -> str:
+    """Performance indices side by side: the whole run, and the window after the Sin disturbance."""
+    if not perf:
+        return ""
+    head = ("<tr><th>controller</th><th>IAE, whole run (g h/l)</th><th>IAE after Sin (g h/l)</th>"
+            "<th>ISE after Sin (g² h/l²)</th><th>max |S_out − S*| after Sin (g/l)</th>"
+            "<th>settling after Sin (h, ±1 %)</th><th>total variation of F (m³/h)</th></tr>")
+    rows = []
+    for c in ("adaptive", "pi", "open"):
+        if c not in perf:
+            continue
+        v = perf[c]
+        if isinstance(v, str):
+            rows.append(f"<tr><td>{_esc(_NAMES[c])}</td><td colspan=6>{_esc(v)}</td></tr>")
+            continue
+        whole, after = v
+        settle = _fmt(after.settling_time) + ("" if after.settled else " (not settled)")
+        rows.append(f"<tr><td>{_esc(_NAMES[c])}</td><td>{_fmt(whole.IAE)}</td><td>{_fmt(after.IAE)}</td>"
+                    f"<td>{_fmt(after.ISE)}</td><td>{_fmt(after.max_deviation)}</td><td>{settle}</td>"
+                    f"<td>{_fmt(whole.total_variation_F)}</td></tr>")
+    note = f"<p>The disturbance window starts at Sin_t0 = {s.Sin_t0:g} h (fbr_core.control.performance_of).</p>"
+    return f"<table>{head}{''.join(rows)}</table>{note}"
 
 
 def zero_dynamics_html(checks: dict) -> str:

@@ -205,10 +205,11 @@ def test_moving_lam_and_p_changes_the_data_and_the_url(session):
     s.page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('nodes').data.z.length === 7")
     assert s.data("profile", "S") != prof
     s.page.wait_for_function("() => window.location.search.includes('p=5')")
+    s.wait_ready()
     # the link reproduces the view in a new session
     url = s.page.url
     assert "p=5" in url and "lam=2.1" in url
-    again = session(url[url.index("?"):], ready=False)
+    again = session(url[url.index("?"):])
     assert again.value("lam") == pytest.approx(2.1) and again.value("p") == 5
     assert again.data("outlet", "S_out") == pytest.approx(s.data("outlet", "S_out"), abs=1e-12, nan_ok=True)
     s.check_clean()
@@ -218,12 +219,13 @@ def test_moving_lam_and_p_changes_the_data_and_the_url(session):
 def test_preset_switch_sets_the_controls(session):
     s = session(ready=False)
     s.page.locator(".fbr-scenario select").select_option(label="fig9: Fig. 9")
-    s.page.wait_for_function("() => window.location.search.includes('scenario=fig9')", timeout=60000)
     cfg = SCENARIOS["fig9"].settings()
+    s.page.wait_for_function("(t_end) => { const t = Bokeh.documents[0].get_model_by_name('outlet').data.t;"
+                             " return t[t.length - 1] === t_end }", arg=cfg.t_end, timeout=60000)
+    assert "scenario=fig9" in s.page.url
     assert s.value("controller") == "pi"
     assert s.value("Kp") == pytest.approx(cfg.Kp) and s.value("Ti") == pytest.approx(cfg.Ti)
     assert s.value("Ts") == pytest.approx(cfg.Ts) and s.value("t_end") == pytest.approx(cfg.t_end)
-    assert s.data("outlet", "t")[-1] == pytest.approx(cfg.t_end)
     s.check_clean()
 
 

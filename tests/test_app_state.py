@@ -169,3 +169,17 @@ def test_default_settings_are_valid_for_every_preset():
     for name in SCENARIOS:
         st = DashboardState(scenario=name)
         assert st.message == "" and isinstance(st.settings, Settings)
+
+
+def test_fig9_flags_the_flow_bound_and_the_performance_table_ranks_the_controllers():
+    st = DashboardState(scenario="fig9")
+    assert st.recompute()
+    assert len(st.warnings) == 1 and "lower bound Fmin = 0" in st.warnings[0] and "Kp" in st.warnings[0]
+    perf = st.performance
+    assert set(perf) == {"pi", "adaptive", "open"}
+    pi_whole, pi_after = perf["pi"]
+    ad_whole, ad_after = perf["adaptive"]
+    # the sampled PI at Kp = 0.15, Ti = 0.8 h never settles after the ramp; the adaptive law does
+    assert not pi_after.settled and ad_after.settled
+    assert ad_after.IAE < 0.05 * pi_after.IAE
+    assert perf["open"][1].total_variation_F == 0.0
