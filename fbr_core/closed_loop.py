@@ -41,6 +41,7 @@ from scipy.optimize import brentq
 
 from .controllers.digital import Digital, Sensor
 from .discretise import DiscreteSystem
+from .fused import fused_rhs
 from .results import SimulationResult
 from .simulate import (DEFAULT_ATOL, DEFAULT_RTOL, Inputs, SimulationError, build_result, output_times,
                        segment_inlet, segment_input)
@@ -70,7 +71,8 @@ def _joint_sparsity(plant: DiscreteSystem, sensor: Sensor, nc: int):
 def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inputs: Inputs, setpoint,
                          x0: np.ndarray, t_end: float, dt_out: float, digital: Digital = Digital(), *,
                          rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, method: str = "auto",
-                         nz: int = 101, xc0: np.ndarray | None = None, on_failure: str = "raise") -> SimulationResult:
+                         nz: int = 101, xc0: np.ndarray | None = None, on_failure: str = "raise",
+                         fused: bool = True) -> SimulationResult:
     """Simulate the plant under ``controller``.
 
     Parameters
@@ -109,6 +111,12 @@ def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inpu
         What to do when the loop fails (the law becomes undefined, the
         integrator gives up): raise :class:`SimulationError`, or return the run
         up to the last output time reached with the message in ``info["failure"]``.
+    fused : bool
+        Continuous loop: evaluate plant, sensor and controller by the fused
+        right-hand side of :mod:`fbr_core.fused` when it applies (a
+        collocation plant, the digester's kinetics, the linearizing law or
+        the PI); False assembles every call from the objects (the reference
+        the fused path is tested against).
 
     Returns
     -------
@@ -215,7 +223,7 @@ def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inpu
 
         seg = {}  # the inlet and the setpoint on the current segment (affine between breakpoints)
 
-        def fun(t, yy):
+        def loop_fun(t, yy):
             xp, xcc = yy[:n], yy[n:]
             xin = seg["inlet"](t)
             m = sensor.measure(xp, xin[comp])
@@ -224,10 +232,16 @@ def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inpu
             F = clip(Fl)
             return np.concatenate([plant.rhs(t, xp, F, xin), controller.derivative(t, xcc, m, r, F, Fl)])
 
+        # the same numbers in one pass of plain floats when plant, sensor and controller allow it
+        make_fused = fused_rhs(plant, sensor, controller, digital) if fused else None
         try:
             for a, b in zip(edges[:-1], edges[1:]):
                 if b > a:
-                    seg["inlet"], seg["setpoint"] = segment_inlet(inputs, a, b), segment_input(setpoint, a, b)[0]
+                    seg["setpoint"] = segment_input(setpoint, a, b)[0]
+                    if make_fused is not None:
+                        fun = make_fused([segment_input(u, a, b)[0] for u in inputs.inlet], seg["setpoint"])
+                    else:
+                        seg["inlet"], fun = segment_inlet(inputs, a, b), loop_fun
                     y, _ = integrate(fun, a, b, use_events=events is not None)
         except SimulationError as exc:
             if on_failure == "raise":

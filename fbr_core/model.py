@@ -62,6 +62,14 @@ class ReactionNetwork:
         g/l/h: the same numbers as :meth:`source_terms` computes from ``rates``,
         fused into fewer array operations for speed (the right-hand side is
         the inner loop of every simulation).
+    float_sources : callable, optional
+        ``float_sources(x1, x2) -> (s1, s2)``: the same numbers as
+        :meth:`source_terms` for plain lists of floats, ``x1`` (n1 M values)
+        and ``x2`` (n2 M values) laid out component-major like the state
+        vector, returning two lists in that layout, g/l/h.  Used by the
+        fused right-hand side of the continuous closed loop
+        (:mod:`fbr_core.fused`), where a handful of nodes makes plain-float
+        arithmetic cheaper than NumPy calls.
     name : str
         Short label.
     """
@@ -77,6 +85,7 @@ class ReactionNetwork:
     fixed_steady: Callable | None = None
     fixed_guess: Callable | None = None
     sources: Callable | None = None
+    float_sources: Callable | None = None
     name: str = "network"
 
     def __post_init__(self):
@@ -203,6 +212,20 @@ class Digester:
             muX = kinetics.contois(xi2[0], X, mumax, Kc) * X
             return (muX - kd * X)[None], (-k1 * muX)[None]
 
+        mk1, inf = -k1, float("inf")
+
+        def float_sources(x1, x2):
+            # kinetics.contois node by node (negative concentrations clipped to zero), times the raw X
+            s1, s2 = [], []
+            for X, S in zip(x1, x2):
+                Sp = 0.0 if S < 0.0 else S
+                Xp = 0.0 if X < 0.0 else X
+                den = Kc * Xp + Sp
+                muX = mumax * Sp / (den if den > 0.0 else inf) * X
+                s1.append(muX - kd * X)
+                s2.append(mk1 * muX)
+            return s1, s2
+
         ratio = self.biomass_to_substrate
 
         return ReactionNetwork(
@@ -213,6 +236,7 @@ class Digester:
             rates=rates,
             rates_jacobian=rates_jacobian,
             sources=sources,
+            float_sources=float_sources,
             fixed_steady=lambda xi2: ratio * np.maximum(xi2[:1], 0.0),
             A=self.A,
             H=self.H,

@@ -42,6 +42,7 @@ from typing import Callable
 import numpy as np
 
 from ..simulate import SimulationError
+from .kernel import ScalarKernel
 
 __all__ = ["ControlLawError", "LeastSquaresEstimator", "ZObserver", "AdaptiveLinearizingController",
            "paper_regressor"]
@@ -259,6 +260,52 @@ class AdaptiveLinearizingController:
         phi = self.regressor(Y, xc[0], m)
         dw = self.estimator.derivative(xc[1:], Y, -(F / self.A) * G, phi)
         return np.concatenate([[dz], dw])
+
+    def scalar_kernel(self, nm: int) -> ScalarKernel | None:
+        """The law and the observer/estimator dynamics on floats for ``nm`` measurements.
+
+        Reads v = [Y, G] (see :mod:`fbr_core.controllers.kernel`); available
+        for the paper's case (one parameter, the default
+        :func:`paper_regressor`), None otherwise.
+        """
+        if int(nm) != self.w.size:
+            raise ValueError(f"the controller's gradient weights have {self.w.size} entries, the sensor gives {nm}")
+        if self.regressor is not paper_regressor:
+            return None
+        if self.adaptive and self.estimator.n != 1:
+            return None
+        if not self.adaptive and self.theta_fixed.size != 1:
+            return None
+        last = np.zeros(self.w.size)
+        last[-1] = 1.0
+        weights = np.vstack([last, self.w])
+        A, lam, kd, g_min = self.A, self.lam, self.observer.kd, self.G_MIN
+        if self.adaptive:
+            om, ga = self.estimator.omega, self.estimator.gamma
+
+            def law(xc, v, r):
+                Y, G = v
+                return A * (lam * (r - Y) - xc[3] * (-Y * (xc[0] - Y))) / max(-G, g_min)
+
+            def derivative(xc, v, r, F, F_law):
+                Y, G = v
+                Zh, psi, psi0, th, g = xc
+                u = -(F / A) * G
+                err = Y - psi0 - psi * th
+                return [u - kd * (Zh - Y), -om * psi + -Y * (Zh - Y), -om * psi0 + om * Y + u, g * psi * err,
+                        -g * psi * psi * g + ga * g]
+        else:
+            th = float(self.theta_fixed[0])
+
+            def law(xc, v, r):
+                Y, G = v
+                return A * (lam * (r - Y) - th * (-Y * (xc[0] - Y))) / max(-G, g_min)
+
+            def derivative(xc, v, r, F, F_law):
+                Y, G = v
+                return [-(F / A) * G - kd * (xc[0] - Y)]
+
+        return ScalarKernel(weights, law, derivative)
 
     def signals(self, xc, m, r) -> dict:
         out = {"Z_hat": xc[0], "G": self.w @ m}

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .kernel import ScalarKernel
+
 __all__ = ["PIController"]
 
 
@@ -58,6 +60,23 @@ class PIController:
         if self.anti_windup and ((F_law > F and e > 0) or (F_law < F and e < 0)):
             return np.zeros(1)
         return np.array([e])
+
+    def scalar_kernel(self, nm: int) -> ScalarKernel:
+        """The law and the integral's dynamics on floats for ``nm`` measurements; reads v = [Y]."""
+        last = np.zeros((1, int(nm)))
+        last[0, -1] = 1.0
+        F0, Kp, Ti, aw = self.F0, self.Kp, self.Ti, self.anti_windup
+
+        def law(xc, v, r):
+            return F0 + Kp * ((r - v[0]) + xc[0] / Ti)
+
+        def derivative(xc, v, r, F, F_law):
+            e = r - v[0]
+            if aw and ((F_law > F and e > 0) or (F_law < F and e < 0)):
+                return [0.0]
+            return [e]
+
+        return ScalarKernel(last, law, derivative)
 
     def signals(self, xc, m, r) -> dict:
         return {"I": xc[0], "e": r - m[-1]}

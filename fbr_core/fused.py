@@ -1,0 +1,99 @@
+"""Fused right-hand side of the continuous closed loop: plant, sensor and controller in one call.
+
+:func:`fbr_core.closed_loop.simulate_closed_loop` reads as
+``m = sensor.measure(x)``, ``F = clip(controller.law(m))``,
+``x' = plant.rhs(x, F)``, ``xc' = controller.derivative(m, F)``: a dozen
+small NumPy operations, each recomputing part of the same numbers (the
+measurement vector, the outlet gradient G, the regressor).  LSODA calls it
+about a thousand times per run on 13 numbers, so the interpreter's overhead
+per operation is the whole cost.  :func:`fused_rhs` computes the same
+numbers once per call:
+
+* one matrix-vector product gives every linear functional of the state at
+  once: the transport term ``D xi2`` of every flowing row and the
+  functionals the controller reads (``weights @ L @ [S_in, S]``, composed
+  with the sensor's interpolation ``L`` beforehand; the outlet Y and the
+  gradient G for the linearizing law);
+* the inlet terms, the kinetics (``network.float_sources``), the law, the
+  flow bounds and the controller's dynamics in plain floats
+  (``controller.scalar_kernel``).
+
+It is the loop's private fast path (the public objects remain the
+reference): available for a dense (collocation) plant whose network gives
+``float_sources`` and a controller that gives a scalar kernel; otherwise
+:func:`fused_rhs` returns None and the loop is assembled from the objects.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .controllers.digital import Digital, Sensor
+from .discretise import DiscreteSystem
+
+__all__ = ["fused_rhs"]
+
+
+def fused_rhs(plant: DiscreteSystem, sensor: Sensor, controller, digital: Digital):
+    """A builder of the closed loop's ``fun(t, y)`` per segment, or None when no fast path applies.
+
+    Parameters
+    ----------
+    plant, sensor, controller, digital
+        As for :func:`~fbr_core.closed_loop.simulate_closed_loop`.
+
+    Returns
+    -------
+    callable or None
+        ``make(inlet, setpoint) -> fun`` where ``inlet`` is a sequence of n2
+        callables ``t -> float`` (g/l), ``setpoint`` a callable ``t -> float``
+        (g/l), and ``fun(t, y)`` the derivative of the joint state
+        ``y = [x_plant, x_controller]``, an ndarray (n + n_states,).
+    """
+    net = plant.network
+    fs = net.float_sources
+    make_kernel = getattr(controller, "scalar_kernel", None)
+    if fs is None or make_kernel is None or plant.scheme.sparse:
+        return None
+    kernel = make_kernel(sensor.n)
+    if kernel is None:
+        return None
+    n1, n2, M, k, n, d0, A = plant._layout
+    nc = controller.n_states
+    L = np.eye(sensor.n) if sensor.identity else sensor.L
+    fw = np.asarray(kernel.weights, float) @ L  # functionals of [S_in, S at the plant's nodes]
+    nt = n2 * M
+    # rows: D xi2 for every flowing component, then the controller's functionals (inlet terms added per call)
+    lin = np.zeros((nt + fw.shape[0], n + nc))
+    for c in range(n2):
+        lin[c * M : (c + 1) * M, k + c * M : k + (c + 1) * M] = np.asarray(plant._D, float)
+    lin[nt:, sensor._slice] = fw[:, 1:]
+    d0l, fwin, comp = d0.tolist(), fw[:, 0].tolist(), sensor.component
+    blocks = [(c, c * M, (c + 1) * M) for c in range(n2)]
+    law, derivative = kernel.law, kernel.derivative
+    Fmin, Fmax = float(digital.Fmin), float(digital.Fmax)
+
+    def make(inlet, setpoint):
+        inlet = tuple(inlet)
+
+        def fun(t, y):
+            v = y.tolist()
+            a = (lin @ y).tolist()
+            sins = [f(t) for f in inlet]
+            sm = sins[comp]
+            meas = [g + w * sm for g, w in zip(a[nt:], fwin)]
+            xc = v[n:]
+            r = setpoint(t)
+            Fl = law(xc, meas, r)
+            F = min(max(Fl, Fmin), Fmax)  # digital.clip
+            q = -(F / A)
+            out, s2 = fs(v[:k], v[k:n])
+            for c, lo, hi in blocks:
+                sc = sins[c]
+                out += [(g + w * sc) * q + s for g, w, s in zip(a[lo:hi], d0l, s2[lo:hi])]
+            out += derivative(xc, meas, r, F, Fl)
+            return np.array(out)
+
+        return fun
+
+    return make
