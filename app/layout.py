@@ -44,6 +44,21 @@ _CSS = """
 """
 
 
+#: a first run on at most this many states is computed with the page; a larger one after it has loaded
+_SYNC_STATES = 100
+
+
+def state_count(s) -> int:
+    """ODE states of the settings' model plus, for a closed loop on its own plant, the plant's (per component)."""
+    def n(method, p, N):
+        return p + 1 if method == "collocation" else N
+
+    count = n(s.method, s.p, s.N)
+    if s.controller != "open" and s.plant != "same":
+        count += n(s.plant, s.plant_p, s.plant_N)
+    return count
+
+
 class _FloatSlider(pn.widgets.FloatSlider):
     # process a key press at once instead of after Panel's 50 ms debounce (the work is already off the loop)
     _priority_changes = ["value", "value_throttled"]
@@ -90,12 +105,16 @@ class Dashboard(pn.viewable.Viewer):
         if self._live():
             # the first run is part of the page (no empty plots); the slower stages follow once it has loaded
             pn.state.on_session_destroyed(self._shutdown)
-            self._gen = 1
             s, fd = self.state.settings, self.state.fd_scheme
-            main = compute_main(s)
-            self._apply_main(1, main)
-            self._update_url()
-            pn.state.onload(lambda: self._executor.submit(self._work, 1, s, fd, main))
+            if state_count(s) <= _SYNC_STATES:
+                self._gen = 1
+                main = compute_main(s)
+                self._apply_main(1, main)
+                self._update_url()
+                pn.state.onload(lambda: self._executor.submit(self._work, 1, s, fd, main))
+            else:  # a heavy first run: the page comes up at once and shows the progress
+                self._busy(True, f"simulating {s.controller} loop, {s.method} ...")
+                pn.state.onload(self.schedule)
         else:
             self.schedule()
 

@@ -44,7 +44,7 @@ SPECS = {f.key: f for f in FIELDS}
 #: slider range (start, end, step) per key; only keys present in FIELDS become controls
 CONTROLS: dict[str, tuple] = {
     # discretisation
-    "p": (1, 14, 1), "alpha": (-0.5, 8.0, 0.5), "beta": (-0.5, 8.0, 0.5), "N": (10, 2000, 10),
+    "p": (1, 14, 1), "alpha": (-0.5, 8.0, 0.5), "beta": (-0.5, 8.0, 0.5), "N": (10, 5000, 10),
     # model
     "k1": (0.1, 1.0, 0.05), "kd": (0.01, 0.2, 0.005), "mumax": (0.1, 1.0, 0.01), "Kc": (0.1, 2.0, 0.05),
     # inputs: flow, Sin disturbance, setpoint
@@ -61,7 +61,7 @@ CONTROLS: dict[str, tuple] = {
     "Fmin": (0.0, 0.002, 0.0001), "Fmax": (0.002, 0.02, 0.0005),
     # plant
     "plant_p": (1, 14, 1), "plant_alpha": (-0.5, 8.0, 0.5), "plant_beta": (-0.5, 8.0, 0.5),
-    "plant_N": (50, 2000, 10),
+    "plant_N": (50, 5000, 10),
     # run
     "t_end": (10.0, 400.0, 5.0),
 }
@@ -241,11 +241,26 @@ def compute_main(s: Settings) -> MainOutcome:
                        failure=failure)
 
 
-def compute_companions(s: Settings) -> dict:
+#: largest ODE state count for which the other controllers' runs are simulated beside the main one
+COMPANION_MAX_STATES = 1000
+
+
+def compute_companions(s: Settings, max_states: int = COMPANION_MAX_STATES) -> dict:
     """Stage 2: the settings under every other controller, ``{controller: result or message}``."""
+    from fbr_core.control import plant_of
+    from fbr_core.run import system_of
+
     out = {}
+    try:
+        n = max(system_of(s).n, plant_of(s).n)
+    except _FAILURES as exc:
+        return {c: describe_failure(exc) for c in controllers() if c != s.controller}
     for c in controllers():
         if c == s.controller:
+            continue
+        if n > max_states and c != "open":
+            out[c] = (f"not simulated beside the main run: {n} states (more than {max_states}) would take "
+                      f"minutes; choose controller={c} to run it")
             continue
         try:
             res = cached_run(replace(s, controller=c))

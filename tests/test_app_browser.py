@@ -94,7 +94,7 @@ def browser():
 class Session:
     """One browser context and page with its request and console log."""
 
-    def __init__(self, browser, server, query="", ready=True):
+    def __init__(self, browser, server, query="", ready=True, rendered=True):
         self.server = server
         self.ctx = browser.new_context(accept_downloads=True, viewport={"width": 1400, "height": 1000})
         self.page = self.ctx.new_page()
@@ -103,7 +103,8 @@ class Session:
         self.page.on("console", lambda m: self.errors.append(m.text) if m.type == "error" else None)
         self.page.on("pageerror", lambda e: self.errors.append(str(e)))
         self.page.goto(server["base"] + "/app" + query)
-        self.page.wait_for_function(RENDERED, timeout=60000)
+        self.page.wait_for_function(RENDERED if rendered else "() => window.Bokeh && Bokeh.documents.length > 0",
+                                    timeout=60000)
         if ready:
             self.wait_ready()
 
@@ -150,8 +151,8 @@ class Session:
 def session(browser, server):
     made = []
 
-    def open_(query="", ready=True):
-        s = Session(browser, server, query, ready)
+    def open_(query="", ready=True, rendered=True):
+        s = Session(browser, server, query, ready, rendered)
         made.append(s)
         return s
 
@@ -307,4 +308,20 @@ def test_no_request_leaves_the_server_and_no_console_errors(default_page):
         s.page.get_by_text(tab, exact=True).first.click()
         s.page.wait_for_timeout(300)
     assert s.requests and all("127.0.0.1" in u or u.startswith("data:") for u in s.requests)
+    s.check_clean()
+
+
+def test_heavy_setting_shows_progress_and_the_server_keeps_answering(session, server):
+    s = session("?scenario=fig3&method=upwind1&N=3000", ready=False, rendered=False)
+    s.page.wait_for_function("() => [...Bokeh.documents[0]._all_models.values()].some(m => m.css_classes &&"
+                             " m.css_classes.includes('fbr-status') && (m.text || '').includes('simulating'))",
+                             timeout=30000)
+    start = time.monotonic()
+    with urllib.request.urlopen(server["base"] + "/app/", timeout=30) as r:  # another user gets a page meanwhile
+        assert r.status == 200
+    assert time.monotonic() - start < 5.0
+    s.page.get_by_text("Profiles", exact=True).first.click()
+    s.page.wait_for_function(RENDERED, timeout=60000)
+    assert len(s.data("nodes", "z")) == 3001
+    s.wait_ready(timeout=90000)
     s.check_clean()
