@@ -19,7 +19,8 @@ accepts their outcomes.
 
 from __future__ import annotations
 
-import functools
+import collections
+import threading
 import time
 import urllib.parse
 from dataclasses import dataclass, field, fields, replace
@@ -206,8 +207,62 @@ def run_key(s: Settings) -> Settings:
     return replace(s, **{k: SPECS[k].default for k in unused})
 
 
-@functools.lru_cache(maxsize=24)
-def _cached_run(key: Settings) -> SimulationResult:
+def _nbytes(obj) -> int:
+    """Bytes of the arrays a result (or a comparison of results) holds."""
+    if isinstance(obj, SimulationResult):
+        arrays = [obj.t, obj.xi1, obj.xi2, obj.inlet, obj.F, obj.fixed_profile, obj.flowing_profile,
+                  *obj.signals.values()]
+        return int(sum(np.asarray(a).nbytes for a in arrays))
+    if isinstance(obj, Comparison):
+        return sum(_nbytes(e.result) for e in (obj.collocation, obj.fd) if e.result is not None)
+    return 0
+
+
+class ResultCache:
+    """Least-recently-used cache of pure results, bounded in entries and in bytes (thread-safe).
+
+    Keys are frozen settings, so sessions share computed numbers and never
+    state.  A value larger than a quarter of the budget is returned but not kept.
+    """
+
+    def __init__(self, max_bytes: float, max_items: int):
+        self.max_bytes, self.max_items = int(max_bytes), int(max_items)
+        self._data: collections.OrderedDict = collections.OrderedDict()
+        self._sizes: dict = {}
+        self._lock = threading.Lock()
+
+    @property
+    def nbytes(self) -> int:
+        return sum(self._sizes.values())
+
+    def __len__(self) -> int:
+        return len(self._data)
+
+    def get(self, key, compute):
+        with self._lock:
+            if key in self._data:
+                self._data.move_to_end(key)
+                return self._data[key]
+        value = compute()  # outside the lock: other keys stay available meanwhile
+        size = _nbytes(value)
+        if size <= self.max_bytes // 4:
+            with self._lock:
+                self._data[key] = value
+                self._sizes[key] = size
+                self._data.move_to_end(key)
+                while len(self._data) > self.max_items or self.nbytes > self.max_bytes:
+                    old, _ = self._data.popitem(last=False)
+                    self._sizes.pop(old, None)
+        return value
+
+
+#: the server-wide caches (about 300 MB at most together)
+RUNS = ResultCache(150e6, 32)
+REFERENCES = ResultCache(50e6, 8)
+COMPARISONS = ResultCache(100e6, 16)
+
+
+def _run_uncached(key: Settings) -> SimulationResult:
     if key.controller != "open":
         from fbr_core.control import run_closed_loop
 
@@ -217,8 +272,9 @@ def _cached_run(key: Settings) -> SimulationResult:
 
 
 def cached_run(s: Settings) -> SimulationResult:
-    """``run(s)`` through a cache keyed by :func:`run_key` (pure: sessions share results, never state)."""
-    return _cached_run(run_key(s))
+    """``run(s)`` through the cache keyed by :func:`run_key` (pure: sessions share results, never state)."""
+    key = run_key(s)
+    return RUNS.get(key, lambda: _run_uncached(key))
 
 
 def compute_main(s: Settings) -> MainOutcome:
@@ -350,21 +406,16 @@ def compute_performance(s: Settings, runs: dict) -> dict:
     return out
 
 
-@functools.lru_cache(maxsize=8)
-def _reference(s_ref: Settings) -> SimulationResult:
-    # a pure function of frozen settings: sessions share the cache, never state
-    return run(s_ref)
-
-
-@functools.lru_cache(maxsize=16)
 def _comparison(key: Settings, fd_scheme: str) -> Comparison:
-    return compare(key, fd_scheme, reference=_reference(reference_settings(key, REFERENCE_N)))
+    ref_key = reference_settings(key, REFERENCE_N)
+    return compare(key, fd_scheme, reference=REFERENCES.get(ref_key, lambda: run(ref_key)))
 
 
 def compute_comparison(s: Settings, fd_scheme: str) -> Comparison | str:
     """Stage 3: collocation and ``fd_scheme`` against the reference; a message if the reference fails."""
+    key = run_key(open_loop_settings(s))
     try:
-        return _comparison(run_key(open_loop_settings(s)), fd_scheme)
+        return COMPARISONS.get((key, fd_scheme), lambda: _comparison(key, fd_scheme))
     except (InputError, SimulationError, SteadyStateError, np.linalg.LinAlgError, ValueError) as exc:
         return describe_failure(exc)
 

@@ -183,3 +183,26 @@ def test_fig9_flags_the_flow_bound_and_the_performance_table_ranks_the_controlle
     assert not pi_after.settled and ad_after.settled
     assert ad_after.IAE < 0.05 * pi_after.IAE
     assert perf["open"][1].total_variation_F == 0.0
+
+
+def test_result_cache_is_bounded_in_entries_and_bytes():
+    from app.state import ResultCache
+
+    r = run(replace(SCENARIOS["fig3"].settings(), t_end=10.0))
+    size = r.t.nbytes + r.xi1.nbytes + r.xi2.nbytes + r.inlet.nbytes + r.F.nbytes + r.fixed_profile.nbytes \
+        + r.flowing_profile.nbytes + sum(v.nbytes for v in r.signals.values())
+    calls = []
+    by_count = ResultCache(max_bytes=10 * size, max_items=3)
+    by_bytes = ResultCache(max_bytes=4.5 * size, max_items=10)
+    for k in range(6):
+        assert by_count.get(k, lambda: calls.append(k) or r) is r
+        by_bytes.get(k, lambda: r)
+    assert len(by_count) == 3 and by_count.nbytes == 3 * size
+    assert len(by_bytes) == 4 and by_bytes.nbytes == 4 * size
+    by_count.get(5, lambda: calls.append("again") or r)
+    assert "again" not in calls  # a hit does not recompute
+    by_count.get(0, lambda: calls.append("evicted") or r)
+    assert "evicted" in calls  # the oldest went first
+    small = ResultCache(max_bytes=2 * size, max_items=10)
+    small.get("big", lambda: r)
+    assert len(small) == 0  # more than a quarter of the budget: returned, not kept
