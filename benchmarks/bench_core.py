@@ -21,8 +21,14 @@ Cases
   (only when ``app/`` is importable).  "lam move" sets a new lambda before
   each recompute (the adaptive run and the verdicts are recomputed, the
   PI and open-loop runs come from the dashboard's cache); "any move, runs
-  uncached" clears the dashboard's run cache first (a change of p, alpha,
-  beta or a model value: every run is recomputed).
+  uncached" clears the dashboard's run cache and fbr_core's operating-point
+  cache first (a change of p, alpha, beta or a model value: every run and
+  every verdict is recomputed; the comparison view's cache is kept, as before).
+
+The header gives the load average before and after and the BLAS thread
+setting: on 2 shared cores OpenBLAS's worker threads compete with the
+Python thread, and ``OPENBLAS_NUM_THREADS=1`` gives steadier (and here
+faster) timings.
 
 Run from the repository root: ``.venv/bin/python benchmarks/bench_core.py``
 (``--json`` for machine-readable output, ``--only NAME`` to run one case).
@@ -100,8 +106,12 @@ def _dashboard(repeats: int) -> dict:
         state.set_values(lam=float(next(lams)))
         state.recompute()
 
+    from fbr_core.control import clear_caches
+
     def uncached_move():
-        app_state._cached_run.cache_clear()
+        runs = app_state.RUNS
+        app_state.RUNS = app_state.ResultCache(runs.max_bytes, runs.max_items)
+        clear_caches()
         state.recompute()
 
     out = {"dashboard lam move": _time(lam_move, repeats), "dashboard any move, runs uncached": _time(uncached_move, repeats)}
@@ -120,16 +130,20 @@ def main(argv=None) -> int:
     ap.add_argument("--only", choices=tuple(CASES), action="append")
     args = ap.parse_args(argv)
     results = {}
+    load_before = os.getloadavg()
     for key, fn in CASES.items():
         if args.only and key not in args.only:
             continue
         results.update(fn(args.repeats))
+    load = {"before": load_before, "after": os.getloadavg(), "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS")}
     if args.json:
-        print(json.dumps(results))
+        print(json.dumps({"cases": results, "load": load}))
         return 0
     import fbr_core
 
     print(f"# fbr_core from {os.path.dirname(fbr_core.__file__)}, {args.repeats} repeats after one warm-up")
+    print(f"# load average (1, 5, 15 min) before {' '.join(f'{x:.2f}' for x in load['before'])}, after "
+          f"{' '.join(f'{x:.2f}' for x in load['after'])}; OPENBLAS_NUM_THREADS={load['OPENBLAS_NUM_THREADS'] or 'unset'}")
     print(f"| case | target (ms) | median (ms) | min - max (ms) |")
     print("| --- | ---: | ---: | ---: |")
     for key, r in results.items():

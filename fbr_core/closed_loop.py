@@ -340,15 +340,18 @@ def _truncate(t_out, Y, keep):
 
 # --- operating point and linearisation ---
 
-def operating_point(plant: DiscreteSystem, S_star: float, xi2_in, F_guess: float, component: int = 0):
+def operating_point(plant: DiscreteSystem, S_star: float, xi2_in, F_guess: float, component: int = 0,
+                    x0: np.ndarray | None = None):
     """Flow F (m^3/h) and discrete steady state x at which the plant's outlet equals ``S_star`` (g/l).
 
     Solved by Brent's method on F, each evaluation a discrete steady state;
     raises ValueError when no flow in (F_guess/20, 20 F_guess) reaches S_star.
+    ``x0`` is Newton's start at F_guess (default: the exact profile,
+    integrated in z).
     """
     iy = plant.outlet_index(component)
     xin = np.asarray(xi2_in, float).reshape(-1)
-    cache = {}
+    cache = {} if x0 is None else {"x": np.asarray(x0, float)}
 
     def out(F):
         x = discrete_steady_state(plant, F, xin, x0=cache.get("x"))

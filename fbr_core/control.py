@@ -15,6 +15,9 @@ entry points of the zero-dynamics and closed-loop verdicts used by
 
 from __future__ import annotations
 
+import functools
+from dataclasses import replace
+
 import numpy as np
 
 from .closed_loop import ClosedLoopSpectrum, closed_loop_spectrum, operating_point, simulate_closed_loop
@@ -27,6 +30,7 @@ from .stability import spectrum
 from .zero_dynamics import ZeroDynamics, zero_dynamics
 
 __all__ = ["plant_of", "controller_of", "digital_of", "gradient_weights", "run_closed_loop", "operating_point_of",
+           "cached_operating_point", "clear_caches",
            "zero_dynamics_of", "closed_loop_verdict_of", "linearizing_law_at", "performance_of"]
 
 
@@ -80,7 +84,7 @@ def run_closed_loop(s: Settings, check: bool = True, on_failure: str = "raise") 
                       setpoint_of, system_of)
 
     model = system_of(s)
-    plant = plant_of(s)
+    plant = model if s.plant == "same" else plant_of(s)
     if check:
         if s.plant == "same":
             check_stability(s, plant)
@@ -119,14 +123,62 @@ def operating_point_of(s: Settings, system: DiscreteSystem):
     The setpoint is ``S_star1``, else ``S_star0``, else the outlet of the
     steady state at F0 (then F* = F0).
     """
+    from .run import digester_of
     from .steady import discrete_steady_state
 
+    # Newton from the closed-form profile at F0 (the generic start integrates the steady profile in z)
+    X, S = digester_of(s).exact_steady_state(system.scheme.z, s.F0, s.Sin0)
+    x0 = system.pack(X[None, :], S[None, :])
     target = s.S_star1 if s.S_star1 is not None else s.S_star0
     if target is None:
-        x = discrete_steady_state(system, s.F0, [s.Sin0])
+        x = discrete_steady_state(system, s.F0, [s.Sin0], x0=x0)
         return float(x[system.outlet_index()]), float(s.F0), x
-    F, x = operating_point(system, target, [s.Sin0], s.F0)
+    F, x = operating_point(system, target, [s.Sin0], s.F0, x0=x0)
     return float(target), F, x
+
+
+#: the settings an operating point depends on (discretisation of model and plant, model, setpoint, inlet, F0)
+_OPERATING_POINT_KEYS = ("method", "p", "alpha", "beta", "N", "plant", "plant_p", "plant_alpha", "plant_beta",
+                         "plant_N", "A", "H", "k1", "kd", "mumax", "Kc", "S_star0", "S_star1", "Sin0", "F0")
+
+
+def _operating_point_key(s: Settings) -> tuple:
+    """The values of the keys an operating point reads: equal keys, equal operating points."""
+    return tuple(getattr(s, k) for k in _OPERATING_POINT_KEYS)
+
+
+def cached_operating_point(s: Settings, which: str = "model"):
+    """:func:`operating_point_of` for the controller's model (``which = "model"``) or the plant, cached.
+
+    The zero dynamics and both closed-loop verdicts of one set of settings
+    share one operating point, and a change of a controller's tuning (lam,
+    Kp, ...) needs none: the cache is keyed by the settings an operating
+    point reads.  The state is returned read-only (it is shared);
+    :func:`clear_caches` empties the cache.
+    """
+    if which not in ("model", "plant"):
+        raise ValueError(f"which must be 'model' or 'plant', got {which!r}")
+    return _operating_point_cached(_operating_point_key(s), "plant" if which == "plant" and s.plant != "same" else "model")
+
+
+@functools.lru_cache(maxsize=32)
+def _operating_point_cached(key: tuple, which: str):
+    s = replace(Settings(), **dict(zip(_OPERATING_POINT_KEYS, key)))
+    system = plant_of(s) if which == "plant" else _system(s)
+    r, F, x = operating_point_of(s, system)
+    x.setflags(write=False)
+    return r, F, x
+
+
+def clear_caches() -> None:
+    """Empty the operating-point cache of :func:`cached_operating_point`."""
+    _operating_point_cached.cache_clear()
+
+
+def _system(s: Settings) -> DiscreteSystem:
+    from .run import system_of
+
+    return system_of(s)
 
 
 def zero_dynamics_of(s: Settings) -> ZeroDynamics:
@@ -134,7 +186,7 @@ def zero_dynamics_of(s: Settings) -> ZeroDynamics:
     from .run import system_of
 
     system = system_of(s)
-    _, F, x = operating_point_of(s, system)
+    _, F, x = cached_operating_point(s, "model")
     return zero_dynamics(system, F, [s.Sin0], x=x)
 
 
@@ -164,8 +216,8 @@ def closed_loop_verdict_of(s: Settings) -> ClosedLoopSpectrum:
     if s.controller == "open":
         raise ValueError("controller=open has no closed loop; set controller=adaptive or controller=pi")
     model = system_of(s)
-    plant = plant_of(s)
-    r, F, x = operating_point_of(s, plant)
+    plant = model if s.plant == "same" else plant_of(s)
+    r, F, x = cached_operating_point(s, "plant")
     sensor = Sensor(plant, model.scheme.z)
     m_op = sensor.measure(x, s.Sin0)
     if s.controller == "pi":

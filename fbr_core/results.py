@@ -6,6 +6,8 @@ import csv
 import io
 import json
 from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Callable
 
 import numpy as np
 
@@ -33,7 +35,12 @@ class SimulationResult:
     z_fine : ndarray (nz,)
         Fine grid for the continuous profiles, m.
     fixed_profile, flowing_profile : ndarray (nt, n1, nz), (nt, n2, nz)
-        Profiles on ``z_fine`` through the scheme's interpolant, g/l.
+        Profiles on ``z_fine`` through the scheme's interpolant, g/l:
+        computed from ``profiles`` on first access, then kept.
+    profiles : callable
+        ``profiles() -> (fixed_profile, flowing_profile)``.  The profiles are
+        the largest arrays of a run (nt x nz values per component) and most
+        uses of a run (outlet, CSV, performance indices) never read them.
     fixed_names, flowing_names : tuple of str
     label : str
         The discretisation, e.g. "collocation p=4, alpha=0, beta=4".
@@ -51,13 +58,26 @@ class SimulationResult:
     F: np.ndarray
     nodes: np.ndarray
     z_fine: np.ndarray
-    fixed_profile: np.ndarray
-    flowing_profile: np.ndarray
+    profiles: Callable = field(repr=False)
     fixed_names: tuple
     flowing_names: tuple
     label: str
     signals: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
+
+    @cached_property
+    def _profile_pair(self) -> tuple:
+        return self.profiles()
+
+    @property
+    def fixed_profile(self) -> np.ndarray:
+        """Fixed components on ``z_fine``, (nt, n1, nz), g/l."""
+        return self._profile_pair[0]
+
+    @property
+    def flowing_profile(self) -> np.ndarray:
+        """Flowing components on ``z_fine``, (nt, n2, nz), g/l."""
+        return self._profile_pair[1]
 
     @property
     def z(self) -> np.ndarray:

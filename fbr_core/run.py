@@ -127,7 +127,10 @@ def spectrum_of(s: Settings) -> Spectrum:
         raise ValueError("method=characteristics is a reference solver, not an ODE system: it has no spectrum; "
                          "choose collocation, upwind1 or upwind2")
     system = system_of(s)
-    return spectrum(system, s.F0, [s.Sin0])
+    # Newton from the closed-form profile (the generic guess would integrate the steady profile in z)
+    X, S = digester_of(s).exact_steady_state(system.scheme.z, s.F0, s.Sin0)
+    x_ss = discrete_steady_state(system, s.F0, [s.Sin0], x0=system.pack(X[None, :], S[None, :]))
+    return spectrum(system, s.F0, [s.Sin0], x=x_ss)
 
 
 def largest_stable_p(s: Settings, p_max: int = 30) -> int | None:

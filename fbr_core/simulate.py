@@ -300,8 +300,10 @@ def build_result(system: DiscreteSystem, inputs: Inputs, t_out: np.ndarray, X: n
     inlet = inputs.inlet_at(t_out).reshape(nt, net.n2)
     F = np.asarray(inputs.F(t_out), float) * np.ones(nt) if F_values is None else np.asarray(F_values, float)
     z_fine = np.linspace(0.0, net.H, nz)
-    fixed_profile = system.profile(xi1, None, z_fine)
-    flowing_profile = system.profile(xi2, inlet, z_fine)
+
+    def profiles():
+        return system.profile(xi1, None, z_fine), system.profile(xi2, inlet, z_fine)
+
     sig = {}
     for key, f in (signals or {}).items():
         sig[key] = np.asarray(f(t_out) if callable(f) else f, float) * np.ones(nt)
@@ -309,6 +311,6 @@ def build_result(system: DiscreteSystem, inputs: Inputs, t_out: np.ndarray, X: n
         sig.update(extra)
     return SimulationResult(
         t=t_out, xi1=xi1, xi2=xi2, inlet=inlet, F=F, nodes=np.asarray(system.scheme.nodes, float),
-        z_fine=z_fine, fixed_profile=fixed_profile, flowing_profile=flowing_profile,
+        z_fine=z_fine, profiles=profiles,
         fixed_names=net.fixed, flowing_names=net.flowing, label=system.label, signals=sig, info=info or {},
     )
