@@ -87,14 +87,14 @@ def run_closed_loop(s: Settings, check: bool = True, on_failure: str = "raise") 
     plant = model if s.plant == "same" else plant_of(s)
     if check:
         if s.plant == "same":
-            check_stability(s, plant)
+            check_stability(s)
         else:
             sp_ = spectrum(plant, s.F0, [s.Sin0])
             if not sp_.stable:
                 raise UnstableDiscretisation(f"the plant {plant.label} is unstable in open loop "
                                              f"(max Re lambda = {sp_.max_real:.3g} 1/h); choose another plant")
         if model is not plant:
-            check_stability(s, model)
+            check_stability(s)
     x0 = initial_state(s, plant)
     sensor = Sensor(plant, model.scheme.z)
     ctrl = controller_of(s, model)
@@ -171,8 +171,11 @@ def _operating_point_cached(key: tuple, which: str):
 
 
 def clear_caches() -> None:
-    """Empty the operating-point cache of :func:`cached_operating_point`."""
+    """Empty the caches of :func:`cached_operating_point` and :func:`fbr_core.run.spectrum_of`."""
+    from .run import clear_spectrum_cache
+
     _operating_point_cached.cache_clear()
+    clear_spectrum_cache()
 
 
 def _system(s: Settings) -> DiscreteSystem:

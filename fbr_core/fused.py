@@ -75,12 +75,33 @@ def fused_rhs(plant: DiscreteSystem, sensor: Sensor, controller, digital: Digita
 
     def make(inlet, setpoint):
         inlet = tuple(inlet)
+        if n2 > 1:
+            def fun(t, y):
+                v = y.tolist()
+                a = (lin @ y).tolist()
+                sins = [f(t) for f in inlet]
+                sm = sins[comp]
+                meas = [g + w * sm for g, w in zip(a[nt:], fwin)]
+                xc = v[n:]
+                r = setpoint(t)
+                Fl = law(xc, meas, r)
+                F = min(max(Fl, Fmin), Fmax)  # digital.clip
+                q = -(F / A)
+                out, s2 = fs(v[:k], v[k:n])
+                for c, lo, hi in blocks:
+                    sc = sins[c]
+                    out += [(g + w * sc) * q + s for g, w, s in zip(a[lo:hi], d0l, s2[lo:hi])]
+                out += derivative(xc, meas, r, F, Fl)
+                return np.array(out)
 
-        def fun(t, y):
+            return fun
+
+        inlet0 = inlet[0]
+
+        def fun(t, y):  # one flowing component: the same without the per-component loop
             v = y.tolist()
             a = (lin @ y).tolist()
-            sins = [f(t) for f in inlet]
-            sm = sins[comp]
+            sm = inlet0(t)
             meas = [g + w * sm for g, w in zip(a[nt:], fwin)]
             xc = v[n:]
             r = setpoint(t)
@@ -88,9 +109,7 @@ def fused_rhs(plant: DiscreteSystem, sensor: Sensor, controller, digital: Digita
             F = min(max(Fl, Fmin), Fmax)  # digital.clip
             q = -(F / A)
             out, s2 = fs(v[:k], v[k:n])
-            for c, lo, hi in blocks:
-                sc = sins[c]
-                out += [(g + w * sc) * q + s for g, w, s in zip(a[lo:hi], d0l, s2[lo:hi])]
+            out += [(g + w * sm) * q + s for g, w, s in zip(a, d0l, s2)]  # zip stops at the M transport rows
             out += derivative(xc, meas, r, F, Fl)
             return np.array(out)
 

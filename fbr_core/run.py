@@ -5,6 +5,9 @@ This is the path the CLI and the dashboard share.
 
 from __future__ import annotations
 
+import functools
+from dataclasses import replace
+
 import numpy as np
 
 from .characteristics import characteristics_simulate
@@ -90,7 +93,7 @@ def run(s: Settings, check: bool = True) -> SimulationResult:
     else:
         system = system_of(s)
         if check:
-            check_stability(s, system)
+            check_stability(s)
         x0 = initial_state(s, system)
         res = simulate(system, inputs_of(s), x0, s.t_end, s.dt_out)
     res.signals["S_star"] = np.asarray(setpoint_of(s, float(res.S_out[0]))(res.t), float) * np.ones_like(res.t)
@@ -122,11 +125,37 @@ def check_non_negative(res: SimulationResult) -> None:
 
 
 def spectrum_of(s: Settings) -> Spectrum:
-    """Spectrum of the settings' discretisation at its discrete steady state (F0, Sin0)."""
+    """Spectrum of the settings' discretisation at its discrete steady state (F0, Sin0).
+
+    Cached by the settings it reads (discretisation, model, F0, Sin0): the
+    dashboard and every run of the same discretisation share it.  Its arrays
+    are read-only; :func:`clear_spectrum_cache` empties the cache.
+    """
     if s.method == "characteristics":
         raise ValueError("method=characteristics is a reference solver, not an ODE system: it has no spectrum; "
                          "choose collocation, upwind1 or upwind2")
-    system = system_of(s)
+    return _spectrum_cached(tuple(getattr(s, k) for k in _SPECTRUM_KEYS))
+
+
+#: the settings the spectrum of the settings' discretisation depends on
+_SPECTRUM_KEYS = ("method", "p", "alpha", "beta", "N", "A", "H", "k1", "kd", "mumax", "Kc", "F0", "Sin0")
+
+
+@functools.lru_cache(maxsize=64)
+def _spectrum_cached(key: tuple) -> Spectrum:
+    s = replace(Settings(), **dict(zip(_SPECTRUM_KEYS, key)))
+    sp_ = _spectrum_at_F0(s, system_of(s))
+    sp_.eigenvalues.setflags(write=False)
+    sp_.x_steady.setflags(write=False)
+    return sp_
+
+
+def clear_spectrum_cache() -> None:
+    """Empty the cache of :func:`spectrum_of`."""
+    _spectrum_cached.cache_clear()
+
+
+def _spectrum_at_F0(s: Settings, system: DiscreteSystem) -> Spectrum:
     # Newton from the closed-form profile (the generic guess would integrate the steady profile in z)
     X, S = digester_of(s).exact_steady_state(system.scheme.z, s.F0, s.Sin0)
     x_ss = discrete_steady_state(system, s.F0, [s.Sin0], x0=system.pack(X[None, :], S[None, :]))
@@ -148,12 +177,13 @@ def largest_stable_p(s: Settings, p_max: int = 30) -> int | None:
 
 
 def check_stability(s: Settings, system: DiscreteSystem | None = None) -> Spectrum:
-    """Spectrum of the settings' discretisation; raise :class:`UnstableDiscretisation` if unstable."""
+    """Spectrum of the settings' discretisation; raise :class:`UnstableDiscretisation` if unstable.
+
+    Without ``system`` (the settings' discretisation, if already built) the
+    cached :func:`spectrum_of` is used.
+    """
+    sp_ = spectrum_of(s) if system is None else _spectrum_at_F0(s, system)
     system = system or system_of(s)
-    # Newton from the closed-form profile (the generic guess would integrate the steady profile in z)
-    X, S = digester_of(s).exact_steady_state(system.scheme.z, s.F0, s.Sin0)
-    x_ss = discrete_steady_state(system, s.F0, [s.Sin0], x0=system.pack(X[None, :], S[None, :]))
-    sp_ = spectrum(system, s.F0, [s.Sin0], x=x_ss)
     if not sp_.stable:
         if s.method == "collocation":
             pmax = largest_stable_p(s, p_max=s.p - 1)
