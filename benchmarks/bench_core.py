@@ -14,7 +14,9 @@ Cases
 * ``upwind1_N500``: the same with upwind1, N = 500 (scenario fig4); target
   150 ms per run.
 * ``fig5``: ``run(scenario fig5)``, adaptive control, p = 4, 250 h; target
-  10 ms per run (only when the scenario exists).
+  10 ms per run (only when the scenario exists).  "caches cold" empties
+  fbr_core's caches (the spectrum of the discretisation, operating points)
+  before each run, as for the first run of new settings.
 * ``dashboard``: what the dashboard computes on one slider move of its
   default view (scenario fig5), ``app.state.DashboardState.recompute``
   with the reference solution cached, as in a live session; target 50 ms
@@ -63,6 +65,15 @@ def _time(fn, repeats: int) -> dict:
             "repeats": repeats}
 
 
+def _clear_caches():
+    """fbr_core's cache-emptying function, or a no-op for a checkout without caches."""
+    try:
+        from fbr_core.control import clear_caches
+    except ImportError:
+        return lambda: None
+    return clear_caches
+
+
 def _open_loop_cases(repeats: int) -> dict:
     from fbr_core.run import initial_state, inputs_of, run, system_of
     from fbr_core.scenarios import scenario_settings
@@ -85,8 +96,14 @@ def _fig5(repeats: int) -> dict:
 
     if "fig5" not in SCENARIOS:
         return {}
+    clear_caches = _clear_caches()
     s = scenario_settings("fig5")
-    return {"fig5 run": _time(lambda: run(s), repeats)}
+
+    def cold():
+        clear_caches()
+        return run(s)
+
+    return {"fig5 run": _time(lambda: run(s), repeats), "fig5 run, caches cold": _time(cold, repeats)}
 
 
 def _dashboard(repeats: int) -> dict:
@@ -106,11 +123,14 @@ def _dashboard(repeats: int) -> dict:
         state.set_values(lam=float(next(lams)))
         state.recompute()
 
-    from fbr_core.control import clear_caches
+    clear_caches = _clear_caches()
 
     def uncached_move():
-        runs = app_state.RUNS
-        app_state.RUNS = app_state.ResultCache(runs.max_bytes, runs.max_items)
+        if hasattr(app_state, "RUNS"):
+            runs = app_state.RUNS
+            app_state.RUNS = app_state.ResultCache(runs.max_bytes, runs.max_items)
+        else:  # an older dashboard: one lru_cache of runs
+            app_state._cached_run.cache_clear()
         clear_caches()
         state.recompute()
 
