@@ -44,6 +44,9 @@ _CSS = """
 """
 
 
+#: the busy indicator appears only when the main run takes longer than this
+_BUSY_AFTER_MS = 150
+
 #: a first run on at most this many states is computed with the page; a larger one after it has loaded
 _SYNC_STATES = 100
 
@@ -91,6 +94,7 @@ class Dashboard(pn.viewable.Viewer):
         self._doc = pn.state.curdoc
         self._location = pn.state.location if self._doc is not None else None
         self._gen = 0
+        self._applied = 0  # generation whose main run is on the page
         self._lock = threading.Lock()
         # one worker for the run the user waits for, one for the slower stages behind it
         self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fbr-main")
@@ -215,7 +219,6 @@ class Dashboard(pn.viewable.Viewer):
                                         loop_policy="once", show_loop_controls=False, css_classes=["fbr-time"],
                                         width=420)
         self.player.param.watch(self._on_time, "value")
-        self.time_label = pn.pane.Str("t = 0 h", css_classes=["fbr-time-label"])
         self.cmp_table = pn.pane.HTML("", css_classes=["fbr-table", "fbr-comparison"], sizing_mode="stretch_width")
         self.cmp_verdicts = pn.pane.HTML("", css_classes=["fbr-verdicts-comparison"], sizing_mode="stretch_width")
         cl = P.closed_loop
@@ -230,7 +233,7 @@ class Dashboard(pn.viewable.Viewer):
             sizing_mode="stretch_width", name="Closed loop")
         pr = P.profiles
         self.tab_profiles = pn.Column(
-            pn.Row(self.player, self.time_label),
+            self.player,
             pn.Row(pn.pane.Bokeh(pr["S"], sizing_mode="stretch_width"),
                    pn.pane.Bokeh(pr["X"], sizing_mode="stretch_width"), sizing_mode="stretch_width"),
             pn.pane.Bokeh(pr["heatmap"], sizing_mode="stretch_width"),
@@ -296,7 +299,6 @@ class Dashboard(pn.viewable.Viewer):
         k = int(np.clip(event.new, 0, r.t.size - 1))
         self._t_view = float(r.t[k])
         self.plots.update_profile(r, k)
-        self.time_label.object = f"t = {r.t[k]:.4g} h"
 
     def _set_quietly(self, widget, value):
         self._syncing = True
@@ -329,7 +331,12 @@ class Dashboard(pn.viewable.Viewer):
             gen = self._gen
         s, fd = self.state.settings, self.state.fd_scheme
         self._update_url()
-        self._busy(True, f"simulating {s.controller} loop, {s.method} ...")
+        text = f"simulating {s.controller} loop, {s.method} ..."
+        if self._live():
+            # a text change re-lays the page out in the browser (100-300 ms): only say "busy" when it is
+            self._doc.add_timeout_callback(partial(self._busy_if_running, gen, text), _BUSY_AFTER_MS)
+        else:
+            self._busy(True, text)
         if not self._live():
             self._work(gen, s, fd)
         else:
@@ -415,6 +422,10 @@ class Dashboard(pn.viewable.Viewer):
         traceback.print_exc()
         self._to_ui(self._internal_error, gen, f"Internal error ({type(exc).__name__}): {exc}")
 
+    def _busy_if_running(self, gen, text):
+        if not self._stale(gen) and self._applied != gen:
+            self._busy(True, text)
+
     def _busy_for(self, gen, text):
         if not self._stale(gen):
             self._busy(True, text)
@@ -445,6 +456,7 @@ class Dashboard(pn.viewable.Viewer):
     def _apply_main(self, gen, out):
         if self._stale(gen):
             return
+        self._applied = gen
         ok = self.state.accept_main(out)
         self._show_message()
         if not ok:
@@ -461,7 +473,6 @@ class Dashboard(pn.viewable.Viewer):
             self._syncing = False
         self._t_view = float(r.t[k])
         P.update_profile(r, k)
-        self.time_label.object = f"t = {r.t[k]:.4g} h"
 
     def _apply_companions(self, gen, companions, checks, perf):
         if self._stale(gen):

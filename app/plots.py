@@ -238,7 +238,11 @@ class Plots:
     def update_profile(self, result: SimulationResult, k: int):
         self.profile.data = profile_data(result, k)
         self.nodes.data = nodes_data(result, k)
-        self.time_marker.location = float(result.t[k])
+        t = float(result.t[k])
+        self.time_marker.location = t
+        # the time goes into the titles (a figure redraw), not into a text pane (a page re-layout)
+        self.profiles["S"].title.text = f"Substrate S(z) at t = {t:.4g} h"
+        self.profiles["X"].title.text = f"Biomass X(z) at t = {t:.4g} h"
 
     def update_comparison(self, cmp_):
         self.compare.data = comparison_data(cmp_)
