@@ -400,6 +400,8 @@ class Dashboard(pn.viewable.Viewer):
                 return
             if main_result is not None:
                 self._stage_two(gen, s, main_result)
+            else:  # the run was refused: the comparison view still gets this model's zero dynamics
+                self._to_ui(self._apply_zero_dynamics, gen, compute_verdicts(s))
             if self._stale(gen):
                 return
             self._to_ui(self._busy_for, gen, f"collocation vs {fd} vs reference (characteristics N={REFERENCE_N}) ...")
@@ -483,6 +485,12 @@ class Dashboard(pn.viewable.Viewer):
         self.plots.update_outlet(r, s.controller, companions)
         self.plots.update_zero_dynamics(checks.get("zero_dynamics_eigenvalues"))
         self.cl_verdicts.object = verdicts.closed_loop_html(s, self.state.spectrum, checks, companions)
+        self.cmp_verdicts.object = verdicts.zero_dynamics_html(checks)
+
+    def _apply_zero_dynamics(self, gen, checks):
+        if self._stale(gen):
+            return
+        self.plots.update_zero_dynamics(checks.get("zero_dynamics_eigenvalues"))
         self.cmp_verdicts.object = verdicts.zero_dynamics_html(checks)
 
     def _apply_comparison(self, gen, cmp_):
