@@ -112,7 +112,7 @@ def run_closed_loop(s: Settings, check: bool = True, on_failure: str = "raise") 
     res.info["plant"] = plant.label
     res.info["model"] = model.label
     res.info["controller"] = ctrl.label
-    if "failure" not in res.info:
+    if not res.info.get("failure"):
         check_non_negative(res)
     return res
 

@@ -27,6 +27,7 @@ from .results import SimulationResult
 from .run import run, system_of
 from .scenarios import scenario_settings
 from .settings import InputError, Settings
+from .simulate import SimulationError
 
 __all__ = ["reproduce", "FIGURES", "minimum_phase_table"]
 
@@ -224,9 +225,21 @@ def reproduce(out_dir: str, faithful_N: int = 400, progress=None) -> dict:
     s8 = scenario_settings("fig8")
     s8a = replace(s8, controller="adaptive", Ts=0.0)
     r8, r8a = _closed(s8), _closed(s8a)
-    r8f, r8af = _closed(replace(s8, **faithful)), _closed(replace(s8a, **faithful))
-    m["fig8"] = {"pi": _pi_numbers(s8, r8), "adaptive": _pi_numbers(s8a, r8a),
-                 "pi_faithful": _pi_numbers(replace(s8, **faithful), r8f),
+    r8af = _closed(replace(s8a, **faithful))
+    # driven bang-bang by the unstable PI, the upwind2 plant undershoots below zero at the sharp fronts (it is
+    # not positivity-preserving): then the loop is shown on the monotone upwind1 plant of the same grid
+    pi_plant = faithful
+    try:
+        r8f = _closed(replace(s8, **faithful))
+        pi_negative = ""
+    except SimulationError as exc:
+        pi_negative = str(exc)
+        pi_plant = dict(plant="upwind1", plant_N=faithful_N)
+        r8f = _closed(replace(s8, **pi_plant))
+    pi_plant_label = f"{pi_plant['plant']} N={faithful_N}"
+    m["fig8"] = {"pi": _pi_numbers(s8, r8), "adaptive": _pi_numbers(s8a, r8a), "pi_faithful_plant": pi_plant_label,
+                 "pi_faithful_negative": pi_negative,
+                 "pi_faithful": _pi_numbers(replace(s8, **pi_plant), r8f),
                  "adaptive_faithful": _pi_numbers(replace(s8a, **faithful), r8af),
                  "pi_closed_loop_Sin6": closed_loop_verdict_of(replace(s8, Sin0=6.0, S_star0=float(r8.S_out[0]))).max_real,
                  "pi_faithful_closed_loop": closed_loop_verdict_of(replace(s8, **faithful)).max_real}
@@ -236,8 +249,9 @@ def reproduce(out_dir: str, faithful_N: int = 400, progress=None) -> dict:
     with open(P("fig8_faithful_plant.csv"), "w") as fh:
         fh.write(_csv({"t": r8.t, "S_out_pi": _on(r8f, r8.t, r8f.S_out), "S_out_adaptive": _on(r8af, r8.t, r8af.S_out)}))
     _page("Fig. 8: PI (Kp = 0.1, Ti = 2 h, Ts = 0.5 h) against the adaptive controller",
-          f"Sin ramp 5 -> 6 g/l at 39-40 h. On the faithful upwind2 N={faithful_N} plant the PI "
-          f"{_failure_text(r8f)}, the adaptive controller {_failure_text(r8af)}.",
+          f"Sin ramp 5 -> 6 g/l at 39-40 h. On the faithful {pi_plant_label} plant the PI "
+          f"{_failure_text(r8f)}; on the upwind2 N={faithful_N} plant the adaptive controller {_failure_text(r8af)}."
+          + (f" (The PI run on the upwind2 plant was refused: {pi_negative})" if pi_negative else ""),
           [("S_out (g COD/l)", "t (h)", [("PI", r8.t, r8.S_out), ("adaptive", r8a.t, r8a.S_out),
                                          ("S*", r8.t, r8.signals["S_star"])]),
            ("F (m^3/h)", "t (h)", [("PI", r8.t, r8.F), ("adaptive", r8a.t, r8a.F)]),
@@ -380,7 +394,11 @@ def summary_markdown(m: dict) -> str:
           f"{_fmt(a8.get('performance_after_disturbance', {}).get('IAE'), '.3g')} g h/l. Linearised sampled PI at "
           f"Sin = 6: max Re = {f8['pi_closed_loop_Sin6']:+.4f} 1/h (stable).", "",
           f"**On the faithful plant (upwind2 N = {N})**: linearised continuous-time verdict for the sampled PI "
-          f"{f8['pi_faithful_closed_loop']:+.4f} 1/h; the PI run "
+          f"{f8['pi_faithful_closed_loop']:+.4f} 1/h; "
+          + (f"simulated there, the PI's bang-bang flow drives the upwind2 plant below zero at the sharp fronts "
+             f"({f8['pi_faithful_negative'].split(' (')[0]}: upwind2 is not positivity-preserving), so the run is "
+             f"shown on the monotone {f8['pi_faithful_plant']} plant, where it stays positive and " if f8["pi_faithful_negative"]
+             else "the PI run ")
           + (f"fails at t = {f8['pi_faithful']['t_last']:.1f} h" if f8["pi_faithful"]["failure"]
              else f"ends with max |S_out - S*| over the last 20 h = {f8['pi_faithful']['max_abs_error_last_20h']:.2e} g/l")
           + "; the adaptive run "

@@ -147,9 +147,20 @@ def test_faithful_plant_failure_is_raised_by_run():
         run(scenario_settings("fig5", {"plant": "upwind2", "plant_N": 100, "t_end": 80.0}))
 
 
-def test_fig8_pi_on_a_faithful_plant_is_unstable():
+def test_fig8_pi_drives_the_upwind2_plant_below_zero_and_says_so():
+    """Bang-bang flow makes sharp fronts; upwind2 is not positivity-preserving: the run is refused, not shown."""
+    from fbr_core.simulate import SimulationError
+
     s = scenario_settings("fig8", {"plant": "upwind2", "plant_N": 400, "t_end": 100.0})
+    with pytest.raises(SimulationError, match="negative concentration"):
+        run(s)
+
+
+def test_fig8_pi_on_a_faithful_plant_is_unstable():
+    # upwind1 is monotone: concentrations stay >= 0 whatever the flow does
+    s = scenario_settings("fig8", {"plant": "upwind1", "plant_N": 400, "t_end": 100.0})
     r = run(s)
+    assert r.xi2.min() > 0.1
     e = r.S_out - r.signals["S_star"]
     assert np.max(np.abs(e[r.t < 39])) < 5e-3
     assert np.max(np.abs(e[r.t > 80])) > 0.05
