@@ -58,7 +58,7 @@ CONTROLS: dict[str, tuple] = {
     # PI
     "Kp": (0.0, 0.5, 0.005), "Ti": (0.1, 10.0, 0.1),
     # digital implementation and actuator
-    "Ts": (0.0, 2.0, 0.05), "noise": (0.0, 0.05, 0.001), "delay": (0.0, 2.0, 0.05),
+    "Ts": (0.0, 2.0, 0.05), "noise": (0.0, 0.05, 0.001), "delay": (0.0, 2.0, 0.05), "seed": (0, 100, 1),
     "Fmin": (0.0, 0.002, 0.0001), "Fmax": (0.002, 0.02, 0.0005),
     # plant
     "plant_p": (1, 14, 1), "plant_alpha": (-0.5, 8.0, 0.5), "plant_beta": (-0.5, 8.0, 0.5),
