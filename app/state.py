@@ -210,9 +210,10 @@ def run_key(s: Settings) -> Settings:
 def _nbytes(obj) -> int:
     """Bytes of the arrays a result (or a comparison of results) holds."""
     if isinstance(obj, SimulationResult):
-        arrays = [obj.t, obj.xi1, obj.xi2, obj.inlet, obj.F, obj.fixed_profile, obj.flowing_profile,
-                  *obj.signals.values()]
-        return int(sum(np.asarray(a).nbytes for a in arrays))
+        arrays = [obj.t, obj.xi1, obj.xi2, obj.inlet, obj.F, *obj.signals.values()]
+        # the profiles on z_fine are computed on first access: count them as if they were
+        profiles = obj.t.size * (obj.xi1.shape[1] + obj.xi2.shape[1]) * obj.z_fine.size * 8
+        return int(sum(np.asarray(a).nbytes for a in arrays)) + profiles
     if isinstance(obj, Comparison):
         return sum(_nbytes(e.result) for e in (obj.collocation, obj.fd) if e.result is not None)
     return 0

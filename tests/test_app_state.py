@@ -190,7 +190,7 @@ def test_result_cache_is_bounded_in_entries_and_bytes():
 
     r = run(replace(SCENARIOS["fig3"].settings(), t_end=10.0))
     size = r.t.nbytes + r.xi1.nbytes + r.xi2.nbytes + r.inlet.nbytes + r.F.nbytes + r.fixed_profile.nbytes \
-        + r.flowing_profile.nbytes + sum(v.nbytes for v in r.signals.values())
+        + r.flowing_profile.nbytes + sum(v.nbytes for v in r.signals.values())  # profiles counted when lazy
     calls = []
     by_count = ResultCache(max_bytes=10 * size, max_items=3)
     by_bytes = ResultCache(max_bytes=4.5 * size, max_items=10)
