@@ -204,7 +204,47 @@ def run_key(s: Settings) -> Settings:
     open-loop runs in the cache.
     """
     unused = [k for k in _UNUSED.get(s.controller, ()) if available(k)]
-    return replace(s, **{k: SPECS[k].default for k in unused})
+    key = replace(s, **{k: SPECS[k].default for k in unused})
+    return replace(key, dt_out=output_interval(key))
+
+
+#: most stored values (output times x states) one dashboard run may hold: 1.5e6 floats = 12 MB
+MAX_STORED_VALUES = 1_500_000
+
+
+def state_count(s: Settings) -> int:
+    """ODE states of the larger of the settings' model and plant, from the settings alone."""
+    def count(method, p, N):
+        return 2 * (p + 1) if method == "collocation" else 2 * (N + 1)
+
+    n = count(s.method, s.p, s.N)
+    if s.controller != "open" and getattr(s, "plant", "same") != "same":
+        n = max(n, count(s.plant, s.plant_p, s.plant_N))
+    return n
+
+
+def output_interval(s: Settings) -> float:
+    """``dt_out``, widened (to a whole multiple of it) when the run would store more than MAX_STORED_VALUES.
+
+    A 250-h run on 5000 finite-difference points at the paper's 0.1 h would
+    hold 250 MB; the dashboard shows it at a coarser output grid instead and
+    says so (:func:`thinning_note`).
+    """
+    samples = s.t_end / s.dt_out + 1
+    factor = int(np.ceil(samples * state_count(s) / MAX_STORED_VALUES))
+    if factor <= 1:
+        return s.dt_out
+    return min(s.dt_out * factor, s.t_end)
+
+
+def thinning_note(s: Settings) -> str:
+    """A warning when :func:`output_interval` widened the output grid of ``s``; empty otherwise."""
+    dt = output_interval(s)
+    if dt == s.dt_out:
+        return ""
+    return (f"Output every {dt:.3g} h instead of {s.dt_out:g} h: {state_count(s)} states at every {s.dt_out:g} h "
+            f"would hold more than {MAX_STORED_VALUES * 8 / 1e6:.0f} MB for this session; lower N or plant_N for "
+            "a finer output grid.")
 
 
 def _nbytes(obj) -> int:
@@ -257,10 +297,10 @@ class ResultCache:
         return value
 
 
-#: the server-wide caches (about 300 MB at most together)
-RUNS = ResultCache(150e6, 32)
-REFERENCES = ResultCache(50e6, 8)
-COMPARISONS = ResultCache(100e6, 16)
+#: the server-wide caches (about 120 MB at most together; one run holds at most 12 MB, see output_interval)
+RUNS = ResultCache(64e6, 32)
+REFERENCES = ResultCache(24e6, 8)
+COMPARISONS = ResultCache(32e6, 16)
 
 
 def _run_uncached(key: Settings) -> SimulationResult:
@@ -294,7 +334,8 @@ def compute_main(s: Settings) -> MainOutcome:
     if failure:
         failure = (f"The closed loop broke down at t = {res.t[-1]:.4g} h: {failure}. The plots show the run up to "
                    "the failure: this is not a working design.")
-    return MainOutcome(s, res, spec, error="", warnings=_bound_warnings(s, res), elapsed=time.perf_counter() - start,
+    notes = tuple(n for n in (thinning_note(s),) if n)
+    return MainOutcome(s, res, spec, error="", warnings=notes + _bound_warnings(s, res), elapsed=time.perf_counter() - start,
                        failure=failure)
 
 
