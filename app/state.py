@@ -385,12 +385,14 @@ def compute_verdicts(s: Settings, max_states: int = VERDICT_MAX_STATES) -> dict:
     of the controller's model at the operating point, or a message string),
     ``zero_dynamics_eigenvalues`` (or None), and ``closed_loop`` (controller ->
     :class:`~fbr_core.closed_loop.ClosedLoopSpectrum` or a message) for the
-    adaptive law (adaptation frozen) and the PI on the settings' plant.
+    adaptive law (adaptation frozen) and the PI on the settings' plant, and
+    ``closed_loop_after`` (controller -> (settings, verdict)) at the operating
+    point after the Sin disturbance and the setpoint change.
     """
-    from fbr_core.control import closed_loop_verdict_of, plant_of, zero_dynamics_of
+    from fbr_core.control import after_disturbance, closed_loop_verdict_of, plant_of, zero_dynamics_of
     from fbr_core.run import system_of
 
-    out = {"zero_dynamics": "", "zero_dynamics_eigenvalues": None, "closed_loop": {}}
+    out = {"zero_dynamics": "", "zero_dynamics_eigenvalues": None, "closed_loop": {}, "closed_loop_after": {}}
     if s.method == "characteristics":
         out["zero_dynamics"] = ("method=characteristics is a reference solver, not a model a controller can use: "
                                 "choose collocation, upwind1 or upwind2")
@@ -421,6 +423,12 @@ def compute_verdicts(s: Settings, max_states: int = VERDICT_MAX_STATES) -> dict:
             out["closed_loop"][c] = closed_loop_verdict_of(replace(s, controller=c))
         except _FAILURES as exc:
             out["closed_loop"][c] = describe_failure(exc)
+        try:
+            after = after_disturbance(replace(s, controller=c))
+            if after is not None:
+                out["closed_loop_after"][c] = (after, closed_loop_verdict_of(after))
+        except _FAILURES as exc:
+            out["closed_loop_after"][c] = (None, describe_failure(exc))
     return out
 
 

@@ -31,9 +31,12 @@ def _loop_line(name: str, v, s: Settings) -> str:
     if isinstance(v, str):
         return f"{_esc(name)}: {_esc(v)}"
     how = f"sampled, Ts = {v.Ts:g} h" if v.Ts > 0 else "continuous"
-    measure = (f"max |multiplier| = {np.max(np.abs(v.multipliers)):.4g}" if v.multipliers is not None
-               else f"max Re λ = {v.max_real:.3g} 1/h")
-    return (f"{_esc(name)} ({how}, F* = {v.F:.4g} m³/h): {_badge(v.stable, 'stable', 'UNSTABLE')} ({measure})")
+    return (f"{_esc(name)} ({how}, F* = {v.F:.4g} m³/h): {_badge(v.stable, 'stable', 'UNSTABLE')} ({_measure(v)})")
+
+
+def _measure(v) -> str:
+    return (f"max |multiplier| = {np.max(np.abs(v.multipliers)):.4g}" if v.multipliers is not None
+            else f"max Re λ = {v.max_real:.3g} 1/h")
 
 
 def closed_loop_html(s: Settings, spectrum, checks: dict, companions: dict) -> str:
@@ -54,8 +57,16 @@ def closed_loop_html(s: Settings, spectrum, checks: dict, companions: dict) -> s
                          "model: the law would drive the remaining states unstable; this is not a working design "
                          "(change p, alpha, beta or N).</b>")
     names = {"adaptive": "Adaptive law linearised (adaptation frozen)", "pi": f"PI (Kp = {s.Kp:g}, Ti = {s.Ti:g} h)"}
+    after = checks.get("closed_loop_after", {})
     for c, v in checks.get("closed_loop", {}).items():
-        parts.append(_loop_line(names.get(c, c), v, s))
+        line = _loop_line(names.get(c, c), v, s)
+        if c in after:
+            s_after, v_after = after[c]
+            where = (f"after the disturbance (Sin = {s_after.Sin0:g} g/l, S* = {s_after.S_star0:.4g} g/l)"
+                     if s_after is not None else "after the disturbance")
+            line += f"; {where}: " + (_esc(v_after) if isinstance(v_after, str) else
+                                     _badge(v_after.stable, "stable", "UNSTABLE") + f" ({_measure(v_after)})")
+        parts.append(line)
     if s.plant != "same":
         parts.append(f"Plant: {_esc(s.plant)} (the controller measures S at its own nodes on the plant's profile)")
     for c, r in companions.items():

@@ -142,7 +142,7 @@ _DENSE_LIMIT = 3000
 
 def _control_verdicts(s, payload: dict) -> list:
     """Add the zero-dynamics and (with a controller) closed-loop verdicts to ``payload``; return text lines."""
-    from .control import closed_loop_verdict_of, plant_of, zero_dynamics_of
+    from .control import after_disturbance, closed_loop_verdict_of, plant_of, zero_dynamics_of
     from .run import system_of
 
     lines = []
@@ -160,8 +160,16 @@ def _control_verdicts(s, payload: dict) -> list:
             cl = closed_loop_verdict_of(s)
             payload["closed_loop_max_real"] = cl.max_real
             payload["closed_loop_stable"] = cl.stable
-            lines.append(f"closed loop ({s.controller}{', Ts = %g h' % s.Ts if s.Ts > 0 else ', continuous'}): "
-                         f"{'stable' if cl.stable else 'UNSTABLE'} (max Re lambda = {cl.max_real:.4g} 1/h)")
+            how = f"{s.controller}{', Ts = %g h' % s.Ts if s.Ts > 0 else ', continuous'}"
+            lines.append(f"closed loop ({how}): {'stable' if cl.stable else 'UNSTABLE'} "
+                         f"(max Re lambda = {cl.max_real:.4g} 1/h)")
+            after = after_disturbance(s)
+            if after is not None:
+                ca = closed_loop_verdict_of(after)
+                payload["closed_loop_after_max_real"] = ca.max_real
+                payload["closed_loop_after_stable"] = ca.stable
+                lines.append(f"closed loop after the disturbance (Sin = {after.Sin0:g} g/l, S* = {after.S_star0:.4g} "
+                             f"g/l): {'stable' if ca.stable else 'UNSTABLE'} (max Re lambda = {ca.max_real:.4g} 1/h)")
         else:
             payload["closed_loop_max_real"] = None
             payload["closed_loop_stable"] = None

@@ -30,7 +30,7 @@ from .stability import spectrum
 from .zero_dynamics import ZeroDynamics, zero_dynamics
 
 __all__ = ["plant_of", "controller_of", "digital_of", "gradient_weights", "run_closed_loop", "operating_point_of",
-           "cached_operating_point", "clear_caches",
+           "cached_operating_point", "clear_caches", "after_disturbance",
            "zero_dynamics_of", "closed_loop_verdict_of", "linearizing_law_at", "performance_of"]
 
 
@@ -230,6 +230,23 @@ def closed_loop_verdict_of(s: Settings) -> ClosedLoopSpectrum:
         ctrl, xc = linearizing_law_at(s, model, m_op, F)
     return closed_loop_spectrum(plant, sensor, ctrl, x, xc, F, r, [s.Sin0], Ts=s.Ts)
 
+
+
+def after_disturbance(s: Settings) -> Settings | None:
+    """The settings at the operating point the run ends at: Sin = Sin1 and the final setpoint.
+
+    A loop can be stable where it starts and unstable after the disturbance
+    (the paper's Fig. 9: its sampled PI is stable at Sin = 5 and unstable at
+    Sin = 6), so a verdict "at the operating point" must be given at both.
+    Returns None when neither Sin nor the setpoint changes.
+    """
+    final = s.S_star1 if s.S_star1 is not None else s.S_star0
+    if final is None:
+        final = cached_operating_point(s, "model")[0]
+    start = s.S_star0 if s.S_star0 is not None else cached_operating_point(s, "model")[0]
+    if s.Sin1 == s.Sin0 and (s.S_star_t <= 0 or final == start):
+        return None
+    return replace(s, Sin0=s.Sin1, S_star0=float(final), S_star1=None, S_star_t=0.0)
 
 
 def performance_of(s: Settings, res: SimulationResult, band: float = 0.01):

@@ -206,3 +206,36 @@ def test_result_cache_is_bounded_in_entries_and_bytes():
     small = ResultCache(max_bytes=2 * size, max_items=10)
     small.get("big", lambda: r)
     assert len(small) == 0  # more than a quarter of the budget: returned, not kept
+
+
+def test_fig9_verdict_is_given_before_and_after_the_disturbance():
+    """Fig. 9's sampled PI is stable at Sin = 5 and unstable at Sin = 6: the dashboard must say both."""
+    from app.state import compute_verdicts
+    from app.verdicts import closed_loop_html
+
+    s = SCENARIOS["fig9"].settings()
+    checks = compute_verdicts(s)
+    assert checks["closed_loop"]["pi"].stable
+    s_after, v_after = checks["closed_loop_after"]["pi"]
+    assert s_after.Sin0 == 6.0 and not v_after.stable
+    assert "after the disturbance (Sin = 6 g/l" in closed_loop_html(s, None, checks, {})
+
+
+def test_after_disturbance_is_none_without_a_change():
+    from fbr_core.control import after_disturbance
+
+    s = SCENARIOS["fig5"].settings()
+    assert after_disturbance(s).Sin0 == s.Sin1
+    assert after_disturbance(replace(s, Sin1=s.Sin0, S_star_t=0.0, S_star1=None)) is None
+
+
+def test_huge_runs_get_a_coarser_output_grid_and_say_so():
+    from app.state import MAX_STORED_VALUES, output_interval, run_key, state_count, thinning_note
+
+    s = SCENARIOS["fig5"].settings()
+    assert output_interval(s) == s.dt_out and thinning_note(s) == ""
+    big = replace(s, plant="upwind2", plant_N=5000)
+    dt = output_interval(big)
+    assert dt > s.dt_out and (big.t_end / dt + 1) * state_count(big) <= MAX_STORED_VALUES * 1.01
+    assert run_key(big).dt_out == dt
+    assert "Output every" in thinning_note(big) and "plant_N" in thinning_note(big)

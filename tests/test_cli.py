@@ -142,3 +142,11 @@ def test_bad_settings_file_exits_2_naming_the_problem(tmp_path, content, needle)
     code, out, err = fbr("simulate", "--settings", str(f))
     assert code == 2 and out == ""
     assert len(err.strip().splitlines()) == 1 and needle in err
+
+
+def test_spectrum_gives_fig9_verdict_before_and_after_the_disturbance():
+    code, out, err = fbr("spectrum", "--scenario", "fig9", "--json")
+    assert code == 0, err
+    d = json.loads(out)
+    assert d["closed_loop_stable"] is True and d["closed_loop_max_real"] < 0
+    assert d["closed_loop_after_stable"] is False and d["closed_loop_after_max_real"] > 0.1
