@@ -29,7 +29,7 @@ import numpy as np
 import param
 
 from fbr_core.compare import FD_SCHEMES, REFERENCE_N, Comparison, compare, open_loop_settings, reference_settings
-from fbr_core.results import SimulationResult
+from fbr_core.results import SimulationResult, compacted
 from fbr_core.run import UnstableDiscretisation, run, spectrum_of
 from fbr_core.scenarios import SCENARIOS
 from fbr_core.settings import FIELDS, InputError, Settings
@@ -263,7 +263,7 @@ class ResultCache:
     """Least-recently-used cache of pure results, bounded in entries and in bytes (thread-safe).
 
     Keys are frozen settings, so sessions share computed numbers and never
-    state.  A value larger than a quarter of the budget is returned but not kept.
+    state.  A value larger than half the budget is returned but not kept.
     """
 
     def __init__(self, max_bytes: float, max_items: int):
@@ -286,7 +286,7 @@ class ResultCache:
                 return self._data[key]
         value = compute()  # outside the lock: other keys stay available meanwhile
         size = _nbytes(value)
-        if size <= self.max_bytes // 4:
+        if size <= self.max_bytes // 2:
             with self._lock:
                 self._data[key] = value
                 self._sizes[key] = size
@@ -297,10 +297,11 @@ class ResultCache:
         return value
 
 
-#: the server-wide caches (about 120 MB at most together; one run holds at most 12 MB, see output_interval)
-RUNS = ResultCache(64e6, 32)
-REFERENCES = ResultCache(24e6, 8)
-COMPARISONS = ResultCache(32e6, 16)
+#: the server-wide caches (72 MB at most together).  Cached results are compacted (node values at about 101
+#: nodes: fbr_core.results.compacted), so the default view's reference (250 h on 400 cells) holds 8 MB.
+RUNS = ResultCache(24e6, 32)
+REFERENCES = ResultCache(20e6, 8)
+COMPARISONS = ResultCache(28e6, 16)
 
 
 def _run_uncached(key: Settings) -> SimulationResult:
@@ -308,8 +309,8 @@ def _run_uncached(key: Settings) -> SimulationResult:
         from fbr_core.control import run_closed_loop
 
         # a loop that breaks down is shown up to the failure (info["failure"] says why), not hidden
-        return run_closed_loop(key, on_failure="truncate")
-    return run(key)
+        return compacted(run_closed_loop(key, on_failure="truncate"))
+    return compacted(run(key))
 
 
 def cached_run(s: Settings) -> SimulationResult:
@@ -458,7 +459,10 @@ def compute_performance(s: Settings, runs: dict) -> dict:
 
 def _comparison(key: Settings, fd_scheme: str) -> Comparison:
     ref_key = reference_settings(key, REFERENCE_N)
-    return compare(key, fd_scheme, reference=REFERENCES.get(ref_key, lambda: run(ref_key)))
+    cmp_ = compare(key, fd_scheme, reference=REFERENCES.get(ref_key, lambda: compacted(run(ref_key))))
+    if cmp_.fd.result is not None:
+        cmp_ = replace(cmp_, fd=replace(cmp_.fd, result=compacted(cmp_.fd.result)))
+    return cmp_
 
 
 def compute_comparison(s: Settings, fd_scheme: str) -> Comparison | str:

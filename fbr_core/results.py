@@ -5,13 +5,13 @@ from __future__ import annotations
 import csv
 import io
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Callable
 
 import numpy as np
 
-__all__ = ["SimulationResult"]
+__all__ = ["SimulationResult", "compacted"]
 
 
 @dataclass
@@ -142,3 +142,24 @@ class SimulationResult:
     def is_finite(self) -> bool:
         """True when every state value is finite."""
         return bool(np.all(np.isfinite(self.xi1)) and np.all(np.isfinite(self.xi2)))
+
+
+def compacted(res: SimulationResult, max_nodes: int = 101) -> SimulationResult:
+    """A copy of ``res`` that keeps the node values at about ``max_nodes`` nodes only.
+
+    For fine grids (finite differences, the reference) the node values are
+    by far the largest part of a result (times x N x components).  The copy
+    keeps every output time, the inlet and the outlet exactly, the profiles
+    on ``z_fine`` computed from all nodes, and the node values at evenly
+    spaced nodes (the outlet always among them); ``info["nodes_kept"]`` says
+    how many.  A result with at most ``max_nodes`` nodes is returned as is.
+    """
+    M = res.xi2.shape[2]
+    if M <= max_nodes:
+        return res
+    pair = (res.fixed_profile, res.flowing_profile)
+    idx = np.unique(np.r_[np.linspace(0, M - 1, max_nodes).round().astype(int), M - 1])
+    out = replace(res, xi1=res.xi1[:, :, idx].copy(), xi2=res.xi2[:, :, idx].copy(),
+                  nodes=np.r_[res.nodes[0], res.nodes[1:][idx]], profiles=lambda: pair,
+                  signals=dict(res.signals), info={**res.info, "nodes_kept": f"{idx.size} of {M}"})
+    return out

@@ -4,4 +4,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
+# Each session computes in its own worker thread; glibc gives every thread its own malloc arena, which keeps
+# freed result arrays resident. Two arenas keep the server's memory flat (tests/test_soak.py measures it).
+export MALLOC_ARENA_MAX=${MALLOC_ARENA_MAX:-2}
 exec .venv/bin/panel serve app --address 127.0.0.1 --port 5006 --allow-websocket-origin 127.0.0.1:5006 --allow-websocket-origin localhost:5006 "$@"

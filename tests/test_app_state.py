@@ -203,9 +203,9 @@ def test_result_cache_is_bounded_in_entries_and_bytes():
     assert "again" not in calls  # a hit does not recompute
     by_count.get(0, lambda: calls.append("evicted") or r)
     assert "evicted" in calls  # the oldest went first
-    small = ResultCache(max_bytes=2 * size, max_items=10)
+    small = ResultCache(max_bytes=1.9 * size, max_items=10)
     small.get("big", lambda: r)
-    assert len(small) == 0  # more than a quarter of the budget: returned, not kept
+    assert len(small) == 0  # more than half the budget: returned, not kept
 
 
 def test_fig9_verdict_is_given_before_and_after_the_disturbance():
@@ -239,3 +239,29 @@ def test_huge_runs_get_a_coarser_output_grid_and_say_so():
     assert dt > s.dt_out and (big.t_end / dt + 1) * state_count(big) <= MAX_STORED_VALUES * 1.01
     assert run_key(big).dt_out == dt
     assert "Output every" in thinning_note(big) and "plant_N" in thinning_note(big)
+
+
+def test_the_default_views_runs_fit_their_caches():
+    """A slider move must find the reference and the comparison in the cache (else each move costs ~2 s)."""
+    from app.state import COMPARISONS, REFERENCES, RUNS, _nbytes, cached_run
+
+    s = SCENARIOS["fig5"].settings()
+    a, b = compute_comparison(s, "upwind1"), compute_comparison(s, "upwind1")
+    assert a is b and a.reference is b.reference
+    assert _nbytes(a.reference) <= REFERENCES.max_bytes // 2
+    assert cached_run(s) is cached_run(s)
+    assert _nbytes(a) <= COMPARISONS.max_bytes // 2 and _nbytes(cached_run(s)) <= RUNS.max_bytes // 2
+
+
+def test_compacted_results_keep_outlet_and_profiles_and_thin_the_nodes():
+    from fbr_core.results import compacted
+
+    r = run(replace(SCENARIOS["fig4"].settings(), N=500, t_end=20.0))
+    c = compacted(r)
+    assert c.xi2.shape[2] == 101 and c.nodes.size == 102 and c.info["nodes_kept"] == "101 of 500"
+    assert np.array_equal(c.S_out, r.S_out) and np.array_equal(c.F, r.F)
+    assert np.array_equal(c.flowing_profile, r.flowing_profile) and np.array_equal(c.fixed_profile, r.fixed_profile)
+    k = np.searchsorted(r.nodes[1:], c.nodes[1:])
+    assert np.array_equal(c.xi2, r.xi2[:, :, k])
+    small = run(replace(SCENARIOS["fig3"].settings(), t_end=5.0))
+    assert compacted(small) is small

@@ -58,7 +58,9 @@ def soak_server(tmp_path_factory):
     cmd = [str(panel) if panel.exists() else "panel", "serve", "app", "--address", "127.0.0.1", "--port", str(port),
            "--allow-websocket-origin", f"127.0.0.1:{port}"]
     fh = open(log, "w")
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True)
+    # the environment of scripts/serve.sh (MALLOC_ARENA_MAX: see there)
+    env = {**os.environ, "MALLOC_ARENA_MAX": "2"}
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True, env=env)
     base = f"http://127.0.0.1:{port}"
     try:
         deadline = time.monotonic() + 60
