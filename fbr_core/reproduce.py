@@ -17,14 +17,13 @@ from __future__ import annotations
 import csv
 import io
 import os
-import time
 from dataclasses import replace
 
 import numpy as np
 
 from .control import closed_loop_verdict_of, performance_of, run_closed_loop, zero_dynamics_of
 from .results import SimulationResult
-from .run import run, system_of
+from .run import run
 from .scenarios import scenario_settings
 from .settings import InputError, Settings
 from .simulate import SimulationError

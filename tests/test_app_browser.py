@@ -6,11 +6,7 @@ each test checks that none left the server and none was an error.
 """
 
 import html
-import os
-import signal
-import socket
 import subprocess
-import sys
 import time
 import urllib.request
 from pathlib import Path
@@ -18,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from fbr_core.scenarios import SCENARIOS
+from served import served_app
 from fbr_core.settings import settings_from_json
 
 pytestmark = pytest.mark.browser
@@ -44,41 +41,10 @@ READY = ("() => [...Bokeh.documents[0]._all_models.values()].some(m => m.css_cla
          " m.css_classes.includes('fbr-status') && (m.text || '').includes('ready'))")
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture(scope="module")
 def server():
-    port = _free_port()
-    cmd = [str(ROOT / ".venv" / "bin" / "panel") if (ROOT / ".venv" / "bin" / "panel").exists() else "panel",
-           "serve", "app", "--address", "127.0.0.1", "--port", str(port),
-           "--allow-websocket-origin", f"127.0.0.1:{port}"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True)
-    base = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                with urllib.request.urlopen(base + "/app", timeout=5) as r:
-                    if r.status == 200:
-                        break
-            except OSError:
-                pass
-            if proc.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError("panel serve did not answer: " + (proc.stdout.read() if proc.stdout else ""))
-            time.sleep(0.3)
-        yield {"base": base, "port": port, "proc": proc}
-    finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+    with served_app() as srv:
+        yield srv
 
 
 @pytest.fixture(scope="module")
@@ -322,6 +288,9 @@ def test_heavy_setting_shows_progress_and_the_server_keeps_answering(session, se
     assert time.monotonic() - start < 5.0
     s.page.get_by_text("Profiles", exact=True).first.click()
     s.page.wait_for_function(RENDERED, timeout=60000)
-    assert len(s.data("nodes", "z")) == 3001
+    # the cached run keeps node values at 101 of the 3000 grid points (fbr_core.results.compacted): the node
+    # markers are that many plus the inlet; the profile itself comes from every node
+    assert len(s.data("nodes", "z")) == 102
+    assert len(s.data("profile", "z")) == 101
     s.wait_ready(timeout=90000)
     s.check_clean()

@@ -27,8 +27,8 @@ def test_reference_starts_at_exact_outlet_and_settles_at_new_steady_state(refere
 
 
 def test_reference_outlet_rises_when_the_step_reaches_the_outlet(reference):
+    # v = 0.1 m/h: the Sin step needs H/v = 10 h to reach the outlet, at t = 15 h
     t, S = reference.t, reference.S_out
-    v = 0.1  # m/h: the front needs H/v = 10 h to cross the bed
     before = S[(t > 5) & (t < 14.9)]
     assert np.all(np.abs(before - S[0]) < 1e-6)  # the scheme's own steady state is O(dz^2) away
     assert S[np.searchsorted(t, 15.05)] > S[0] * 1.25

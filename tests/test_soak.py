@@ -17,15 +17,14 @@ sliders' extremes), spread round-robin over the sessions.  Bounded in count
 import os
 import random
 import re
-import signal
-import subprocess
 import time
 import urllib.request
 from pathlib import Path
 
 import pytest
 
-from test_app_browser import CHROMIUM, CHROMIUM_ARGS, READY, RENDERED, SLIDERS, _free_port
+from served import served_app
+from test_app_browser import CHROMIUM, CHROMIUM_ARGS, READY, RENDERED, SLIDERS
 
 pytestmark = pytest.mark.browser
 
@@ -52,37 +51,11 @@ def rss_mb(pid: int) -> float:
 
 @pytest.fixture(scope="module")
 def soak_server(tmp_path_factory):
-    port = _free_port()
     log = tmp_path_factory.mktemp("soak") / "server.log"
-    panel = ROOT / ".venv" / "bin" / "panel"
-    cmd = [str(panel) if panel.exists() else "panel", "serve", "app", "--address", "127.0.0.1", "--port", str(port),
-           "--allow-websocket-origin", f"127.0.0.1:{port}"]
-    fh = open(log, "w")
     # the environment of scripts/serve.sh (MALLOC_ARENA_MAX: see there)
     env = {**os.environ, "MALLOC_ARENA_MAX": "2"}
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True, env=env)
-    base = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                with urllib.request.urlopen(base + "/app", timeout=5) as r:
-                    if r.status == 200:
-                        break
-            except OSError:
-                pass
-            if proc.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError("panel serve did not answer: " + log.read_text())
-            time.sleep(0.3)
-        yield {"base": base, "port": port, "proc": proc, "log": log}
-    finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-        fh.close()
+    with open(log, "w") as fh, served_app(stdout=fh, env=env) as srv:
+        yield {**srv, "log": log}
 
 
 def test_soak_500_changes_5_sessions(soak_server):
