@@ -239,10 +239,11 @@ class AdaptiveLinearizingController:
         G = self.w @ m
         if np.any(-G < 1.001 * self.G_MIN):
             raise ControlLawError(
-                f"the linearizing law is undefined at t = {float(np.max(t)):.4g} h: the outlet gradient G has "
-                f"risen to {float(np.max(G)):.3g} g/l/m (it must stay below -{self.G_MIN:g} g/l/m: the measured "
-                "profile no longer decreases towards the outlet); the loop is unstable on this plant: lower lam, "
-                "use the PI controller or a minimum-phase discretisation")
+                f"the linearizing law is undefined at t = {float(np.max(t)):.4g} h: the outlet gradient G it "
+                f"divides by has climbed to the guard -{self.G_MIN:g} g/l/m (G must stay clearly negative: the "
+                "measured profile no longer decreases towards the outlet, and F = A(...)/(-G) would blow up); "
+                "the loop is unstable on this plant: lower lam, use the PI controller or a minimum-phase "
+                "discretisation")
 
     def law(self, t, xc, m, r):
         Y = m[-1]
