@@ -10,8 +10,9 @@ sliders' extremes), spread round-robin over the sessions.  Bounded in count
   left (no state crosses between sessions) and reports ready or a message;
 * the server's resident memory grew by less than 100 MB from after the
   warm-up (which fills the dashboard's bounded result caches) to the end;
-* the server log holds no exception and no page logged a console error or
-  requested anything outside the server.
+* the server log holds no exception while the sessions run, and no page
+  logged a console error or requested anything outside the server (at
+  teardown only tornado's "client went away" errors are tolerated).
 """
 
 import os
@@ -121,6 +122,7 @@ def test_soak_500_changes_5_sessions(soak_server):
 
         with urllib.request.urlopen(soak_server["base"] + "/app", timeout=30) as r:
             assert r.status == 200
+        during = soak_server["log"].read_text()  # the log of the soak itself, before any page goes away
         fresh = browser.new_page()
         fresh.goto(soak_server["base"] + "/app")
         fresh.wait_for_function(RENDERED, timeout=120000)
@@ -134,8 +136,14 @@ def test_soak_500_changes_5_sessions(soak_server):
             ctx.close()
         browser.close()
 
-    log = soak_server["log"].read_text()
-    bad = [line for line in log.splitlines() if re.search(r"Traceback|Exception|\bERROR\b", line)]
+    bad = [line for line in during.splitlines() if re.search(r"Traceback|Exception|\bERROR\b", line)]
+    # closing five pages at once can catch the server mid-push: tornado then logs WebSocketClosedError /
+    # StreamClosedError for the gone clients; anything else logged at teardown is an error of ours
+    after = soak_server["log"].read_text()[len(during):]
+    allowed = r"Traceback|Task exception was never retrieved|future: <Task|WebSocketClosedError|StreamClosedError|" \
+              r"During handling|^\s|^$|WebSocket connection closed|shutting down|raise WebSocketClosedError|await fut"
+    bad += [line for line in after.splitlines() if re.search(r"Error|Exception|Traceback", line)
+            and not re.search(allowed, line)]
     report.update(changes=CHANGES, sessions=SESSIONS, mem_loaded_mb=round(mem_loaded, 1),
                   mem_before_mb=round(mem_before, 1), mem_after_mb=round(mem_after, 1),
                   change_seconds=round(changed_at - start, 1), settle_seconds=round(settled_at - changed_at, 1))
