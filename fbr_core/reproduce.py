@@ -50,6 +50,11 @@ def _csv(columns: dict) -> str:
     return buf.getvalue()
 
 
+def _write_csv(path: str, cols: dict) -> None:
+    with open(path, "w") as fh:
+        fh.write(_csv(cols))
+
+
 def _page(title: str, note: str, panels: list, path: str) -> None:
     """Write a Bokeh page: ``panels`` is a list of (y_label, x_label, [(name, x, y), ...])."""
     from bokeh.embed import file_html
@@ -133,8 +138,7 @@ def reproduce(out_dir: str, faithful_N: int = 400, progress=None) -> dict:
         cols3[f"S_out_a{a}b{b}"] = r.S_out
         curves3.append((f"collocation p=4, {key}", r.t, r.S_out))
         m["fig3"][key] = {"rms_error": _rms(r.S_out, ref.S_out), "wall_time": r.info["wall_time"]}
-    with open(P("fig3.csv"), "w") as fh:
-        fh.write(_csv(cols3))
+    _write_csv(P("fig3.csv"), cols3)
     _page("Fig. 3: open loop, Sin step 5 -> 6 g/l at t = 5 h, collocation p = 4",
           "Outlet substrate for three Jacobi (alpha, beta); the reference is the method of characteristics.",
           [("S_out (g COD/l)", "t (h)", curves3)], P("fig3.html"))
@@ -158,8 +162,7 @@ def reproduce(out_dir: str, faithful_N: int = 400, progress=None) -> dict:
                  "N_match": match,
                  "time_ratio_at_match": (scan[match]["wall_time"] / t_coll) if match else None,
                  "time_ratio_N500": scan[500]["wall_time"] / t_coll}
-    with open(P("fig4.csv"), "w") as fh:
-        fh.write(_csv(cols4))
+    _write_csv(P("fig4.csv"), cols4)
     _page("Fig. 4: open loop, first-order upwind finite differences",
           f"RMS outlet error against the reference: collocation p=4 {e_coll:.2e} g/l; upwind1 "
           + ", ".join(f"N={N}: {v['rms_error']:.2e}" for N, v in scan.items()) + ".",
@@ -197,8 +200,7 @@ def reproduce(out_dir: str, faithful_N: int = 400, progress=None) -> dict:
         cols6[f"S_t{int(tt)}"] = r5.flowing_profile[i, 0]
         curves6.append((f"t = {r5.t[i]:g} h", r5.z_fine, r5.flowing_profile[i, 0]))
     m["fig6"] = {"S_in_bed_t250": float(r5.flowing_profile[-1, 0, 0]), "S_out_t250": float(r5.S_out[-1])}
-    with open(P("fig6.csv"), "w") as fh:
-        fh.write(_csv(cols6))
+    _write_csv(P("fig6.csv"), cols6)
     _page("Fig. 6: substrate profiles S(z) of the Fig. 5 run",
           "Through the collocation interpolant of the 4-point model.",
           [("S (g COD/l)", "z (m)", curves6)], P("fig6.html"))
@@ -242,11 +244,11 @@ def reproduce(out_dir: str, faithful_N: int = 400, progress=None) -> dict:
                  "adaptive_faithful": _pi_numbers(replace(s8a, **faithful), r8af),
                  "pi_closed_loop_Sin6": closed_loop_verdict_of(replace(s8, Sin0=6.0, S_star0=float(r8.S_out[0]))).max_real,
                  "pi_faithful_closed_loop": closed_loop_verdict_of(replace(s8, **faithful)).max_real}
-    with open(P("fig8.csv"), "w") as fh:
-        fh.write(_csv({"t": r8.t, "S_out_pi": r8.S_out, "F_pi": r8.F, "S_out_adaptive": _on(r8a, r8.t, r8a.S_out),
-                       "F_adaptive": _on(r8a, r8.t, r8a.F), "S_star": r8.signals["S_star"]}))
-    with open(P("fig8_faithful_plant.csv"), "w") as fh:
-        fh.write(_csv({"t": r8.t, "S_out_pi": _on(r8f, r8.t, r8f.S_out), "S_out_adaptive": _on(r8af, r8.t, r8af.S_out)}))
+    _write_csv(P("fig8.csv"), {"t": r8.t, "S_out_pi": r8.S_out, "F_pi": r8.F,
+                               "S_out_adaptive": _on(r8a, r8.t, r8a.S_out), "F_adaptive": _on(r8a, r8.t, r8a.F),
+                               "S_star": r8.signals["S_star"]})
+    _write_csv(P("fig8_faithful_plant.csv"), {"t": r8.t, "S_out_pi": _on(r8f, r8.t, r8f.S_out),
+                                              "S_out_adaptive": _on(r8af, r8.t, r8af.S_out)})
     _page("Fig. 8: PI (Kp = 0.1, Ti = 2 h, Ts = 0.5 h) against the adaptive controller",
           f"Sin ramp 5 -> 6 g/l at 39-40 h. On the faithful {pi_plant_label} plant the PI "
           f"{_failure_text(r8f)}; on the upwind2 N={faithful_N} plant the adaptive controller {_failure_text(r8af)}."
@@ -265,10 +267,9 @@ def reproduce(out_dir: str, faithful_N: int = 400, progress=None) -> dict:
                  "closed_loop_Sin6": closed_loop_verdict_of(replace(s9, Sin0=6.0, S_star0=float(r9.S_out[0]))).max_real,
                  "closed_loop_continuous_Sin6": closed_loop_verdict_of(
                      replace(s9, Ts=0.0, Sin0=6.0, S_star0=float(r9.S_out[0]))).max_real}
-    with open(P("fig9.csv"), "w") as fh:
-        fh.write(_csv({"t": r9.t, "S_out_sampled": r9.S_out, "F_sampled": r9.F,
-                       "S_out_continuous": _on(r9c, r9.t, r9c.S_out), "F_continuous": _on(r9c, r9.t, r9c.F),
-                       "S_star": r9.signals["S_star"]}))
+    _write_csv(P("fig9.csv"), {"t": r9.t, "S_out_sampled": r9.S_out, "F_sampled": r9.F,
+                               "S_out_continuous": _on(r9c, r9.t, r9c.S_out), "F_continuous": _on(r9c, r9.t, r9c.F),
+                               "S_star": r9.signals["S_star"]})
     _page("Fig. 9: PI with Kp = 0.15, Ti = 0.8 h: unstable when sampled (Ts = 0.5 h)",
           "The same gains run continuously (Ts = 0) are stable on the 4-point model.",
           [("S_out (g COD/l)", "t (h)", [("sampled Ts = 0.5 h", r9.t, r9.S_out), ("continuous", r9c.t, r9c.S_out),
