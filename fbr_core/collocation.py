@@ -11,6 +11,8 @@ derivative of a constant is exactly zero.
 
 from __future__ import annotations
 
+import functools
+
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -50,7 +52,13 @@ def jacobi_roots(p: int, alpha: float, beta: float) -> np.ndarray:
         raise ValueError(f"p must be an integer >= 1, got {p!r}")
     if not (alpha > -1 and beta > -1):
         raise ValueError(f"alpha and beta must be > -1, got alpha={alpha!r}, beta={beta!r}")
-    x, _ = roots_jacobi(int(p), float(alpha), float(beta))
+    return _jacobi_roots(int(p), float(alpha), float(beta)).copy()
+
+
+@functools.lru_cache(maxsize=256)
+def _jacobi_roots(p: int, alpha: float, beta: float) -> np.ndarray:
+    # every run of the same settings builds its scheme again: the eigenvalue problem is solved once
+    x, _ = roots_jacobi(p, alpha, beta)
     return np.sort((x + 1.0) / 2.0)
 
 

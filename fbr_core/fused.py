@@ -48,7 +48,9 @@ def fused_rhs(plant: DiscreteSystem, sensor: Sensor, controller, digital: Digita
         ``make(inlet, setpoint) -> fun`` where ``inlet`` is a sequence of n2
         callables ``t -> float`` (g/l), ``setpoint`` a callable ``t -> float``
         (g/l), and ``fun(t, y)`` the derivative of the joint state
-        ``y = [x_plant, x_controller]``, an ndarray (n + n_states,).
+        ``y = [x_plant, x_controller]``, a list of n + n_states floats
+        (the integrators convert it; building an ndarray per call would cost
+        more).
     """
     net = plant.network
     fs = net.float_sources
@@ -71,6 +73,8 @@ def fused_rhs(plant: DiscreteSystem, sensor: Sensor, controller, digital: Digita
     d0l, fwin, comp = d0.tolist(), fw[:, 0].tolist(), sensor.component
     blocks = [(c, c * M, (c + 1) * M) for c in range(n2)]
     law, derivative = kernel.law, kernel.derivative
+    dot = lin.dot  # ndarray.dot: a third less overhead than the @ operator on these small arrays
+    functionals = _functionals(nt, fwin)
     Fmin, Fmax = float(digital.Fmin), float(digital.Fmax)
 
     def make(inlet, setpoint):
@@ -78,21 +82,20 @@ def fused_rhs(plant: DiscreteSystem, sensor: Sensor, controller, digital: Digita
         if n2 > 1:
             def fun(t, y):
                 v = y.tolist()
-                a = (lin @ y).tolist()
+                a = dot(y).tolist()
                 sins = [f(t) for f in inlet]
-                sm = sins[comp]
-                meas = [g + w * sm for g, w in zip(a[nt:], fwin)]
+                meas = functionals(a, sins[comp])
                 xc = v[n:]
                 r = setpoint(t)
                 Fl = law(xc, meas, r)
-                F = min(max(Fl, Fmin), Fmax)  # digital.clip
+                F = Fmin if Fl < Fmin else (Fmax if Fl > Fmax else Fl)  # digital.clip; NaN stays NaN
                 q = -(F / A)
                 out, s2 = fs(v[:k], v[k:n])
                 for c, lo, hi in blocks:
                     sc = sins[c]
                     out += [(g + w * sc) * q + s for g, w, s in zip(a[lo:hi], d0l, s2[lo:hi])]
                 out += derivative(xc, meas, r, F, Fl)
-                return np.array(out)
+                return out  # a list: odeint and solve_ivp convert it, cheaper than np.array here
 
             return fun
 
@@ -100,19 +103,35 @@ def fused_rhs(plant: DiscreteSystem, sensor: Sensor, controller, digital: Digita
 
         def fun(t, y):  # one flowing component: the same without the per-component loop
             v = y.tolist()
-            a = (lin @ y).tolist()
+            a = dot(y).tolist()
             sm = inlet0(t)
-            meas = [g + w * sm for g, w in zip(a[nt:], fwin)]
+            meas = functionals(a, sm)
             xc = v[n:]
             r = setpoint(t)
             Fl = law(xc, meas, r)
-            F = min(max(Fl, Fmin), Fmax)  # digital.clip
+            F = Fmin if Fl < Fmin else (Fmax if Fl > Fmax else Fl)  # digital.clip; NaN stays NaN
             q = -(F / A)
             out, s2 = fs(v[:k], v[k:n])
             out += [(g + w * sm) * q + s for g, w, s in zip(a, d0l, s2)]  # zip stops at the M transport rows
             out += derivative(xc, meas, r, F, Fl)
-            return np.array(out)
+            return out
 
         return fun
 
     return make
+
+
+def _functionals(nt: int, fwin: list):
+    """``(a, s_in) -> [a[nt + i] + fwin[i] * s_in]``: the controller's functionals with their inlet terms.
+
+    Written out for one and two functionals (the PI and the linearizing law),
+    which saves a comprehension per call of the right-hand side.
+    """
+    if len(fwin) == 1:
+        (w0,) = fwin
+        return lambda a, sm: [a[nt] + w0 * sm]
+    if len(fwin) == 2:
+        w0, w1 = fwin
+        g1 = nt + 1
+        return lambda a, sm: [a[nt] + w0 * sm, a[g1] + w1 * sm]
+    return lambda a, sm: [g + w * sm for g, w in zip(a[nt:], fwin)]

@@ -183,8 +183,8 @@ def check_stability(s: Settings, system: DiscreteSystem | None = None) -> Spectr
     cached :func:`spectrum_of` is used.
     """
     sp_ = spectrum_of(s) if system is None else _spectrum_at_F0(s, system)
-    system = system or system_of(s)
     if not sp_.stable:
+        system = system or system_of(s)
         if s.method == "collocation":
             pmax = largest_stable_p(s, p_max=s.p - 1)
             hint = (f"use p <= {pmax} or other alpha, beta (e.g. alpha=1, beta=1)" if pmax

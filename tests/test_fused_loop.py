@@ -66,6 +66,8 @@ def test_fused_rhs_equals_the_objects(name):
             y = np.concatenate([x0, xc0]) * (1.0 + 0.3 * rng.standard_normal(plant.n + xc0.size))
             t = rng.uniform(a, b)
             want, got = ref(t, y), fast(t, y)
+            assert isinstance(got, list)  # odeint converts it; cheaper than building an array per call
+            got = np.asarray(got)
             assert got.shape == want.shape
             np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15 * np.max(np.abs(want)))
 
