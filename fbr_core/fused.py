@@ -22,16 +22,26 @@ It is the loop's private fast path (the public objects remain the
 reference): available for a dense (collocation) plant whose network gives
 ``float_sources`` and a controller that gives a scalar kernel; otherwise
 :func:`fused_rhs` returns None and the loop is assembled from the objects.
+
+:func:`open_loop_rhs` is the same treatment of the open loop
+(:func:`fbr_core.simulate.simulate` on a dense scheme): one product for
+``D xi2``, the kinetics in floats.  On a finite-difference grid (25 to
+thousands of nodes) the vectorised :meth:`DiscreteSystem.rhs` is the faster
+one and no fast path is offered.
 """
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from .controllers.digital import Digital, Sensor
 from .discretise import DiscreteSystem
 
-__all__ = ["fused_rhs"]
+if TYPE_CHECKING:  # fbr_core.simulate imports this module, and the controllers import fbr_core.simulate
+    from .controllers.digital import Digital, Sensor
+
+__all__ = ["fused_rhs", "open_loop_rhs"]
 
 
 def fused_rhs(plant: DiscreteSystem, sensor: Sensor, controller, digital: Digital):
@@ -135,3 +145,60 @@ def _functionals(nt: int, fwin: list):
         g1 = nt + 1
         return lambda a, sm: [a[nt] + w0 * sm, a[g1] + w1 * sm]
     return lambda a, sm: [g + w * sm for g, w in zip(a[nt:], fwin)]
+
+
+def open_loop_rhs(system: DiscreteSystem):
+    """A builder of the open loop's ``fun(t, y)`` per segment, or None when no fast path applies.
+
+    Parameters
+    ----------
+    system : DiscreteSystem
+        A dense (collocation) discretisation whose network gives ``float_sources``.
+
+    Returns
+    -------
+    callable or None
+        ``make(flow, inlet) -> fun`` where ``flow`` is a callable ``t -> F``
+        (m^3/h), ``inlet`` a sequence of n2 callables ``t -> float`` (g/l),
+        and ``fun(t, y)`` equals ``system.rhs(t, y, flow(t), [f(t) for f in
+        inlet])`` as a list of n floats.
+    """
+    fs = system.network.float_sources
+    if fs is None or system.scheme.sparse:
+        return None
+    n1, n2, M, k, n, d0, A = system._layout
+    lin = np.zeros((n2 * M, n))
+    for c in range(n2):
+        lin[c * M : (c + 1) * M, k + c * M : k + (c + 1) * M] = np.asarray(system._D, float)
+    dot, d0l = lin.dot, d0.tolist()
+    blocks = [(c * M, (c + 1) * M) for c in range(n2)]
+
+    def make(flow, inlet):
+        inlet = tuple(inlet)
+        if n2 > 1:
+            def fun(t, y):
+                v = y.tolist()
+                a = dot(y).tolist()
+                q = -(flow(t) / A)
+                out, s2 = fs(v[:k], v[k:])
+                for f, (lo, hi) in zip(inlet, blocks):
+                    sc = f(t)
+                    out += [(g + w * sc) * q + s for g, w, s in zip(a[lo:hi], d0l, s2[lo:hi])]
+                return out
+
+            return fun
+
+        inlet0 = inlet[0]
+
+        def fun(t, y):
+            v = y.tolist()
+            a = dot(y).tolist()
+            sm = inlet0(t)
+            q = -(flow(t) / A)
+            out, s2 = fs(v[:k], v[k:])
+            out += [(g + w * sm) * q + s for g, w, s in zip(a, d0l, s2)]
+            return out
+
+        return fun
+
+    return make

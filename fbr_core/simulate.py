@@ -37,6 +37,7 @@ import numpy as np
 from scipy.integrate import ODEintWarning, odeint, solve_ivp
 
 from .discretise import DiscreteSystem
+from .fused import open_loop_rhs
 from .inputs import Constant, PiecewiseLinear, as_input
 from .results import SimulationResult
 
@@ -231,7 +232,15 @@ def _lsoda_segment(system, inputs, x, a, b, t_eval, rtol, atol, stats):
         perm, y0, extra = None, x, {}
         rhs = lambda y, F, xin: system.rhs(0.0, y, F, xin)  # noqa: E731
         jac = lambda y, F: _dense(system.jacobian(y, F))  # noqa: E731
-    if F_const:
+    make_fast = open_loop_rhs(system) if bands is None else None
+    if make_fast is not None:
+        # a few collocation nodes: the same right-hand side in plain floats (fbr_core.fused)
+        fun = make_fast(Ff, [segment_input(u, a, b)[0] for u in inputs.inlet])
+        F0 = Ff(a) if F_const else None
+
+        def dfun(t, y):
+            return jac(y, F0 if F_const else Ff(t))
+    elif F_const:
         F0 = Ff(a)
 
         def fun(t, y):

@@ -1,4 +1,4 @@
-"""The fused right-hand side of the continuous loop computes what plant, sensor and controller compute."""
+"""The fused right-hand sides (continuous loop, open loop) compute what the plant, sensor and controller objects compute."""
 
 from dataclasses import replace
 
@@ -7,12 +7,14 @@ import pytest
 
 from fbr_core.closed_loop import simulate_closed_loop
 from fbr_core.control import controller_of, digital_of, plant_of
-from fbr_core.controllers import AdaptiveLinearizingController, PIController, Sensor
-from fbr_core.fused import fused_rhs
-from fbr_core.model import TwoStepDigester
+from fbr_core.controllers import AdaptiveLinearizingController, Digital, PIController, Sensor
+from fbr_core.discretise import DiscreteSystem, make_scheme
+from fbr_core.fused import fused_rhs, open_loop_rhs
+from fbr_core.inputs import Constant, Ramp
+from fbr_core.model import Digester, ReactionNetwork, TwoStepDigester
 from fbr_core.run import initial_state, inputs_of, run, setpoint_of, system_of
 from fbr_core.scenarios import scenario_settings
-from fbr_core.simulate import segment_inlet, segment_input
+from fbr_core.simulate import Inputs, segment_inlet, segment_input
 
 
 def _parts(s):
@@ -119,3 +121,66 @@ def test_fig5_numbers_are_those_of_the_object_loop():
     assert res.signals["Z_hat"][-1] == pytest.approx(1.8199996442443551, rel=1e-6)
     assert float(res.F.min()) == pytest.approx(0.0016149844812846626, rel=1e-9)
     assert float(res.F.max()) == pytest.approx(0.00260727742836184, rel=1e-6)
+
+
+def _product_network():
+    """X on the bed turns S into P (Monod): two flowing components, with float kinetics."""
+    mu, K, k, yp, kd = 0.4, 0.8, 10.0, 3.0, 0.05
+
+    def rates(xi1, xi2):
+        X, S = xi1[0], np.maximum(xi2[0], 0.0)
+        return np.stack([mu * S / (K + S) * X, kd * X])
+
+    def float_sources(x1, x2):
+        M = len(x1)
+        r = [mu * max(S, 0.0) / (K + max(S, 0.0)) * X for X, S in zip(x1, x2[:M])]
+        return ([g - kd * X for g, X in zip(r, x1)], [-k * g for g in r] + [yp * g for g in r])
+
+    return ReactionNetwork(fixed=("X",), flowing=("S", "P"), K1=[[1.0, -1.0]], K2=[[-k, 0.0], [yp, 0.0]],
+                           rates=rates, float_sources=float_sources)
+
+
+@pytest.mark.parametrize("p, alpha, beta", [(4, 0.0, 4.0), (7, 1.0, 1.0), (2, 0.0, 0.0)])
+def test_open_loop_rhs_equals_the_system(p, alpha, beta):
+    rng = np.random.default_rng(p)
+    for network in (Digester().network(), _product_network()):
+        system = DiscreteSystem(network, make_scheme("collocation", network.H, p=p, alpha=alpha, beta=beta))
+        make = open_loop_rhs(system)
+        assert make is not None
+        inlet = [lambda t, c=c: 5.0 + c + 0.01 * t for c in range(network.n2)]
+        fun = make(lambda t: 0.002 + 1e-5 * t, inlet)
+        for _ in range(20):
+            # negative values too: the kinetics clip them the same way in both paths
+            y = np.abs(rng.normal(3.0, 3.0, system.n)) * rng.choice([1.0, 1.0, 1.0, -0.1], system.n)
+            t = rng.uniform(0.0, 100.0)
+            want = system.rhs(t, y, 0.002 + 1e-5 * t, np.array([f(t) for f in inlet]))
+            got = fun(t, y)
+            assert isinstance(got, list)
+            np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-13 * np.max(np.abs(want)))
+
+
+def test_open_loop_rhs_declines_finite_differences_and_array_kinetics():
+    net = Digester().network()
+    assert open_loop_rhs(DiscreteSystem(net, make_scheme("upwind1", net.H, N=30))) is None
+    assert open_loop_rhs(DiscreteSystem(TwoStepDigester().network(), make_scheme("collocation", 1.0))) is None
+
+
+def test_fused_loop_with_two_flowing_components_equals_the_objects():
+    net = _product_network()
+    plant = DiscreteSystem(net, make_scheme("collocation", net.H, p=5, alpha=1.0, beta=1.0))
+    sensor = Sensor(plant, plant.scheme.z)
+    ctrl = PIController(0.002, 0.1, 2.0)
+    digital = Digital(Fmin=0.0, Fmax=0.004)
+    inputs = Inputs(F=Constant(0.002), inlet=(Ramp(5.0, 6.0, 10.0, 20.0), Constant(0.5)))
+    setpoint = Constant(0.3)
+    make = fused_rhs(plant, sensor, ctrl, digital)
+    assert make is not None
+    rng = np.random.default_rng(7)
+    for a, b in ((0.0, 10.0), (10.0, 20.0), (20.0, 50.0)):
+        fast = make([segment_input(u, a, b)[0] for u in inputs.inlet], segment_input(setpoint, a, b)[0])
+        ref = _object_rhs(plant, sensor, ctrl, digital, inputs, setpoint, a, b)
+        for _ in range(20):
+            y = np.abs(rng.normal(2.0, 2.0, plant.n + ctrl.n_states))
+            t = rng.uniform(a, b)
+            want = ref(t, y)
+            np.testing.assert_allclose(fast(t, y), want, rtol=1e-12, atol=1e-13 * np.max(np.abs(want)))
