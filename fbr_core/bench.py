@@ -289,7 +289,7 @@ def write_plot(rows, path: str, title: str = "Work-precision, Figs 3-4 experimen
     the file opens offline.
     """
     from bokeh.embed import file_html
-    from bokeh.models import ColumnDataSource, HoverTool
+    from bokeh.models import BasicTickFormatter, ColumnDataSource, FixedTicker, HoverTool
     from bokeh.palettes import Category10
     from bokeh.plotting import figure
     from bokeh.resources import INLINE
@@ -316,6 +316,12 @@ def write_plot(rows, path: str, title: str = "Work-precision, Figs 3-4 experimen
         fig.scatter("seconds", "error", source=src, color=colours[k % 10], size=7, legend_label=fam)
     fig.add_tools(HoverTool(tooltips=[("", "@family @size"), ("error", "@error{0.000e}"),
                                       ("seconds", "@seconds{0.0000}")]))
+    # labelled ticks at 1, 2, 5 x 10^k over the whole range (Bokeh's log ticker labels only two decades here)
+    ticks = [m * 10.0 ** e for e in range(-6, 3) for m in (1, 2, 5)]
+    fig.yaxis.ticker = FixedTicker(ticks=ticks)
+    fig.xaxis.ticker = FixedTicker(ticks=ticks)
+    fig.xaxis.formatter = BasicTickFormatter(use_scientific=False)
+    fig.yaxis.formatter = BasicTickFormatter(use_scientific=False)
     fig.legend.location = "top_right"
     fig.legend.click_policy = "hide"
     html = file_html(fig, INLINE, title)
