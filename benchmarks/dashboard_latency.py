@@ -55,7 +55,8 @@ def measure(samples: int, key: str, query: str) -> dict:
     port = _port()
     proc = subprocess.Popen([str(ROOT / ".venv" / "bin" / "panel"), "serve", "app", "--address", "127.0.0.1",
                              "--port", str(port), "--allow-websocket-origin", f"127.0.0.1:{port}"], cwd=ROOT,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+                            env={"MALLOC_ARENA_MAX": "2", "OPENBLAS_NUM_THREADS": "1", **os.environ})  # as scripts/serve.sh
     url = f"http://127.0.0.1:{port}/app{query}"
     try:
         for _ in range(300):

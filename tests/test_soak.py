@@ -53,8 +53,8 @@ def rss_mb(pid: int) -> float:
 @pytest.fixture(scope="module")
 def soak_server(tmp_path_factory):
     log = tmp_path_factory.mktemp("soak") / "server.log"
-    # the environment of scripts/serve.sh (MALLOC_ARENA_MAX: see there)
-    env = {**os.environ, "MALLOC_ARENA_MAX": "2"}
+    # the environment of scripts/serve.sh (MALLOC_ARENA_MAX, OPENBLAS_NUM_THREADS: see there)
+    env = {**os.environ, "MALLOC_ARENA_MAX": "2", "OPENBLAS_NUM_THREADS": "1"}
     with open(log, "w") as fh, served_app(stdout=fh, env=env) as srv:
         yield {**srv, "log": log}
 
