@@ -28,7 +28,8 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 import param
 
-from fbr_core.compare import FD_SCHEMES, REFERENCE_N, Comparison, compare, open_loop_settings, reference_settings
+from fbr_core.compare import (FD_SCHEMES, REFERENCE_N, Comparison, SchemeError, open_loop_settings, reference_settings,
+                              scheme_error)
 from fbr_core.results import SimulationResult, compacted
 from fbr_core.run import UnstableDiscretisation, run, spectrum_of
 from fbr_core.scenarios import SCENARIOS
@@ -195,15 +196,19 @@ _PI_KEYS = ("Kp", "Ti")
 _LOOP_KEYS = ("Fmin", "Fmax", "Ts", "noise", "delay", "seed", "plant", "plant_p", "plant_alpha", "plant_beta",
               "plant_N")
 _UNUSED = {"open": _ADAPTIVE_KEYS + _PI_KEYS + _LOOP_KEYS, "adaptive": _PI_KEYS, "pi": _ADAPTIVE_KEYS}
+#: the discretisation keys each method does not read (the reference solver reads only N)
+_METHOD_UNUSED = {"collocation": ("N",), "upwind1": ("p", "alpha", "beta"), "upwind2": ("p", "alpha", "beta"),
+                  "characteristics": ("p", "alpha", "beta")}
 
 
 def run_key(s: Settings) -> Settings:
-    """``s`` with every key its controller does not read reset to the default: equal keys, equal runs.
+    """``s`` with every key its controller and its method do not read reset to the default: equal keys, equal runs.
 
     So a change of lam re-runs the adaptive loop but finds the PI and the
-    open-loop runs in the cache.
+    open-loop runs in the cache, and a change of p leaves every
+    finite-difference run and the reference where they are.
     """
-    unused = [k for k in _UNUSED.get(s.controller, ()) if available(k)]
+    unused = [k for k in _UNUSED.get(s.controller, ()) + _METHOD_UNUSED.get(s.method, ()) if available(k)]
     key = replace(s, **{k: SPECS[k].default for k in unused})
     return replace(key, dt_out=output_interval(key))
 
@@ -254,8 +259,10 @@ def _nbytes(obj) -> int:
         # the profiles on z_fine are computed on first access: count them as if they were
         profiles = obj.t.size * (obj.xi1.shape[1] + obj.xi2.shape[1]) * obj.z_fine.size * 8
         return int(sum(np.asarray(a).nbytes for a in arrays)) + profiles
+    if isinstance(obj, SchemeError):
+        return _nbytes(obj.result) if obj.result is not None else 0
     if isinstance(obj, Comparison):
-        return sum(_nbytes(e.result) for e in (obj.collocation, obj.fd) if e.result is not None)
+        return sum(_nbytes(e) for e in (obj.collocation, obj.fd))
     return 0
 
 
@@ -301,7 +308,8 @@ class ResultCache:
 #: nodes: fbr_core.results.compacted), so the default view's reference (250 h on 400 cells) holds 8 MB.
 RUNS = ResultCache(24e6, 32)
 REFERENCES = ResultCache(20e6, 8)
-COMPARISONS = ResultCache(28e6, 16)
+#: one scheme of the comparison view measured against the reference (a SchemeError), keyed by its run_key
+SCHEMES = ResultCache(28e6, 32)
 
 
 def _run_uncached(key: Settings) -> SimulationResult:
@@ -457,19 +465,47 @@ def compute_performance(s: Settings, runs: dict) -> dict:
     return out
 
 
-def _comparison(key: Settings, fd_scheme: str) -> Comparison:
-    ref_key = reference_settings(key, REFERENCE_N)
-    cmp_ = compare(key, fd_scheme, reference=REFERENCES.get(ref_key, lambda: compacted(run(ref_key))))
-    if cmp_.fd.result is not None:
-        cmp_ = replace(cmp_, fd=replace(cmp_.fd, result=compacted(cmp_.fd.result)))
-    return cmp_
+def comparison_keys(s: Settings, fd_scheme: str) -> tuple[Settings, Settings, Settings]:
+    """The run keys of the comparison's collocation, finite-difference and reference runs.
+
+    Each is reduced by :func:`run_key` (so a change of p touches only the
+    collocation key).  Errors are taken on a common grid: the output
+    interval of the settings' own open-loop run (the grid of the other
+    views), widened if the finite-difference run needs it; the reference's
+    fixed 400 cells are compacted once computed and do not widen it.
+    """
+    base = open_loop_settings(s)
+    colloc, fd = run_key(replace(base, method="collocation")), run_key(replace(base, method=fd_scheme))
+    dt = max(run_key(base).dt_out, fd.dt_out)
+    ref = run_key(reference_settings(base, REFERENCE_N))
+    return tuple(replace(k, dt_out=dt) for k in (colloc, fd, ref))
+
+
+def _reference_of(ref_key: Settings) -> SimulationResult:
+    return REFERENCES.get(ref_key, lambda: compacted(run(ref_key)))
+
+
+def _scheme_of(key: Settings, ref_key: Settings) -> SchemeError:
+    def measure():
+        err = scheme_error(key, _reference_of(ref_key))
+        return err if err.result is None else replace(err, result=compacted(err.result))
+
+    return SCHEMES.get(key, measure)
 
 
 def compute_comparison(s: Settings, fd_scheme: str) -> Comparison | str:
-    """Stage 3: collocation and ``fd_scheme`` against the reference; a message if the reference fails."""
-    key = run_key(open_loop_settings(s))
+    """Stage 3: collocation and ``fd_scheme`` against the reference; a message if the reference fails.
+
+    The reference and each scheme are cached apart, so that a move of p,
+    alpha or beta re-runs the collocation row only (for the default view
+    the reference takes about 2 s and the finite-difference run 0.1 s).
+    """
+    if fd_scheme not in FD_SCHEMES:
+        return describe_failure(InputError("fd_scheme", fd_scheme, "one of " + ", ".join(FD_SCHEMES)))
+    colloc_key, fd_key, ref_key = comparison_keys(s, fd_scheme)
     try:
-        return COMPARISONS.get((key, fd_scheme), lambda: _comparison(key, fd_scheme))
+        return Comparison(reference=_reference_of(ref_key), collocation=_scheme_of(colloc_key, ref_key),
+                          fd=_scheme_of(fd_key, ref_key))
     except (InputError, SimulationError, SteadyStateError, np.linalg.LinAlgError, ValueError) as exc:
         return describe_failure(exc)
 

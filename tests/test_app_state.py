@@ -243,14 +243,39 @@ def test_huge_runs_get_a_coarser_output_grid_and_say_so():
 
 def test_the_default_views_runs_fit_their_caches():
     """A slider move must find the reference and the comparison in the cache (else each move costs ~2 s)."""
-    from app.state import COMPARISONS, REFERENCES, RUNS, _nbytes, cached_run
+    from app.state import REFERENCES, RUNS, SCHEMES, _nbytes, cached_run
 
     s = SCENARIOS["fig5"].settings()
     a, b = compute_comparison(s, "upwind1"), compute_comparison(s, "upwind1")
-    assert a is b and a.reference is b.reference
+    assert a.reference is b.reference and a.collocation is b.collocation and a.fd is b.fd
     assert _nbytes(a.reference) <= REFERENCES.max_bytes // 2
     assert cached_run(s) is cached_run(s)
-    assert _nbytes(a) <= COMPARISONS.max_bytes // 2 and _nbytes(cached_run(s)) <= RUNS.max_bytes // 2
+    assert max(_nbytes(a.collocation), _nbytes(a.fd)) <= SCHEMES.max_bytes // 2
+    assert _nbytes(cached_run(s)) <= RUNS.max_bytes // 2
+
+
+def test_a_move_of_p_reruns_only_the_collocation_row():
+    """The reference (about 2 s for fig5) and the finite-difference run do not read p, alpha or beta."""
+    s = SCENARIOS["fig5"].settings()
+    a = compute_comparison(s, "upwind1")
+    b = compute_comparison(replace(s, p=3, alpha=1.0, beta=1.0), "upwind1")
+    assert b.reference is a.reference and b.fd is a.fd
+    assert b.collocation is not a.collocation and b.collocation.label == "collocation p=3, alpha=1, beta=1"
+    c = compute_comparison(replace(s, N=100), "upwind1")  # N: the finite-difference row only
+    assert c.reference is a.reference and c.collocation is a.collocation and c.fd.label == "upwind1 N=100"
+    d = compute_comparison(replace(s, kd=0.06), "upwind1")  # the model: everything
+    assert d.reference is not a.reference and d.fd is not a.fd and d.collocation is not a.collocation
+
+
+def test_run_key_ignores_what_the_method_does_not_read():
+    s = SCENARIOS["fig5"].settings()  # collocation
+    assert run_key(replace(s, N=50)) == run_key(s)
+    assert run_key(replace(s, p=3)) != run_key(s)
+    fd = replace(s, method="upwind1", N=100)
+    assert run_key(replace(fd, p=3, alpha=1.0, beta=1.0)) == run_key(fd)
+    assert run_key(replace(fd, N=120)) != run_key(fd)
+    pl = replace(s, plant="upwind1", plant_N=100)  # the plant's keys stay, the model's unused N goes
+    assert run_key(replace(pl, N=50)) == run_key(pl) and run_key(replace(pl, plant_N=120)) != run_key(pl)
 
 
 def test_compacted_results_keep_outlet_and_profiles_and_thin_the_nodes():
