@@ -9,7 +9,9 @@ sliders' extremes), spread round-robin over the sessions.  Bounded in count
 * every session still shows exactly the values that its own key presses
   left (no state crosses between sessions) and reports ready or a message;
 * the server's resident memory grew by less than 100 MB from after the
-  warm-up (which fills the dashboard's bounded result caches) to the end;
+  warm-up (150 presses, which fill the dashboard's bounded result caches:
+  the RSS trace in the report rises for about 120 presses, then stays
+  flat) to the end;
 * the server log holds no exception while the sessions run, and no page
   logged a console error or requested anything outside the server (at
   teardown only tornado's "client went away" errors are tolerated).
@@ -32,7 +34,7 @@ pytestmark = pytest.mark.browser
 ROOT = Path(__file__).resolve().parent.parent
 SESSIONS = 5
 CHANGES = 500
-WARMUP = 60
+WARMUP = 150  # presses before the memory baseline: the bounded result caches fill in about 120 (rss_trace)
 TIME_LIMIT = 600.0  # s, the whole soak
 MEMORY_LIMIT_MB = 100.0
 KEYS = ["ArrowRight", "ArrowLeft", "ArrowRight", "ArrowLeft", "PageUp", "PageDown", "Home", "End"]
@@ -96,14 +98,19 @@ def test_soak_500_changes_5_sessions(soak_server):
             handle.press(button)
             time.sleep(0.02)
 
+        trace = []  # (changes so far, RSS in MB): bounded caches flatten out, a leak keeps climbing
         for k in range(WARMUP):
             change(k)
+            if k % 20 == 0:
+                trace.append((k, round(rss_mb(pid), 1)))
         time.sleep(1.0)  # let the last presses reach the server before waiting for "ready"
         for page in pages:
             page.wait_for_function(READY, timeout=300000)
         mem_before = rss_mb(pid)
         for k in range(WARMUP, CHANGES):
             change(k)
+            if k % 20 == 0:
+                trace.append((k, round(rss_mb(pid), 1)))
             assert time.monotonic() - start < TIME_LIMIT, f"soak exceeded {TIME_LIMIT} s after {k} changes"
         changed_at = time.monotonic()
         time.sleep(1.0)
@@ -146,7 +153,8 @@ def test_soak_500_changes_5_sessions(soak_server):
             and not re.search(allowed, line)]
     report.update(changes=CHANGES, sessions=SESSIONS, mem_loaded_mb=round(mem_loaded, 1),
                   mem_before_mb=round(mem_before, 1), mem_after_mb=round(mem_after, 1),
-                  change_seconds=round(changed_at - start, 1), settle_seconds=round(settled_at - changed_at, 1))
+                  change_seconds=round(changed_at - start, 1), settle_seconds=round(settled_at - changed_at, 1),
+                  rss_trace=trace)
     print("soak:", report)
     assert bad == [], "\n".join(bad[:20])
     assert mem_after - mem_before < MEMORY_LIMIT_MB, report
