@@ -26,6 +26,13 @@ Cases
   uncached" clears the dashboard's run cache and fbr_core's operating-point
   cache first (a change of p, alpha, beta or a model value: every run and
   every verdict is recomputed; the comparison view's cache is kept, as before).
+  "p move, all stages" is a real move of p (3 <-> 4): every run, every
+  verdict and the collocation row of the comparison are new, the reference
+  and the finite-difference row (which do not read p) come from the cache.
+  A move of a model value (kd) changes everything: "closed-loop view" is
+  stages 1-2 (what the default tab shows), "comparison stage" stage 3 (the
+  reference, characteristics on 400 cells, and both rows), which the page
+  receives afterwards.
 
 The header gives the load average before and after and the BLAS thread
 setting: on 2 shared cores OpenBLAS's worker threads compete with the
@@ -51,7 +58,8 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 TARGETS_MS = {"upwind1_N500 run": 150.0, "fig5 run": 10.0, "dashboard lam move": 50.0,
-              "dashboard any move, runs uncached": 50.0}
+              "dashboard any move, runs uncached": 50.0, "dashboard p move, all stages": 50.0,
+              "dashboard model move (kd), closed-loop view": 50.0}
 
 
 def _time(fn, repeats: int) -> dict:
@@ -125,19 +133,70 @@ def _dashboard(repeats: int) -> dict:
 
     clear_caches = _clear_caches()
 
-    def uncached_move():
+    def fresh_runs():
         if hasattr(app_state, "RUNS"):
             runs = app_state.RUNS
             app_state.RUNS = app_state.ResultCache(runs.max_bytes, runs.max_items)
         else:  # an older dashboard: one lru_cache of runs
             app_state._cached_run.cache_clear()
         clear_caches()
+
+    def uncached_move():
+        fresh_runs()
         state.recompute()
 
-    out = {"dashboard lam move": _time(lam_move, repeats), "dashboard any move, runs uncached": _time(uncached_move, repeats)}
+    out = {"dashboard lam move": _time(lam_move, repeats),
+           "dashboard any move, runs uncached": _time(uncached_move, repeats)}
+    if hasattr(app_state, "SCHEMES"):
+        out.update(_dashboard_moves(state, app_state, fresh_runs, repeats))
     for v in out.values():
         v["scenario"] = state.scenario
     return out
+
+
+def _dashboard_moves(state, app_state, fresh_runs, repeats: int) -> dict:
+    """A move of p and a move of a model value, each finding in the caches only what it does not change."""
+    from dataclasses import replace
+
+    from app.state import compute_comparison, compute_companions, compute_main, compute_performance, compute_verdicts
+
+    def closed_loop_view(s):  # stages 1 and 2: what the default tab shows
+        main = compute_main(s)
+        comp = compute_companions(s)
+        compute_verdicts(s)
+        compute_performance(s, {s.controller: main.result, **comp})
+
+    base = state.settings
+    ps = iter([3, 4] * (repeats + 1))
+
+    def p_move():
+        # every run, verdict and the collocation row are new; the reference and the FD row do not read p
+        s = replace(base, p=next(ps))
+        old = app_state.SCHEMES
+        fd_key = app_state.comparison_keys(s, state.fd_scheme)[1]
+        fd_row = old.get(fd_key, lambda: compute_comparison(s, state.fd_scheme).fd)
+        fresh_runs()
+        app_state.SCHEMES = app_state.ResultCache(old.max_bytes, old.max_items)
+        app_state.SCHEMES.get(fd_key, lambda: fd_row)
+        closed_loop_view(s)
+        compute_comparison(s, state.fd_scheme)
+
+    kds = iter(0.05 + 1e-4 * np.arange(1, 2 * repeats + 4))
+
+    def model_move_view():
+        fresh_runs()
+        closed_loop_view(replace(base, kd=float(next(kds))))
+
+    def model_move_comparison():
+        s = replace(base, kd=float(next(kds)))
+        for name in ("SCHEMES", "REFERENCES"):
+            c = getattr(app_state, name)
+            setattr(app_state, name, app_state.ResultCache(c.max_bytes, c.max_items))
+        compute_comparison(s, state.fd_scheme)
+
+    return {"dashboard p move, all stages": _time(p_move, repeats),
+            "dashboard model move (kd), closed-loop view": _time(model_move_view, repeats),
+            "dashboard model move (kd), comparison stage": _time(model_move_comparison, max(3, repeats // 5))}
 
 
 CASES = {"open_loop": _open_loop_cases, "fig5": _fig5, "dashboard": _dashboard}
