@@ -76,9 +76,7 @@ def fused_rhs(plant: DiscreteSystem, sensor: Sensor, controller, digital: Digita
     fw = np.asarray(kernel.weights, float) @ L  # functionals of [S_in, S at the plant's nodes]
     nt = n2 * M
     # rows: D xi2 for every flowing component, then the controller's functionals (inlet terms added per call)
-    lin = np.zeros((nt + fw.shape[0], n + nc))
-    for c in range(n2):
-        lin[c * M : (c + 1) * M, k + c * M : k + (c + 1) * M] = np.asarray(plant._D, float)
+    lin = _transport_rows(plant, fw.shape[0], nc)
     lin[nt:, sensor._slice] = fw[:, 1:]
     d0l, fwin, comp = d0.tolist(), fw[:, 0].tolist(), sensor.component
     blocks = [(c, c * M, (c + 1) * M) for c in range(n2)]
@@ -167,10 +165,7 @@ def open_loop_rhs(system: DiscreteSystem):
     if fs is None or system.scheme.sparse:
         return None
     n1, n2, M, k, n, d0, A = system._layout
-    lin = np.zeros((n2 * M, n))
-    for c in range(n2):
-        lin[c * M : (c + 1) * M, k + c * M : k + (c + 1) * M] = np.asarray(system._D, float)
-    dot, d0l = lin.dot, d0.tolist()
+    dot, d0l = _transport_rows(system).dot, d0.tolist()
     blocks = [(c * M, (c + 1) * M) for c in range(n2)]
 
     def make(flow, inlet):
@@ -202,3 +197,13 @@ def open_loop_rhs(system: DiscreteSystem):
         return fun
 
     return make
+
+
+def _transport_rows(system: DiscreteSystem, extra_rows: int = 0, extra_cols: int = 0) -> np.ndarray:
+    """``(n2 M + extra_rows, n + extra_cols)`` matrix whose first n2 M rows give ``D xi2`` of every flowing component."""
+    n1, n2, M, k, n, d0, A = system._layout
+    lin = np.zeros((n2 * M + extra_rows, n + extra_cols))
+    D = np.asarray(system._D, float)
+    for c in range(n2):
+        lin[c * M : (c + 1) * M, k + c * M : k + (c + 1) * M] = D
+    return lin
