@@ -37,6 +37,8 @@ RENDERED = ("() => { const d = window.Bokeh && Bokeh.documents[0]; if (!d) retur
             " const o = d.get_model_by_name('outlet'); return !!o && o.data.t.length > 0 }")
 READY = ("() => [...Bokeh.documents[0]._all_models.values()].some(m => m.css_classes &&"
          " m.css_classes.includes('fbr-status') && (m.text || '').includes('ready'))")
+VALUE = ("(cls) => { const m = [...Bokeh.documents[0]._all_models.values()]"
+         ".find(m => m.css_classes && m.css_classes.includes(cls)); return m ? m.value : null }")
 ARM = ("() => { const o = Bokeh.documents[0].get_model_by_name('outlet'); window.__seen = null;"
        " if (!window.__armed) { window.__armed = true;"
        " o.connect(o.properties.data.change, () => { if (window.__seen === null) window.__seen = performance.now(); }); }"
@@ -49,7 +51,11 @@ def _port() -> int:
         return s.getsockname()[1]
 
 
-def measure(samples: int, key: str, query: str) -> dict:
+class NoNewData(RuntimeError):
+    """A key press that did not change the outlet data (a refused setting leaves the last good run)."""
+
+
+def measure(samples: int, key: str, query: str, alternate: bool = False) -> dict:
     from playwright.sync_api import sync_playwright
 
     port = _port()
@@ -83,11 +89,17 @@ def measure(samples: int, key: str, query: str) -> dict:
             page.wait_for_function(READY, timeout=120000)
             handle = page.locator(f".fbr-{key} .noUi-handle")
             latencies = []
-            for _ in range(samples):
+            for i in range(samples):
                 handle.focus()
                 t0 = page.evaluate(ARM)
-                handle.press("ArrowRight")
-                page.wait_for_function("() => window.__seen !== null", timeout=120000)
+                handle.press("ArrowLeft" if alternate and i % 2 else "ArrowRight")
+                try:
+                    page.wait_for_function("() => window.__seen !== null", timeout=60000)
+                except Exception as exc:  # playwright's TimeoutError
+                    value = page.evaluate(VALUE, f"fbr-{key}")
+                    raise NoNewData(f"press {i + 1} on {key} (now {value}) brought no new outlet data within 60 s: "
+                                    "the setting was probably refused (the page says why); try --alternate or "
+                                    "another key") from exc
                 latencies.append(page.evaluate("() => window.__seen") - t0)
                 page.wait_for_function(READY, timeout=120000)
                 page.wait_for_timeout(200)
@@ -103,8 +115,15 @@ def main(argv=None) -> int:
     ap.add_argument("--samples", type=int, default=12, help="key presses (at least 10)")
     ap.add_argument("--key", default="lam", help="settings key of the slider to press")
     ap.add_argument("--query", default="", help="URL query, e.g. ?scenario=fig3 (default: the default scenario)")
+    ap.add_argument("--alternate", action="store_true",
+                    help="press right, left, right, ... (for keys such as p whose higher values are refused; the "
+                         "runs after the first two come from the cache)")
     args = ap.parse_args(argv)
-    r = measure(max(10, args.samples), args.key, args.query)
+    try:
+        r = measure(max(10, args.samples), args.key, args.query, args.alternate)
+    except NoNewData as exc:
+        print(f"dashboard_latency: {exc}", file=sys.stderr)
+        return 1
     lat = r["latency_ms"]
     print(f"slider {args.key}, {len(lat)} key presses: median {statistics.median(lat):.0f} ms, "
           f"min {min(lat):.0f} ms, max {max(lat):.0f} ms")
