@@ -29,11 +29,7 @@ __all__ = ["characteristics_simulate"]
 
 
 def _react(network: ReactionNetwork, xi1, xi2, h):
-    K1, K2, rates = network.K1, network.K2, network.rates
-
-    def f(a, b):
-        r = rates(a, b)
-        return K1 @ r, K2 @ r
+    f = network.source_terms  # (K1 phi, K2 phi): the network's fused sources when it has them
 
     k1a, k1b = f(xi1, xi2)
     k2a, k2b = f(xi1 + 0.5 * h * k1a, xi2 + 0.5 * h * k1b)
@@ -86,27 +82,31 @@ def characteristics_simulate(network: ReactionNetwork, inputs: Inputs, xi1_0: np
         return system.pack(a[:, 1:], b[:, 1:])
 
     start = time.perf_counter()
-    x_prev = state(xi1, xi2)
-    X[0] = x_prev
+    X[0] = state(xi1, xi2)
     k_out = 1
     n_steps = int(np.ceil(t_end / dt - 1e-9))
+    feed = inputs.inlet_at(dt * np.arange(n_steps + 1)).reshape(n_steps + 1, network.n2)  # inlet at every step
     t = 0.0
-    xi2[:, 0] = inputs.inlet_at(0.0)
+    xi2[:, 0] = feed[0]
+    prev = (xi1, xi2)  # no step writes into the arrays of the step before: they stay the state at t
     for n in range(n_steps):
         xi1, xi2 = _react(network, xi1, xi2, 0.5 * dt)
         xi2[:, 1:] = xi2[:, :-1]
         t_new = (n + 1) * dt
-        xi2[:, 0] = inputs.inlet_at(t_new)
+        xi2[:, 0] = feed[n + 1]
         xi1, xi2 = _react(network, xi1, xi2, 0.5 * dt)
-        xi2[:, 0] = inputs.inlet_at(t_new)  # the fluid at z = 0 is always fresh feed
-        x_new = state(xi1, xi2)
-        while k_out < t_out.size and t_out[k_out] <= t_new + 1e-9 * dt:
-            w = (t_out[k_out] - t) / dt
-            X[k_out] = (1.0 - w) * x_prev + w * x_new
-            k_out += 1
-        x_prev, t = x_new, t_new
-        if not np.all(np.isfinite(x_new)):
-            raise SimulationError(f"characteristics N={N}: the solution became non-finite at t = {t_new:g} h")
+        xi2[:, 0] = feed[n + 1]  # the fluid at z = 0 is always fresh feed
+        if k_out < t_out.size and t_out[k_out] <= t_new + 1e-9 * dt:
+            x_prev, x_new = state(*prev), state(xi1, xi2)
+            if not np.all(np.isfinite(x_new)):
+                raise SimulationError(f"characteristics N={N}: the solution became non-finite by t = {t_new:g} h")
+            while k_out < t_out.size and t_out[k_out] <= t_new + 1e-9 * dt:
+                w = (t_out[k_out] - t) / dt
+                X[k_out] = (1.0 - w) * x_prev + w * x_new
+                k_out += 1
+        prev, t = (xi1, xi2), t_new
+    if not np.all(np.isfinite(X)):
+        raise SimulationError(f"characteristics N={N}: the solution became non-finite before t = {t_end:g} h")
     wall = time.perf_counter() - start
     res = build_result(system, inputs, t_out, X, nz=nz,
                        info={"wall_time": wall, "method": "characteristics", "steps": n_steps, "dt": dt})

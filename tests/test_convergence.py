@@ -13,7 +13,7 @@ from fbr_core.discretise import DiscreteSystem
 from fbr_core.finite_differences import FiniteDifferences
 from fbr_core.inputs import Constant
 from fbr_core.model import ReactionNetwork
-from fbr_core.simulate import Inputs, simulate
+from fbr_core.simulate import Inputs, SimulationError, simulate
 
 V, K, T_PERIOD, A, H = 0.1, 0.2, 10.0, 0.02, 1.0
 
@@ -113,3 +113,13 @@ def test_characteristics_refuses_varying_flow():
     inputs = Inputs(F=Step(0.002, 0.003, 1.0), inlet=(Constant(1.0),))
     with pytest.raises(ValueError, match="constant flow"):
         characteristics_simulate(net, inputs, np.ones((1, 11)), np.ones((1, 11)), 1.0, 0.1, N=10)
+
+
+def test_characteristics_reports_a_solution_that_blows_up():
+    # biomass growing at 1000 1/h overflows within a few steps (dt = 0.5 h): one SimulationError naming the solver
+    net = ReactionNetwork(fixed=("X",), flowing=("S",), K1=[[1.0]], K2=[[0.0]],
+                          rates=lambda xi1, xi2: 1000.0 * xi1[:1])
+    N = 20
+    with np.errstate(over="ignore", invalid="ignore"):
+        with pytest.raises(SimulationError, match=r"characteristics N=20: the solution became non-finite"):
+            characteristics_simulate(net, INPUTS, np.ones((1, N + 1)), np.ones((1, N + 1)), T_END, 0.1, N=N)
