@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 from scipy.integrate import ODEintWarning, odeint, solve_ivp
 from scipy.optimize import brentq
 
@@ -344,8 +345,10 @@ def operating_point(plant: DiscreteSystem, S_star: float, xi2_in, F_guess: float
                     x0: np.ndarray | None = None):
     """Flow F (m^3/h) and discrete steady state x at which the plant's outlet equals ``S_star`` (g/l).
 
-    Solved by Brent's method on F, each evaluation a discrete steady state;
-    raises ValueError when no flow in (F_guess/20, 20 F_guess) reaches S_star.
+    Newton's method on the steady state and F together (the outlet condition
+    as the last equation), from the steady state at F_guess; if it does not
+    converge, Brent's method on F, each evaluation a discrete steady state.
+    Raises ValueError when no flow within a factor 1.25^40 of F_guess reaches S_star.
     ``x0`` is Newton's start at F_guess (default: the exact profile,
     integrated in z).
     """
@@ -362,6 +365,9 @@ def operating_point(plant: DiscreteSystem, S_star: float, xi2_in, F_guess: float
     f0 = out(F_guess)
     if abs(f0) <= 1e-13 * max(1.0, S_star):
         return F_guess, cache["x"]
+    found = _operating_point_newton(plant, S_star, xin, F_guess, cache["x"], iy)
+    if found is not None:
+        return found
     # the outlet rises with the flow (shorter residence time)
     for _ in range(40):
         if f0 < 0:
@@ -379,6 +385,46 @@ def operating_point(plant: DiscreteSystem, S_star: float, xi2_in, F_guess: float
     F = brentq(out, lo, hi, xtol=1e-15, rtol=1e-13)
     x = discrete_steady_state(plant, F, xin, x0=cache["x"])
     return float(F), x
+
+
+def _operating_point_newton(plant: DiscreteSystem, S_star: float, xin: np.ndarray, F: float, x: np.ndarray, iy: int,
+                            maxiter: int = 30):
+    """(F, x) with rhs(x, F) = 0 and x[iy] = S_star by Newton on the bordered system, or None if it fails.
+
+    The root is accepted only with F within (F/20, 20 F) of the start (the
+    Brent search takes the rest), every state finite and not negative beyond
+    round-off, the outlet within 1e-13 of S_star and the steady-state
+    residual below 1e-10 (1 + |x|).
+    """
+    F0, n = float(F), plant.n
+    x = np.array(x, float)
+    e = sp.csr_matrix(([1.0], ([0], [iy])), shape=(1, n))
+    for _ in range(maxiter):
+        f = plant.rhs(0.0, x, F, xin)
+        g = x[iy] - S_star
+        J = plant.jacobian(x, F)
+        dF = flow_derivative(plant, x, xin)[:, None]
+        try:
+            with np.errstate(all="ignore"):
+                if sp.issparse(J):
+                    K = sp.bmat([[J, sp.csr_matrix(dF)], [e, None]], format="csc")
+                    step = spla.spsolve(K, np.append(f, g))
+                else:
+                    K = np.block([[J, dF], [e.toarray(), np.zeros((1, 1))]])
+                    step = sla.solve(K, np.append(f, g))
+        except (np.linalg.LinAlgError, RuntimeError, ValueError):
+            return None
+        if not np.all(np.isfinite(step)):
+            return None
+        x, F = x - step[:n], F - float(step[n])
+        if not (F0 / 20 < F < 20 * F0) or np.min(x) < -1e-9 * max(1.0, float(np.max(np.abs(x)))):
+            return None
+        if np.max(np.abs(step[:n]) / (1.0 + np.abs(x))) < 1e-13 and abs(step[n]) <= 1e-13 * abs(F):
+            f = plant.rhs(0.0, x, F, xin)
+            if abs(x[iy] - S_star) <= 1e-13 * max(1.0, S_star) and np.linalg.norm(f) < 1e-10 * (1.0 + np.linalg.norm(x)):
+                return float(F), x
+            return None
+    return None
 
 
 def flow_derivative(plant: DiscreteSystem, x: np.ndarray, xi2_in) -> np.ndarray:

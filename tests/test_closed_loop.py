@@ -167,3 +167,37 @@ def test_fig8_pi_on_a_faithful_plant_is_unstable():
     assert r.info["samples_at_bound"] > 0
     # even run continuously, the PI pulls the closed-loop poles onto the plant's unstable zeros
     assert not closed_loop_verdict_of(replace(s, Ts=0.0, plant_N=200)).stable
+
+
+@pytest.mark.parametrize("overrides", [{}, {"p": 3, "alpha": 1.0, "beta": 1.0}, {"method": "upwind2", "N": 100},
+                                       {"plant": "upwind1", "plant_N": 400}, {"Sin0": 6.0}])
+def test_operating_point_by_newton_equals_the_brent_search(overrides, monkeypatch):
+    import fbr_core.closed_loop as cl
+    from fbr_core.control import operating_point_of, plant_of
+
+    s = scenario_settings("fig5", overrides)
+    plant = plant_of(s)
+    S_star, F, x = operating_point_of(s, plant)
+    assert x[plant.outlet_index()] == pytest.approx(S_star, abs=1e-13)
+    assert np.linalg.norm(plant.rhs(0.0, x, F, [s.Sin0])) < 1e-10
+    monkeypatch.setattr(cl, "_operating_point_newton", lambda *a, **k: None)  # the fallback alone
+    _, F_brent, x_brent = operating_point_of(s, plant)
+    assert F == pytest.approx(F_brent, rel=1e-12)
+    np.testing.assert_allclose(x, x_brent, rtol=1e-11, atol=1e-13)
+
+
+def test_operating_point_newton_declines_a_flow_out_of_range():
+    import fbr_core.closed_loop as cl
+    from fbr_core.control import plant_of
+
+    s = scenario_settings("fig5")
+    plant = plant_of(s)
+    x = cl.discrete_steady_state(plant, s.F0, [s.Sin0])
+    # an outlet of 4.9 g/l needs a flow far above 20 F0: Newton declines, the Brent search finds it
+    assert cl._operating_point_newton(plant, 4.9, np.array([s.Sin0]), s.F0, x, plant.outlet_index()) is None
+    F, xf = cl.operating_point(plant, 4.9, [s.Sin0], s.F0)
+    assert F > 20 * s.F0 and xf[plant.outlet_index()] == pytest.approx(4.9, abs=1e-12)
+    # above the inlet concentration no flow will do: both say so
+    assert cl._operating_point_newton(plant, 5.5, np.array([s.Sin0]), s.F0, x, plant.outlet_index()) is None
+    with pytest.raises(ValueError, match="no flow rate near"):
+        cl.operating_point(plant, 5.5, [s.Sin0], s.F0)
