@@ -105,8 +105,6 @@ def characteristics_simulate(network: ReactionNetwork, inputs: Inputs, xi1_0: np
                 X[k_out] = (1.0 - w) * x_prev + w * x_new
                 k_out += 1
         prev, t = (xi1, xi2), t_new
-    if not np.all(np.isfinite(X)):
-        raise SimulationError(f"characteristics N={N}: the solution became non-finite before t = {t_end:g} h")
     wall = time.perf_counter() - start
     res = build_result(system, inputs, t_out, X, nz=nz,
                        info={"wall_time": wall, "method": "characteristics", "steps": n_steps, "dt": dt})

@@ -173,6 +173,8 @@ def simulate(system: DiscreteSystem, inputs: Inputs, x0: np.ndarray, t_end: floa
     x = x0
     stats = {"nfev": 0, "njev": 0, "nlu": 0}
     start = time.perf_counter()
+    # a few collocation nodes: the right-hand side in plain floats (fbr_core.fused), built once per run
+    make_fast = open_loop_rhs(system) if meth == "LSODA" and system.band_widths is None else None
     for a, b in zip(edges[:-1], edges[1:]):
         if b <= a:
             continue
@@ -181,7 +183,7 @@ def simulate(system: DiscreteSystem, inputs: Inputs, x0: np.ndarray, t_end: floa
         if t_eval.size == 0 or t_eval[-1] < b:
             t_eval = np.append(t_eval, b)
         if meth == "LSODA":
-            Y = _lsoda_segment(system, inputs, x, a, b, t_eval, rtol, atol, stats)
+            Y = _lsoda_segment(system, inputs, x, a, b, t_eval, rtol, atol, stats, make_fast)
         else:
             Y = _solve_ivp_segment(system, inputs, x, a, b, t_eval, meth, rtol, atol, stats)
         X[done:stop] = Y[: stop - done]
@@ -217,8 +219,11 @@ def _gave_up(system, meth, a, b, message):
     )
 
 
-def _lsoda_segment(system, inputs, x, a, b, t_eval, rtol, atol, stats):
-    """Integrate (a, b] by LSODA; returns the states at t_eval, shape (len(t_eval), n)."""
+def _lsoda_segment(system, inputs, x, a, b, t_eval, rtol, atol, stats, make_fast=None):
+    """Integrate (a, b] by LSODA; returns the states at t_eval, shape (len(t_eval), n).
+
+    ``make_fast`` is :func:`fbr_core.fused.open_loop_rhs` of a dense system, or None.
+    """
     Ff, F_const = segment_input(inputs.F, a, b)
     inlet = segment_inlet(inputs, a, b)
 
@@ -232,14 +237,11 @@ def _lsoda_segment(system, inputs, x, a, b, t_eval, rtol, atol, stats):
         perm, y0, extra = None, x, {}
         rhs = lambda y, F, xin: system.rhs(0.0, y, F, xin)  # noqa: E731
         jac = lambda y, F: _dense(system.jacobian(y, F))  # noqa: E731
-    make_fast = open_loop_rhs(system) if bands is None else None
     if make_fast is not None:
-        # a few collocation nodes: the same right-hand side in plain floats (fbr_core.fused)
         fun = make_fast(Ff, [segment_input(u, a, b)[0] for u in inputs.inlet])
-        F0 = Ff(a) if F_const else None
 
         def dfun(t, y):
-            return jac(y, F0 if F_const else Ff(t))
+            return jac(y, Ff(t))
     elif F_const:
         F0 = Ff(a)
 
