@@ -25,14 +25,25 @@ import param
 from panel.io.document import hold
 from panel.io.state import set_curdoc
 
-from fbr_core.compare import FD_SCHEMES, REFERENCE_N
-from fbr_core.run import digester_of
-from fbr_core.scenarios import SCENARIOS
+from fbr_core.experiment.build import digester_of
+from fbr_core.experiment.scenarios import SCENARIOS
+from fbr_core.studies.compare import FD_SCHEMES, REFERENCE_N
 
-from .plots import Plots, time_index
-from .state import (CONTROLS, GROUPS, SPECS, DashboardState, available, compute_comparison, compute_companions,
-                    compute_main, compute_performance, compute_verdicts, query_to_values)
 from . import verdicts
+from .plots import Plots, time_index
+from .state import (
+    CONTROLS,
+    GROUPS,
+    SPECS,
+    DashboardState,
+    available,
+    compute_companions,
+    compute_comparison,
+    compute_main,
+    compute_performance,
+    compute_verdicts,
+    query_to_values,
+)
 
 __all__ = ["Dashboard", "create_app"]
 

@@ -12,7 +12,7 @@ a new figure.  Source names the tests read: ``outlet`` (t, S_out, ...),
 from __future__ import annotations
 
 import numpy as np
-from bokeh.models import ColumnDataSource, HoverTool, LinearColorMapper, ColorBar, Range1d, Span
+from bokeh.models import ColorBar, ColumnDataSource, HoverTool, LinearColorMapper, Range1d, Span
 from bokeh.palettes import Viridis256
 from bokeh.plotting import figure
 

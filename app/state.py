@@ -28,15 +28,21 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 import param
 
-from fbr_core.compare import (FD_SCHEMES, REFERENCE_N, Comparison, SchemeError, open_loop_settings, reference_settings,
-                              scheme_error)
+from fbr_core.analysis.stability import Spectrum
+from fbr_core.errors import InputError, SimulationError, SteadyStateError, UnstableDiscretisation
+from fbr_core.experiment.runner import run, spectrum_of
+from fbr_core.experiment.scenarios import SCENARIOS
+from fbr_core.experiment.settings import FIELDS, Settings
 from fbr_core.results import SimulationResult, compacted
-from fbr_core.run import UnstableDiscretisation, run, spectrum_of
-from fbr_core.scenarios import SCENARIOS
-from fbr_core.settings import FIELDS, InputError, Settings
-from fbr_core.simulate import SimulationError
-from fbr_core.stability import Spectrum
-from fbr_core.steady import SteadyStateError
+from fbr_core.studies.compare import (
+    FD_SCHEMES,
+    REFERENCE_N,
+    Comparison,
+    SchemeError,
+    open_loop_settings,
+    reference_settings,
+    scheme_error,
+)
 
 __all__ = ["CONTROLS", "GROUPS", "SPECS", "DashboardState", "MainOutcome", "compute_main", "compute_companions",
            "compute_comparison", "compute_performance", "compute_verdicts", "default_scenario", "describe_failure", "settings_to_query", "query_to_values"]
@@ -314,7 +320,7 @@ SCHEMES = ResultCache(28e6, 32)
 
 def _run_uncached(key: Settings) -> SimulationResult:
     if key.controller != "open":
-        from fbr_core.control import run_closed_loop
+        from fbr_core.experiment.runner import run_closed_loop
 
         # a loop that breaks down is shown up to the failure (info["failure"] says why), not hidden
         return compacted(run_closed_loop(key, on_failure="truncate"))
@@ -354,8 +360,7 @@ COMPANION_MAX_STATES = 1000
 
 def compute_companions(s: Settings, max_states: int = COMPANION_MAX_STATES) -> dict:
     """Stage 2: the settings under every other controller, ``{controller: result or message}``."""
-    from fbr_core.control import plant_of
-    from fbr_core.run import system_of
+    from fbr_core.experiment.build import plant_of, system_of
 
     out = {}
     try:
@@ -398,8 +403,8 @@ def compute_verdicts(s: Settings, max_states: int = VERDICT_MAX_STATES) -> dict:
     ``closed_loop_after`` (controller -> (settings, verdict)) at the operating
     point after the Sin disturbance and the setpoint change.
     """
-    from fbr_core.control import after_disturbance, closed_loop_verdict_of, plant_of, zero_dynamics_of
-    from fbr_core.run import system_of
+    from fbr_core.experiment.build import plant_of, system_of
+    from fbr_core.experiment.verdicts import after_disturbance, closed_loop_verdict_of, zero_dynamics_of
 
     out = {"zero_dynamics": "", "zero_dynamics_eigenvalues": None, "closed_loop": {}, "closed_loop_after": {}}
     if s.method == "characteristics":
@@ -448,8 +453,8 @@ def compute_performance(s: Settings, runs: dict) -> dict:
     :mod:`fbr_core.performance` (the second through ``fbr_core.control.performance_of``,
     t >= Sin_t0).  A loop that broke down gets the reason instead.
     """
-    from fbr_core.control import performance_of
-    from fbr_core.performance import performance
+    from fbr_core.analysis.performance import performance
+    from fbr_core.experiment.verdicts import performance_of
 
     out = {}
     for c, r in runs.items():

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from fbr_core.settings import Settings
+from fbr_core.experiment.settings import Settings
 
 __all__ = ["closed_loop_html", "performance_html", "zero_dynamics_html", "comparison_html"]
 

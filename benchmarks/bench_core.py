@@ -76,16 +76,17 @@ def _time(fn, repeats: int) -> dict:
 def _clear_caches():
     """fbr_core's cache-emptying function, or a no-op for a checkout without caches."""
     try:
-        from fbr_core.control import clear_caches
+        from fbr_core.experiment.verdicts import clear_caches
     except ImportError:
         return lambda: None
     return clear_caches
 
 
 def _open_loop_cases(repeats: int) -> dict:
-    from fbr_core.run import initial_state, inputs_of, run, system_of
-    from fbr_core.scenarios import scenario_settings
-    from fbr_core.simulate import simulate
+    from fbr_core.experiment.build import initial_state, inputs_of, system_of
+    from fbr_core.experiment.runner import run
+    from fbr_core.experiment.scenarios import scenario_settings
+    from fbr_core.solvers.open_loop import simulate
 
     out = {}
     for name, scen in (("colloc_p4", "fig3"), ("upwind1_N500", "fig4")):
@@ -99,8 +100,8 @@ def _open_loop_cases(repeats: int) -> dict:
 
 
 def _fig5(repeats: int) -> dict:
-    from fbr_core.run import run
-    from fbr_core.scenarios import SCENARIOS, scenario_settings
+    from fbr_core.experiment.runner import run
+    from fbr_core.experiment.scenarios import SCENARIOS, scenario_settings
 
     if "fig5" not in SCENARIOS:
         return {}
@@ -158,7 +159,7 @@ def _dashboard_moves(state, app_state, fresh_runs, repeats: int) -> dict:
     """A move of p and a move of a model value, each finding in the caches only what it does not change."""
     from dataclasses import replace
 
-    from app.state import compute_comparison, compute_companions, compute_main, compute_performance, compute_verdicts
+    from app.state import compute_companions, compute_comparison, compute_main, compute_performance, compute_verdicts
 
     def closed_loop_view(s):  # stages 1 and 2: what the default tab shows
         main = compute_main(s)

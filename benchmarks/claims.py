@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import sys
 
-from fbr_core.bench import BenchRow, equivalent_fd, family_of
+from fbr_core.studies.bench import BenchRow, equivalent_fd, family_of
 
 
 def main(path: str) -> int:

@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from fbr_core import bench as B
-from fbr_core.run import initial_state, inputs_of, system_of
-from fbr_core.settings import Settings
-from fbr_core.simulate import simulate
+from fbr_core.experiment.build import initial_state, inputs_of, system_of
+from fbr_core.experiment.settings import Settings
+from fbr_core.solvers.open_loop import simulate
+from fbr_core.studies import bench as B
 
 CASES = [dict(method="collocation", p=4, alpha=0.0, beta=4.0), dict(method="collocation", p=7, alpha=1.0, beta=1.0),
          dict(method="upwind1", N=500), dict(method="upwind2", N=25), dict(method="upwind2", N=200)]

@@ -22,11 +22,11 @@ import sys
 
 import numpy as np
 
-from fbr_core import bench as B
-from fbr_core.run import initial_state, inputs_of, system_of
-from fbr_core.settings import Settings
-from fbr_core.simulate import simulate
-from fbr_core.stability import spectrum
+from fbr_core.analysis.stability import spectrum
+from fbr_core.experiment.build import initial_state, inputs_of, system_of
+from fbr_core.experiment.settings import Settings
+from fbr_core.solvers.open_loop import simulate
+from fbr_core.studies import bench as B
 
 
 def main(argv=None) -> int:

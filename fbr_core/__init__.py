@@ -3,23 +3,31 @@
 The public API in one place; see the README for a tour.
 """
 
-from .characteristics import characteristics_simulate
-from .closed_loop import closed_loop_spectrum, operating_point, simulate_closed_loop
-from .controllers import AdaptiveLinearizingController, Digital, LeastSquaresEstimator, PIController, Sensor
-from .performance import indices as performance_indices
-from .zero_dynamics import zero_dynamics
-from .collocation import Collocation, differentiation_matrix, jacobi_roots, lagrange_matrix
-from .discretise import DiscreteSystem, make_scheme
-from .finite_differences import FiniteDifferences
-from .inputs import Constant, PiecewiseLinear, Ramp, Step
-from .model import Digester, ReactionNetwork, TwoStepDigester
-from .results import SimulationResult
-from .run import UnstableDiscretisation, run, spectrum_of
-from .scenarios import SCENARIOS, scenario_settings
-from .settings import InputError, Settings
-from .simulate import Inputs, SimulationError, simulate
-from .stability import Spectrum, spectrum
-from .steady import SteadyStateError, discrete_steady_state, exact_steady_state
+from fbr_core.analysis.loop_spectrum import closed_loop_spectrum
+from fbr_core.analysis.operating import operating_point
+from fbr_core.analysis.performance import indices as performance_indices
+from fbr_core.analysis.stability import Spectrum, spectrum
+from fbr_core.analysis.steady import discrete_steady_state, exact_steady_state
+from fbr_core.analysis.zero_dynamics import zero_dynamics
+from fbr_core.control.adaptive import AdaptiveLinearizingController, LeastSquaresEstimator
+from fbr_core.control.digital import Digital
+from fbr_core.control.pi import PIController
+from fbr_core.control.sensor import Sensor
+from fbr_core.errors import InputError, SimulationError, SteadyStateError, UnstableDiscretisation
+from fbr_core.experiment.runner import run, spectrum_of
+from fbr_core.experiment.scenarios import SCENARIOS, scenario_settings
+from fbr_core.experiment.settings import Settings
+from fbr_core.inputs import Constant, Inputs, PiecewiseLinear, Ramp, Step
+from fbr_core.model.network import ReactionNetwork
+from fbr_core.model.presets import Digester, TwoStepDigester
+from fbr_core.results import SimulationResult
+from fbr_core.solvers.characteristics import characteristics_simulate
+from fbr_core.solvers.closed_loop import simulate_closed_loop
+from fbr_core.solvers.open_loop import simulate
+from fbr_core.spatial.base import make_scheme
+from fbr_core.spatial.collocation import Collocation, differentiation_matrix, jacobi_roots, lagrange_matrix
+from fbr_core.spatial.finite_differences import FiniteDifferences
+from fbr_core.system import DiscreteSystem
 
 __all__ = [
     "AdaptiveLinearizingController", "Digital", "LeastSquaresEstimator", "PIController", "Sensor",

@@ -31,10 +31,9 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _settings(args):
-    from .scenarios import scenario_settings
-    from .settings import Settings, parse_assignment
-
-    from .settings import InputError, settings_from_json
+    from fbr_core.errors import InputError
+    from fbr_core.experiment.scenarios import scenario_settings
+    from fbr_core.experiment.settings import Settings, parse_assignment, settings_from_json
 
     overrides = {}
     for item in args.set or []:
@@ -57,7 +56,7 @@ def _settings(args):
 
 
 def _cmd_collocation(args):
-    from .collocation import Collocation
+    from fbr_core.spatial.collocation import Collocation
 
     c = Collocation(p=args.p, alpha=args.alpha, beta=args.beta, H=args.height)
     if args.json:
@@ -81,7 +80,7 @@ def _write(text: str, out: str):
 
 
 def _check_out(out: str):
-    from .settings import InputError
+    from fbr_core.errors import InputError
 
     if out == "-":
         return
@@ -94,8 +93,8 @@ def _check_out(out: str):
 
 
 def _cmd_simulate(args):
-    from .run import run
-    from .settings import InputError
+    from fbr_core.errors import InputError
+    from fbr_core.experiment.runner import run
 
     s = _settings(args)
     if args.repeat < 1 or args.repeat > 10000:
@@ -107,7 +106,7 @@ def _cmd_simulate(args):
         res = run(s)
         times.append(time.perf_counter() - t0)
     if not res.is_finite():
-        from .simulate import SimulationError
+        from fbr_core.errors import SimulationError
 
         raise SimulationError(f"{res.label}: the solution is not finite; choose a stable discretisation")
     if args.repeat > 1:
@@ -118,7 +117,7 @@ def _cmd_simulate(args):
 
 
 def _cmd_spectrum(args):
-    from .run import spectrum_of
+    from fbr_core.experiment.runner import spectrum_of
 
     s = _settings(args)
     sp_ = spectrum_of(s)
@@ -142,8 +141,8 @@ _DENSE_LIMIT = 3000
 
 def _control_verdicts(s, payload: dict) -> list:
     """Add the zero-dynamics and (with a controller) closed-loop verdicts to ``payload``; return text lines."""
-    from .control import after_disturbance, closed_loop_verdict_of, plant_of, zero_dynamics_of
-    from .run import system_of
+    from fbr_core.experiment.build import plant_of, system_of
+    from fbr_core.experiment.verdicts import after_disturbance, closed_loop_verdict_of, zero_dynamics_of
 
     lines = []
     if system_of(s).n <= _DENSE_LIMIT:
@@ -178,8 +177,8 @@ def _control_verdicts(s, payload: dict) -> list:
 
 
 def _cmd_bench(args):
-    from . import bench as b
-    from .settings import InputError
+    from fbr_core.errors import InputError
+    from fbr_core.studies import bench as b
 
     methods = tuple(args.method or ("collocation", "upwind1", "upwind2"))
     if args.plot is not None:
@@ -204,10 +203,10 @@ def _cmd_bench(args):
 
 
 def _cmd_reproduce(args):
-    from .reproduce import reproduce
+    from fbr_core.studies.reproduce import reproduce
 
     if args.N < 10 or args.N > 5000:
-        from .settings import InputError
+        from fbr_core.errors import InputError
 
         raise InputError("--faithful-N", args.N, "an integer from 10 to 5000")
     reproduce(args.out, faithful_N=args.N, progress=(lambda msg: print(f"fbr reproduce: {msg}", file=sys.stderr))
@@ -266,9 +265,7 @@ def _one_line(text: str) -> str:
 
 def main(argv=None) -> int:
     """Entry point of the ``fbr`` console script; returns the exit code."""
-    from .settings import InputError
-    from .simulate import SimulationError
-    from .steady import SteadyStateError
+    from fbr_core.errors import InputError, SimulationError, SteadyStateError
 
     try:
         args = _parser().parse_args(argv)

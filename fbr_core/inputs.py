@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Constant", "Step", "Ramp", "PiecewiseLinear", "as_input"]
+__all__ = ["Constant", "Step", "Ramp", "PiecewiseLinear", "as_input", "Inputs"]
 
 
 @dataclass(frozen=True)
@@ -112,3 +112,35 @@ def as_input(u):
     if callable(u):
         return u
     raise TypeError(f"cannot use {u!r} as an input: give a number, (times, values) or a callable of t")
+
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """The process inputs as functions of time (h).
+
+    Parameters
+    ----------
+    F : callable or float
+        Flow rate, m^3/h.
+    inlet : sequence of callables or floats
+        Inlet concentration of each flowing component, g/l.
+    """
+
+    F: object
+    inlet: tuple
+
+    def __post_init__(self):
+        object.__setattr__(self, "F", as_input(self.F))
+        object.__setattr__(self, "inlet", tuple(as_input(u) for u in self.inlet))
+
+    def inlet_at(self, t):
+        """Inlet concentrations at t: (n2,) for scalar t, (nt, n2) for an array."""
+        vals = [np.asarray(u(t), float) for u in self.inlet]
+        return np.stack(vals, axis=-1)
+
+    def breakpoints(self, t_end: float):
+        pts = set()
+        for u in (self.F, *self.inlet):
+            pts.update(getattr(u, "breakpoints", ()))
+        return sorted(b for b in pts if 0.0 < b < t_end)

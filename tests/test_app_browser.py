@@ -12,10 +12,10 @@ import urllib.request
 from pathlib import Path
 
 import pytest
-
-from fbr_core.scenarios import SCENARIOS
 from served import served_app
-from fbr_core.settings import settings_from_json
+
+from fbr_core.experiment.scenarios import SCENARIOS
+from fbr_core.experiment.settings import settings_from_json
 
 pytestmark = pytest.mark.browser
 

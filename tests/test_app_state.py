@@ -6,12 +6,21 @@ import numpy as np
 import pytest
 
 from app.plots import OUTLET_COLUMNS, heatmap_data, nodes_data, outlet_data, profile_data
-from app.state import (CONTROLS, SPECS, DashboardState, compute_comparison, compute_main, compute_verdicts,
-                       query_to_values, run_key, settings_to_query)
-from fbr_core.compare import REFERENCE_N, compare
-from fbr_core.run import run
-from fbr_core.scenarios import SCENARIOS
-from fbr_core.settings import FIELDS, Settings, settings_from_json
+from app.state import (
+    CONTROLS,
+    SPECS,
+    DashboardState,
+    compute_comparison,
+    compute_main,
+    compute_verdicts,
+    query_to_values,
+    run_key,
+    settings_to_query,
+)
+from fbr_core.experiment.runner import run
+from fbr_core.experiment.scenarios import SCENARIOS
+from fbr_core.experiment.settings import FIELDS, Settings, settings_from_json
+from fbr_core.studies.compare import REFERENCE_N, compare
 
 
 def test_every_slider_range_lies_inside_the_range_the_settings_allow():
@@ -222,7 +231,7 @@ def test_fig9_verdict_is_given_before_and_after_the_disturbance():
 
 
 def test_after_disturbance_is_none_without_a_change():
-    from fbr_core.control import after_disturbance
+    from fbr_core.experiment.verdicts import after_disturbance
 
     s = SCENARIOS["fig5"].settings()
     assert after_disturbance(s).Sin0 == s.Sin1

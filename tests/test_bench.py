@@ -14,8 +14,8 @@ import math
 import numpy as np
 import pytest
 
-from fbr_core import bench as B
 from fbr_core.cli import main
+from fbr_core.studies import bench as B
 
 
 @pytest.fixture(scope="module")
@@ -114,8 +114,8 @@ def test_cli_bench_bad_input_exits_2(argv, word, capsys):
 def test_reference_is_far_more_accurate_than_one_characteristics_run():
     # plain characteristics is first order after the front: N = 400 is off by ~2.8e-5, the
     # Richardson reference (800, 1600) by ~1.3e-7
-    from fbr_core.run import run
-    from fbr_core.scenarios import scenario_settings
+    from fbr_core.experiment.runner import run
+    from fbr_core.experiment.scenarios import scenario_settings
 
     t, S_ref = B.reference_outlet()
     plain = run(scenario_settings("reference", {"N": 400}))
@@ -147,8 +147,8 @@ def test_equivalent_upwind1_grid_of_collocation_p4_is_about_210_points():
 @pytest.mark.parametrize("alpha, beta, p, expected_bias", [(0.0, 4.0, 4, 1.21e-2), (0.0, 0.0, 4, -3.98e-4)])
 def test_collocation_steady_outlet_bias(alpha, beta, p, expected_bias):
     # the paper's (0, 4) nodes put the resting outlet 1.2 % above the exact 5 exp(-3) g/l: an error floor
-    from fbr_core.run import initial_state, system_of
-    from fbr_core.settings import Settings
+    from fbr_core.experiment.build import initial_state, system_of
+    from fbr_core.experiment.settings import Settings
 
     s = Settings.from_mapping({"method": "collocation", "p": p, "alpha": alpha, "beta": beta})
     system = system_of(s)

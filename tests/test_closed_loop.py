@@ -5,10 +5,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from fbr_core.control import closed_loop_verdict_of, performance_of, run_closed_loop
-from fbr_core.controllers import ControlLawError
-from fbr_core.run import run
-from fbr_core.scenarios import scenario_settings
+from fbr_core.errors import ControlLawError
+from fbr_core.experiment.runner import run, run_closed_loop
+from fbr_core.experiment.scenarios import scenario_settings
+from fbr_core.experiment.verdicts import closed_loop_verdict_of, performance_of
 
 
 @pytest.fixture(scope="module")
@@ -118,7 +118,7 @@ def test_sampled_loop_tends_to_the_continuous_one():
 
 
 def test_continuous_linearizing_law_spectrum_holds_the_observer_and_zero_dynamics():
-    from fbr_core.control import zero_dynamics_of
+    from fbr_core.experiment.verdicts import zero_dynamics_of
 
     s = scenario_settings("fig5")
     v = closed_loop_verdict_of(s)
@@ -149,7 +149,7 @@ def test_faithful_plant_failure_is_raised_by_run():
 
 def test_fig8_pi_drives_the_upwind2_plant_below_zero_and_says_so():
     """Bang-bang flow makes sharp fronts; upwind2 is not positivity-preserving: the run is refused, not shown."""
-    from fbr_core.simulate import SimulationError
+    from fbr_core.errors import SimulationError
 
     s = scenario_settings("fig8", {"plant": "upwind2", "plant_N": 400, "t_end": 100.0})
     with pytest.raises(SimulationError, match="negative concentration"):
@@ -172,8 +172,9 @@ def test_fig8_pi_on_a_faithful_plant_is_unstable():
 @pytest.mark.parametrize("overrides", [{}, {"p": 3, "alpha": 1.0, "beta": 1.0}, {"method": "upwind2", "N": 100},
                                        {"plant": "upwind1", "plant_N": 400}, {"Sin0": 6.0}])
 def test_operating_point_by_newton_equals_the_brent_search(overrides, monkeypatch):
-    import fbr_core.closed_loop as cl
-    from fbr_core.control import operating_point_of, plant_of
+    import fbr_core.analysis.operating as cl
+    from fbr_core.experiment.build import plant_of
+    from fbr_core.experiment.verdicts import operating_point_of
 
     s = scenario_settings("fig5", overrides)
     plant = plant_of(s)
@@ -187,8 +188,8 @@ def test_operating_point_by_newton_equals_the_brent_search(overrides, monkeypatc
 
 
 def test_operating_point_newton_declines_a_flow_out_of_range():
-    import fbr_core.closed_loop as cl
-    from fbr_core.control import plant_of
+    import fbr_core.analysis.operating as cl
+    from fbr_core.experiment.build import plant_of
 
     s = scenario_settings("fig5")
     plant = plant_of(s)

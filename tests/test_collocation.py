@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from fbr_core.collocation import (
+from fbr_core.spatial.collocation import (
     Collocation,
     differentiation_matrix,
     jacobi_recurrence_roots,

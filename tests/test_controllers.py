@@ -4,14 +4,19 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from fbr_core.closed_loop import simulate_closed_loop
-from fbr_core.control import plant_of, zero_dynamics_of
-from fbr_core.controllers import ControlLawError, Digital, LeastSquaresEstimator, PIController, Sensor
+from fbr_core.analysis.performance import indices, performance
+from fbr_core.control.adaptive import LeastSquaresEstimator
+from fbr_core.control.digital import Digital
+from fbr_core.control.pi import PIController
+from fbr_core.control.sensor import Sensor
+from fbr_core.errors import ControlLawError, InputError
+from fbr_core.experiment.build import initial_state, inputs_of, plant_of, system_of
+from fbr_core.experiment.runner import run
+from fbr_core.experiment.scenarios import scenario_settings
+from fbr_core.experiment.settings import Settings
+from fbr_core.experiment.verdicts import zero_dynamics_of
 from fbr_core.inputs import Step
-from fbr_core.performance import indices, performance
-from fbr_core.run import initial_state, inputs_of, run, system_of
-from fbr_core.scenarios import scenario_settings
-from fbr_core.settings import InputError, Settings
+from fbr_core.solvers.closed_loop import simulate_closed_loop
 
 
 def test_vector_estimator_converges_to_known_parameters():

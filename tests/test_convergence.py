@@ -8,12 +8,13 @@ started from the exact solution on the bed.
 import numpy as np
 import pytest
 
-from fbr_core.characteristics import characteristics_simulate
-from fbr_core.discretise import DiscreteSystem
-from fbr_core.finite_differences import FiniteDifferences
-from fbr_core.inputs import Constant
-from fbr_core.model import ReactionNetwork
-from fbr_core.simulate import Inputs, SimulationError, simulate
+from fbr_core.errors import SimulationError
+from fbr_core.inputs import Constant, Inputs
+from fbr_core.model.network import ReactionNetwork
+from fbr_core.solvers.characteristics import characteristics_simulate
+from fbr_core.solvers.open_loop import simulate
+from fbr_core.spatial.finite_differences import FiniteDifferences
+from fbr_core.system import DiscreteSystem
 
 V, K, T_PERIOD, A, H = 0.1, 0.2, 10.0, 0.02, 1.0
 
@@ -89,7 +90,7 @@ class TestCharacteristics:
     def test_observed_order_on_digester_ramp(self):
         """Self-convergence on the paper's nonlinear model with a smooth Sin ramp (5 -> 6 over 5 h)."""
         from fbr_core.inputs import Ramp
-        from fbr_core.model import Digester
+        from fbr_core.model.presets import Digester
 
         d = Digester()
         net = d.network()

@@ -5,16 +5,29 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from fbr_core.closed_loop import simulate_closed_loop
-from fbr_core.control import controller_of, digital_of, plant_of
-from fbr_core.controllers import AdaptiveLinearizingController, Digital, PIController, Sensor
-from fbr_core.discretise import DiscreteSystem, make_scheme
-from fbr_core.fused import fused_rhs, open_loop_rhs
-from fbr_core.inputs import Constant, Ramp
-from fbr_core.model import Digester, ReactionNetwork, TwoStepDigester
-from fbr_core.run import initial_state, inputs_of, run, setpoint_of, system_of
-from fbr_core.scenarios import scenario_settings
-from fbr_core.simulate import Inputs, segment_inlet, segment_input
+from fbr_core.control.adaptive import AdaptiveLinearizingController
+from fbr_core.control.digital import Digital
+from fbr_core.control.pi import PIController
+from fbr_core.control.sensor import Sensor
+from fbr_core.experiment.build import (
+    controller_of,
+    digital_of,
+    initial_state,
+    inputs_of,
+    plant_of,
+    setpoint_of,
+    system_of,
+)
+from fbr_core.experiment.runner import run
+from fbr_core.experiment.scenarios import scenario_settings
+from fbr_core.inputs import Constant, Inputs, Ramp
+from fbr_core.model.network import ReactionNetwork
+from fbr_core.model.presets import Digester, TwoStepDigester
+from fbr_core.solvers.closed_loop import simulate_closed_loop
+from fbr_core.solvers.kernels import fused_rhs, open_loop_rhs
+from fbr_core.solvers.open_loop import segment_inlet, segment_input
+from fbr_core.spatial.base import make_scheme
+from fbr_core.system import DiscreteSystem
 
 
 def _parts(s):

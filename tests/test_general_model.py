@@ -4,8 +4,19 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from fbr_core import (Collocation, Constant, DiscreteSystem, FiniteDifferences, Inputs, Step, TwoStepDigester,
-                      discrete_steady_state, exact_steady_state, simulate, spectrum)
+from fbr_core import (
+    Collocation,
+    Constant,
+    DiscreteSystem,
+    FiniteDifferences,
+    Inputs,
+    Step,
+    TwoStepDigester,
+    discrete_steady_state,
+    exact_steady_state,
+    simulate,
+    spectrum,
+)
 
 F = 0.002
 XIN = [5.0, 0.1]

@@ -65,7 +65,7 @@ def test_continuous_profile_passes_through_nodes_and_inlet():
     assert np.allclose(res.flowing_profile[:, 0, 0], res.Sin)
     assert np.allclose(res.flowing_profile[:, 0, -1], res.S_out)
     # the Lagrange interpolant through the nodes, evaluated at a node, returns the node value
-    from fbr_core.run import system_of
+    from fbr_core.experiment.build import system_of
 
     sys_ = system_of(scenario_settings("fig3"))
     back = sys_.profile(res.xi2[:, 0, :], res.Sin, sys_.scheme.z)

@@ -5,13 +5,16 @@ import io
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings as hsettings, strategies as st
+from hypothesis import HealthCheck, given
+from hypothesis import settings as hsettings
+from hypothesis import strategies as st
 
 from fbr_core import Collocation, FiniteDifferences, Settings, SimulationError, UnstableDiscretisation, run
-from fbr_core.balance import balance_weights, flowing_balance
+from fbr_core.analysis.balance import balance_weights, flowing_balance
+from fbr_core.analysis.steady import discrete_steady_state
 from fbr_core.cli import main as fbr_main
-from fbr_core.run import system_of
-from fbr_core.steady import SteadyStateError, discrete_steady_state
+from fbr_core.errors import SteadyStateError
+from fbr_core.experiment.build import system_of
 
 model = st.fixed_dictionaries({
     "k1": st.floats(0.05, 2.0),

@@ -8,7 +8,7 @@ import os
 import pytest
 
 from fbr_core.cli import main
-from fbr_core.scenarios import SCENARIOS, scenario_settings
+from fbr_core.experiment.scenarios import SCENARIOS, scenario_settings
 
 
 def _run(capsys, *argv):

@@ -4,7 +4,8 @@ import dataclasses
 
 import pytest
 
-from fbr_core.settings import FIELDS, InputError, Settings, parse_assignment, settings_from_json
+from fbr_core.errors import InputError
+from fbr_core.experiment.settings import FIELDS, Settings, parse_assignment, settings_from_json
 
 
 def test_dataclass_defaults_equal_field_table():

@@ -25,7 +25,6 @@ import urllib.request
 from pathlib import Path
 
 import pytest
-
 from served import served_app
 from test_app_browser import CHROMIUM, CHROMIUM_ARGS, READY, RENDERED, SLIDERS
 

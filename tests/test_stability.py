@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 
 from fbr_core import Settings, spectrum_of
-from fbr_core.run import largest_stable_p, system_of
-from fbr_core.stability import eigenvalues_at
-from fbr_core.steady import discrete_steady_state
+from fbr_core.analysis.stability import eigenvalues_at
+from fbr_core.analysis.steady import discrete_steady_state
+from fbr_core.experiment.build import system_of
+from fbr_core.experiment.runner import largest_stable_p
 
 # First unstable p (up to 12) found for the paper's digester at F = 0.002 m^3/h, Sin = 5 g COD/l
 FIRST_UNSTABLE = {(0, 0): None, (2, 2): 9, (0, 4): 8, (1, 1): None, (1, 0): None}

@@ -7,7 +7,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from fbr_core import Collocation, Digester, DiscreteSystem, FiniteDifferences
-from fbr_core.steady import discrete_steady_state, exact_steady_state
+from fbr_core.analysis.steady import discrete_steady_state, exact_steady_state
 
 F, SIN = 0.002, 5.0
 

@@ -1,0 +1,325 @@
+"""Adaptive linearizing control of the outlet concentration (paper eqs 14-18, 21-24).
+
+The controlled output is Y = S at the outlet, the input the flow rate F.
+With the outlet gradient of the controller's model
+
+    G = b_{p+1,0} S_in + sum_i b_{p+1,i} S_i            (g/l/m, negative)
+
+(for any scheme: ``G = d0[-1] S_in + D[-1, :] S``) the output obeys
+
+    dY/dt = -(F/A) G + theta^T phi                      (eq 15)
+
+with unknown parameters theta and a regressor phi built from measured and
+estimated quantities.  The paper's case study has one parameter: writing
+mu_out = rho S_out and Z = S_out + k1 X_out, theta = [rho] and
+phi = [-Y (Z - Y)] (eq 22).  Z is reconstructed by the asymptotic observer
+
+    dZ^/dt = -(F/A) G - kd (Z^ - Y)                     (eq 24)
+
+which needs no kinetics (its error decays like exp(-kd t)); theta by least
+squares with forgetting on the filtered output equation (eq 18a-d):
+
+    dPsi/dt   = -omega Psi + phi
+    dPsi0/dt  = -omega Psi0 + omega Y - (F/A) G
+    dtheta/dt = Gamma Psi (Y - Psi0 - Psi^T theta)
+    dGamma/dt = -Gamma Psi Psi^T Gamma + gamma Gamma,   Gamma(0) = Gamma0 I
+
+(``Y - Psi0 - Psi^T theta`` decays like exp(-omega t) for the true theta,
+and is exactly zero from the start with Psi(0) = 0, Psi0(0) = Y(0), the
+initial values used here).  The control law makes dY/dt = lam (S* - Y):
+
+    F = A [lam (S* - Y) - theta^^T phi] / (-G)          (eq 23)
+
+It is undefined when G >= 0 (the measured profile no longer decreases
+towards the outlet); the closed loop stops with :class:`ControlLawError`
+once -G falls below ``G_MIN``.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from fbr_core.control.kernel import ScalarKernel
+from fbr_core.errors import ControlLawError
+
+__all__ = ["ControlLawError", "LeastSquaresEstimator", "ZObserver", "AdaptiveLinearizingController",
+           "paper_regressor"]
+
+
+
+
+class LeastSquaresEstimator:
+    """Least squares with forgetting for ``dY/dt = u + theta^T phi`` (paper eq 18a-d).
+
+    Parameters
+    ----------
+    n_theta : int
+        Number of unknown parameters.
+    omega : float
+        Filter constant, 1/h (> 0).
+    gamma : float
+        Forgetting rate, 1/h (>= 0); at steady excitation the adaptation rate
+        Gamma |Psi|^2 tends to gamma.
+    Gamma0 : float
+        Initial gain, Gamma(0) = Gamma0 I (> 0); for the paper's rho (l/(g h)),
+        whose filtered regressor Psi is in (g/l)^2 h, the unit is (l/g)^4 / h^3.
+    theta0 : array_like, shape (n_theta,)
+        Initial estimate.
+
+    Notes
+    -----
+    State layout: ``[Psi (n), Psi0, theta (n), Gamma (n*n, row-major)]``.
+    """
+
+    def __init__(self, n_theta: int, omega: float, gamma: float, Gamma0: float, theta0):
+        if int(n_theta) != n_theta or n_theta < 1:
+            raise ValueError(f"n_theta must be an integer >= 1, got {n_theta!r}")
+        if not omega > 0:
+            raise ValueError(f"omega must be > 0 1/h, got {omega!r}")
+        if not gamma >= 0:
+            raise ValueError(f"gamma must be >= 0 1/h, got {gamma!r}")
+        if not Gamma0 > 0:
+            raise ValueError(f"Gamma0 must be > 0, got {Gamma0!r}")
+        self.n = int(n_theta)
+        self.omega, self.gamma, self.Gamma0 = float(omega), float(gamma), float(Gamma0)
+        self.theta0 = np.asarray(theta0, float).reshape(self.n)
+
+    @property
+    def n_states(self) -> int:
+        return 2 * self.n + 1 + self.n * self.n
+
+    @property
+    def state_names(self) -> tuple:
+        n = self.n
+        return (tuple(f"Psi{i}" for i in range(n)) + ("Psi0",) + tuple(f"theta{i}" for i in range(n))
+                + tuple(f"Gamma{i}{j}" for i in range(n) for j in range(n)))
+
+    def initial_state(self, Y0: float) -> np.ndarray:
+        n = self.n
+        return np.concatenate([np.zeros(n), [float(Y0)], self.theta0, (self.Gamma0 * np.eye(n)).ravel()])
+
+    def theta(self, w: np.ndarray) -> np.ndarray:
+        """Estimates theta^ from states ``w`` (n_states[, nt]) -> (n[, nt])."""
+        return w[self.n + 1 : 2 * self.n + 1]
+
+    def gain(self, w: np.ndarray) -> np.ndarray:
+        """Gain matrix Gamma from states ``w`` (n_states[, nt]) -> (n, n[, nt])."""
+        n = self.n
+        return w[2 * n + 1 :].reshape((n, n) + w.shape[1:])
+
+    def derivative(self, w: np.ndarray, Y: float, u: float, phi: np.ndarray) -> np.ndarray:
+        """d w/dt for output Y (g/l), known input term u = -(F/A) G (g/l/h) and regressor phi."""
+        n, om, ga = self.n, self.omega, self.gamma
+        if n == 1:
+            psi, psi0, th, g = w[0], w[1], w[2], w[3]
+            ph = phi[0]
+            err = Y - psi0 - psi * th
+            return np.array([-om * psi + ph, -om * psi0 + om * Y + u, g * psi * err, -g * psi * psi * g + ga * g])
+        psi = w[:n]
+        psi0 = w[n]
+        th = w[n + 1 : 2 * n + 1]
+        G = w[2 * n + 1 :].reshape(n, n)
+        err = Y - psi0 - psi @ th
+        Gp = G @ psi
+        dG = -np.outer(Gp, Gp) + ga * G
+        return np.concatenate([-om * psi + phi, [-om * psi0 + om * Y + u], Gp * err, dG.ravel()])
+
+
+class ZObserver:
+    """Asymptotic observer of Z = S_out + k1 X_out (paper eq 24): needs no kinetics.
+
+    Parameters
+    ----------
+    kd : float
+        Death rate known to the controller, 1/h; the error decays like exp(-kd t).
+    A : float
+        Cross-section, m^2.
+    """
+
+    def __init__(self, kd: float, A: float):
+        self.kd, self.A = float(kd), float(A)
+
+    def derivative(self, Z_hat, Y, G, F):
+        """dZ^/dt (g/l/h) for output Y (g/l), outlet gradient G (g/l/m) and applied flow F (m^3/h)."""
+        return -(F / self.A) * G - self.kd * (Z_hat - Y)
+
+
+def paper_regressor(Y, Z_hat, m):
+    """phi = [-Y (Z^ - Y)] of the paper's case study (theta = [rho], mu_out = rho S_out)."""
+    return (-Y * (Z_hat - Y))[None, ...] if np.ndim(Y) else np.array([-Y * (Z_hat - Y)])
+
+
+class AdaptiveLinearizingController:
+    """The adaptive linearizing controller (paper eqs 18, 23, 24), general vector form.
+
+    Parameters
+    ----------
+    gradient_weights : array_like, shape (nm,)
+        w with G = w @ m over the measurement vector m = [S_in, S_1..S_M]: the
+        last row of the controller's model's derivative, 1/m.
+    A : float
+        Cross-section, m^2.
+    lam : float
+        Rate of the reference model dY/dt = lam (S* - Y), 1/h.
+    kd : float
+        Death rate used in the observer, 1/h.
+    Z0 : float
+        Initial estimate of Z, g/l.
+    estimator : LeastSquaresEstimator or None
+        The parameter estimator; None for the non-adaptive law with fixed
+        ``theta``.
+    theta : array_like, optional
+        Fixed parameters when ``estimator`` is None (e.g. [rho], l/(g h)).
+    regressor : callable
+        ``regressor(Y, Z_hat, m) -> phi`` with shape (n_theta[, nt]); default
+        the paper's :func:`paper_regressor`.
+    """
+
+    def __init__(self, gradient_weights, A: float, lam: float, kd: float, Z0: float,
+                 estimator: LeastSquaresEstimator | None = None, theta=None,
+                 regressor: Callable = paper_regressor):
+        if not lam > 0:
+            raise ValueError(f"lam must be > 0 1/h, got {lam!r}")
+        if estimator is None and theta is None:
+            raise ValueError("give an estimator (adaptive law) or fixed theta (non-adaptive law)")
+        self.w = np.asarray(gradient_weights, float)
+        self.A, self.lam = float(A), float(lam)
+        self.observer = ZObserver(kd, A)
+        self.Z0 = float(Z0)
+        self.estimator = estimator
+        self.theta_fixed = None if theta is None else np.asarray(theta, float).ravel()
+        self.regressor = regressor
+
+    @property
+    def adaptive(self) -> bool:
+        return self.estimator is not None
+
+    @property
+    def n_states(self) -> int:
+        return 1 + (self.estimator.n_states if self.adaptive else 0)
+
+    @property
+    def state_names(self) -> tuple:
+        return ("Z_hat",) + (self.estimator.state_names if self.adaptive else ())
+
+    @property
+    def label(self) -> str:
+        return f"{'adaptive ' if self.adaptive else ''}linearizing law, lam={self.lam:g}"
+
+    def initial_state(self, m0, r0) -> np.ndarray:
+        head = np.array([self.Z0])
+        if not self.adaptive:
+            return head
+        return np.concatenate([head, self.estimator.initial_state(float(np.asarray(m0)[-1]))])
+
+    def theta(self, xc):
+        """Current theta^ (n_theta[, nt])."""
+        if self.adaptive:
+            return self.estimator.theta(xc[1:])
+        tail = np.shape(xc)[1:]
+        return self.theta_fixed.reshape((-1,) + (1,) * len(tail)) * np.ones(tail)
+
+    def gradient(self, m):
+        """Outlet gradient G = w @ m (g/l/m), vectorised along the last axis of m."""
+        return self.w @ m
+
+    #: the law is declared undefined once -G falls below this, g/l/m
+    G_MIN = 1e-4
+
+    def guard(self, t, xc, m):
+        """-G - G_MIN: must stay positive (the closed loop stops with :class:`ControlLawError` when it crosses 0)."""
+        return -(self.w @ m) - self.G_MIN
+
+    def check(self, t, xc, m):
+        """Raise :class:`ControlLawError` when the outlet gradient is too close to zero or positive."""
+        G = self.w @ m
+        if np.any(-G < 1.001 * self.G_MIN):
+            raise ControlLawError(
+                f"the linearizing law is undefined at t = {float(np.max(t)):.4g} h: the outlet gradient G it "
+                f"divides by has climbed to the guard -{self.G_MIN:g} g/l/m (G must stay clearly negative: the "
+                "measured profile no longer decreases towards the outlet, and F = A(...)/(-G) would blow up); "
+                "the loop is unstable on this plant: lower lam, use the PI controller or a minimum-phase "
+                "discretisation")
+
+    def law(self, t, xc, m, r):
+        Y = m[-1]
+        G = self.w @ m
+        phi = self.regressor(Y, xc[0], m)
+        th = self.theta(xc)
+        return self.A * (self.lam * (r - Y) - np.sum(th * phi, axis=0)) / np.maximum(-G, self.G_MIN)
+
+    def derivative(self, t, xc, m, r, F, F_law):
+        Y = m[-1]
+        G = self.w @ m
+        dz = self.observer.derivative(xc[0], Y, G, F)
+        if not self.adaptive:
+            return np.array([dz])
+        phi = self.regressor(Y, xc[0], m)
+        dw = self.estimator.derivative(xc[1:], Y, -(F / self.A) * G, phi)
+        return np.concatenate([[dz], dw])
+
+    def scalar_kernel(self, nm: int) -> ScalarKernel | None:
+        """The law and the observer/estimator dynamics on floats for ``nm`` measurements.
+
+        Reads v = [Y, G] (see :mod:`fbr_core.controllers.kernel`); available
+        for the paper's case (one parameter, the default
+        :func:`paper_regressor`), None otherwise.
+        """
+        if int(nm) != self.w.size:
+            raise ValueError(f"the controller's gradient weights have {self.w.size} entries, the sensor gives {nm}")
+        if self.regressor is not paper_regressor:
+            return None
+        if self.adaptive and self.estimator.n != 1:
+            return None
+        if not self.adaptive and self.theta_fixed.size != 1:
+            return None
+        last = np.zeros(self.w.size)
+        last[-1] = 1.0
+        weights = np.vstack([last, self.w])
+        A, lam, kd, g_min = self.A, self.lam, self.observer.kd, self.G_MIN
+        if self.adaptive:
+            om, ga = self.estimator.omega, self.estimator.gamma
+
+            def law(xc, v, r):
+                Y, G = v
+                return A * (lam * (r - Y) - xc[3] * (-Y * (xc[0] - Y))) / max(-G, g_min)
+
+            def derivative(xc, v, r, F, F_law):
+                Y, G = v
+                Zh, psi, psi0, th, g = xc
+                u = -(F / A) * G
+                err = Y - psi0 - psi * th
+                return [u - kd * (Zh - Y), -om * psi + -Y * (Zh - Y), -om * psi0 + om * Y + u, g * psi * err,
+                        -g * psi * psi * g + ga * g]
+        else:
+            th = float(self.theta_fixed[0])
+
+            def law(xc, v, r):
+                Y, G = v
+                return A * (lam * (r - Y) - th * (-Y * (xc[0] - Y))) / max(-G, g_min)
+
+            def derivative(xc, v, r, F, F_law):
+                Y, G = v
+                return [-(F / A) * G - kd * (xc[0] - Y)]
+
+        return ScalarKernel(weights, law, derivative)
+
+    def signals(self, xc, m, r) -> dict:
+        out = {"Z_hat": xc[0], "G": self.w @ m}
+        th = self.theta(xc)
+        if th.shape[0] == 1:
+            out["rho_hat"] = th[0]
+        else:
+            out.update({f"theta{i}_hat": th[i] for i in range(th.shape[0])})
+        if self.adaptive:
+            g = self.estimator.gain(xc[1:])
+            if g.shape[0] == 1:
+                out["Gamma"] = g[0, 0]
+            else:
+                out.update({f"Gamma{i}{i}": g[i, i] for i in range(g.shape[0])})
+        return out
+
+
+

@@ -1,0 +1,70 @@
+"""The controller's view of the plant, and its digital implementation.
+
+:class:`Sensor` reads the plant's substrate profile at the controller's own
+node positions (and at the inlet) through the plant scheme's interpolant:
+the controller of a 4-point collocation model measures S at its 4 interior
+nodes and at the outlet whatever the plant's discretisation is.
+
+:class:`Digital` describes how the controller runs: continuously (Ts = 0) or
+sampled every Ts hours with a zero-order hold on F, measurement noise
+(Gaussian, standard deviation ``noise`` g/l, seeded and reproducible), an
+analyser delay (each sample shows the plant ``delay`` hours earlier), and the
+actuator bounds Fmin <= F <= Fmax that are never violated.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Digital"]
+
+
+@dataclass(frozen=True)
+class Digital:
+    """How a controller is run: sampling, hold, noise, delay and actuator bounds.
+
+    Parameters
+    ----------
+    Ts : float
+        Sampling period, h; 0 for a continuous controller.
+    Fmin, Fmax : float
+        Bounds of the flow rate, m^3/h, 0 <= Fmin < Fmax.
+    noise : float
+        Standard deviation of the Gaussian noise added to every measured
+        concentration, g/l (needs Ts > 0).
+    delay : float
+        Analyser delay, h (needs Ts > 0): the sample taken at t_k shows the
+        plant at t_k - delay (at its initial state before t = 0).
+    seed : int
+        Seed of the noise generator: the same seed gives the same run.
+    """
+
+    Ts: float = 0.0
+    Fmin: float = 0.0
+    Fmax: float = np.inf
+    noise: float = 0.0
+    delay: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self):
+        if not (np.isfinite(self.Ts) and self.Ts >= 0):
+            raise ValueError(f"Ts must be a finite number >= 0 h, got {self.Ts!r}")
+        if not (self.Fmin >= 0 and self.Fmax > self.Fmin):
+            raise ValueError(f"the flow bounds must satisfy 0 <= Fmin < Fmax, got Fmin={self.Fmin!r}, Fmax={self.Fmax!r}")
+        if not self.noise >= 0 or not self.delay >= 0:
+            raise ValueError("noise and delay must be >= 0")
+        if self.Ts == 0 and (self.noise > 0 or self.delay > 0):
+            raise ValueError("noise and delay model a sampling analyser: set Ts > 0")
+
+    @property
+    def sampled(self) -> bool:
+        return self.Ts > 0
+
+    def clip(self, F):
+        """F restricted to [Fmin, Fmax], m^3/h."""
+        return np.minimum(np.maximum(F, self.Fmin), self.Fmax)
+
+    def rng(self) -> np.random.Generator:
+        return np.random.default_rng(self.seed)

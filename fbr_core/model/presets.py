@@ -1,0 +1,210 @@
+"""The fixed-bed reaction network and the distributed model (paper §2, eqs 1-3).
+
+::
+
+    d xi1/dt = K1 phi(xi1, xi2)
+    d xi2/dt = -(F/A) d xi2/dz + K2 phi(xi1, xi2),   0 < z <= H
+    xi2(t, 0) = xi2_in(t)
+
+xi1 (n1 fixed components) stays in the bed, xi2 (n2 flowing components)
+moves with the superficial velocity F/A.  A network knows nothing of grids:
+discretisations (:mod:`fbr_core.discretise`) turn it into ODEs.
+
+The kinetics contract: ``rates(xi1, xi2)`` takes arrays of shape (n1, M)
+and (n2, M) (M points along the bed) and returns the m rates, shape (m, M),
+in g/l/h.  An optional ``rates_jacobian(xi1, xi2)`` returns
+``(dphi/dxi1, dphi/dxi2)`` of shapes (m, n1, M) and (m, n2, M); without it a
+central-difference Jacobian is used.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fbr_core.model import kinetics
+from fbr_core.model.network import ReactionNetwork
+
+__all__ = ["Digester", "TwoStepDigester", "PRESETS"]
+
+
+@dataclass(frozen=True)
+class Digester:
+    """The paper's anaerobic digester: growth S -> X (Contois) and death X -> Xd.
+
+    Dochain, Babary & Tali-Maamar (1992), §2 and §5.  xi1 = X (g VSS/l),
+    xi2 = S (g COD/l), phi = [mu X, kd X], K1 = [1, -1], K2 = [-k1, 0].
+    The dead biomass Xd leaves the bed and influences nothing, so it is not
+    carried as a state (the paper carries it in its p = 2 example only).
+
+    Parameters
+    ----------
+    A : float
+        Cross-section, m^2 (paper: 0.02).
+    H : float
+        Bed height, m (paper: 1).
+    k1 : float
+        Yield coefficient, g COD consumed per g VSS grown (paper: 0.4).
+    kd : float
+        Death rate, 1/h (paper: 0.05).
+    mumax : float
+        Maximal specific growth rate, 1/h (paper: 0.35).
+    Kc : float
+        Contois constant, g COD/g VSS (paper: 0.4).
+    """
+
+    A: float = 0.02
+    H: float = 1.0
+    k1: float = 0.4
+    kd: float = 0.05
+    mumax: float = 0.35
+    Kc: float = 0.4
+
+    def network(self) -> ReactionNetwork:
+        """The :class:`ReactionNetwork` with analytical kinetics and Jacobian."""
+        mumax, Kc, kd, k1 = self.mumax, self.Kc, self.kd, self.k1
+
+        def rates(xi1, xi2):
+            X, S = xi1[0], xi2[0]
+            out = np.empty((2,) + np.shape(X))
+            np.multiply(kinetics.contois(S, X, mumax, Kc), X, out=out[0])
+            np.multiply(kd, X, out=out[1])
+            return out
+
+        def rates_jacobian(xi1, xi2):
+            X, S = xi1[0], xi2[0]
+            mu = kinetics.contois(S, X, mumax, Kc)
+            dS, dX = kinetics.contois_partials(S, X, mumax, Kc)
+            J1 = np.stack([mu + dX * X, np.full_like(X, kd)])[:, None, :]
+            J2 = np.stack([dS * X, np.zeros_like(X)])[:, None, :]
+            return J1, J2
+
+        def sources(xi1, xi2):
+            X = xi1[0]
+            muX = kinetics.contois(xi2[0], X, mumax, Kc) * X
+            return (muX - kd * X)[None], (-k1 * muX)[None]
+
+        mk1, inf = -k1, float("inf")
+
+        def float_sources(x1, x2):
+            # kinetics.contois node by node (negative concentrations clipped to zero), times the raw X
+            s1, s2 = [], []
+            for X, S in zip(x1, x2):
+                Sp = 0.0 if S < 0.0 else S
+                Xp = 0.0 if X < 0.0 else X
+                den = Kc * Xp + Sp
+                muX = mumax * Sp / (den if den > 0.0 else inf) * X
+                s1.append(muX - kd * X)
+                s2.append(mk1 * muX)
+            return s1, s2
+
+        ratio = self.biomass_to_substrate
+
+        return ReactionNetwork(
+            fixed=("X",),
+            flowing=("S",),
+            K1=[[1.0, -1.0]],
+            K2=[[-k1, 0.0]],
+            rates=rates,
+            rates_jacobian=rates_jacobian,
+            sources=sources,
+            float_sources=float_sources,
+            fixed_steady=lambda xi2: ratio * np.maximum(xi2[:1], 0.0),
+            A=self.A,
+            H=self.H,
+            name="digester",
+        )
+
+    @property
+    def biomass_to_substrate(self) -> float:
+        """Steady-state X/S = (mumax - kd) / (kd Kc) (15 for the paper's values)."""
+        return (self.mumax - self.kd) / (self.kd * self.Kc)
+
+    def exact_steady_state(self, z, F: float, Sin: float):
+        """Closed-form steady profile: ``S = Sin exp(-k1 kd r z A / F)``, ``X = r S``.
+
+        Parameters
+        ----------
+        z : array_like
+            Positions, m.
+        F : float
+            Flow rate, m^3/h.
+        Sin : float
+            Inlet substrate, g COD/l.
+
+        Returns
+        -------
+        X, S : ndarray
+            g VSS/l and g COD/l at z (for the paper: X = 15 S, S = Sin exp(-3 z)).
+        """
+        r = self.biomass_to_substrate
+        v = F / self.A
+        S = Sin * np.exp(-self.k1 * self.kd * r * np.asarray(z, dtype=float) / v)
+        return r * S, S
+
+
+@dataclass(frozen=True)
+class TwoStepDigester:
+    """Two-step digestion (acidogenesis then methanogenesis) in a fixed bed.
+
+    A second, different network proving the general form: two fixed
+    biomasses X1, X2; two flowing substrates S1 (organic matter) and S2
+    (volatile fatty acids, produced by step 1 and consumed by step 2); four
+    reactions ``phi = [mu1 X1, mu2 X2, kd1 X1, kd2 X2]``::
+
+        K1 = [[1, 0, -1, 0],          K2 = [[-k1,   0, 0, 0],
+              [0, 1, 0, -1]]                [ k2, -k3, 0, 0]]
+
+    mu1 is Contois in (S1, X1); mu2 is Contois with Haldane inhibition in
+    (S2, X2).  The structure follows the AM2 model (Bernard et al., 2001,
+    Biotechnol. Bioeng. 75:424) with ratio-dependent kinetics so that a
+    fixed bed has a smooth steady profile; the values are illustrative, all
+    concentrations in g COD/l.
+    """
+
+    A: float = 0.02
+    H: float = 1.0
+    k1: float = 0.4
+    k2: float = 0.3
+    k3: float = 0.5
+    mu1max: float = 0.35
+    Kc1: float = 0.4
+    kd1: float = 0.05
+    mu2max: float = 0.25
+    Kc2: float = 0.3
+    Ki2: float = 4.0
+    kd2: float = 0.03
+
+    def network(self) -> ReactionNetwork:
+        """The :class:`ReactionNetwork`; Jacobian by central differences, living roots by Newton."""
+        p = self
+
+        def rates(xi1, xi2):
+            X1, X2 = xi1[0], xi1[1]
+            S1, S2 = xi2[0], xi2[1]
+            mu1 = kinetics.contois(S1, X1, p.mu1max, p.Kc1)
+            mu2 = kinetics.haldane_contois(S2, X2, p.mu2max, p.Kc2, p.Ki2)
+            return np.stack([mu1 * X1, mu2 * X2, p.kd1 * X1, p.kd2 * X2])
+
+        def fixed_guess(xi2):
+            S = np.maximum(xi2, 1e-3)
+            return np.stack([(p.mu1max / p.kd1 - 1) * S[0] / p.Kc1, (p.mu2max / p.kd2 - 1) * S[1] / p.Kc2])
+
+        return ReactionNetwork(
+            fixed=("X1", "X2"),
+            flowing=("S1", "S2"),
+            K1=[[1.0, 0.0, -1.0, 0.0], [0.0, 1.0, 0.0, -1.0]],
+            K2=[[-p.k1, 0.0, 0.0, 0.0], [p.k2, -p.k3, 0.0, 0.0]],
+            rates=rates,
+            fixed_guess=fixed_guess,
+            A=p.A,
+            H=p.H,
+            name="two-step",
+        )
+
+
+PRESETS = {
+    "digester": Digester,
+    "two-step": TwoStepDigester,
+}

@@ -1,0 +1,329 @@
+"""The work-precision study of the paper's Figs 3-4 (``fbr bench``).
+
+The experiment is the open-loop run of Fig. 3: a step in Sin from 5 to
+6 g COD/l at t = 5 h, 80 h, the paper's model values (scenario ``fig3``).
+Every method starts from its own discrete steady state (a reactor at rest);
+the reference starts from the exact steady profile.
+
+* **Reference.** The method of characteristics (:mod:`fbr_core.characteristics`)
+  on N = 800 and N = 1600 cells, combined by Richardson extrapolation
+  ``S_ref = 2 S_1600 - S_800``.  On this experiment the characteristics
+  solver is only first order after the Sin front has passed (the Strang
+  splitting straddles the jump in the cell the front is crossing, and the
+  biomass remembers the O(dt) error): successive differences of S_out
+  halve with N (relative RMS 2.7e-5, 1.4e-5, 7.0e-6, 3.5e-6 for
+  N = 200/400, ..., 1600/3200), so N = 1600 alone is off by about 7e-6.
+  The Richardson combination removes the first-order term: the
+  combinations from (800, 1600) and (1600, 3200) differ by 9.5e-8 and
+  converge at order 2, so the reference's own error is about 1.3e-7
+  (:data:`REFERENCE_ERROR`), far below the smallest error in the table.
+* **Error** of a method: relative RMS of S_out on the uniform 0.05-h grid
+  over [0, 80] h, ``sqrt(mean((S - S_ref)^2)) / mean(S_ref)``.
+* **Seconds**: median in-process wall time of one simulation
+  (:func:`fbr_core.simulate.simulate` from the prepared initial state, which
+  includes packaging the result), ``repeats`` runs after one warm-up.  The
+  set-up (scheme, discrete steady state, stability check) is not timed.
+* **Stability.** A collocation whose linearisation at its discrete steady
+  state has an eigenvalue with positive real part is listed with
+  ``stable = False`` and ``error = seconds = None``: it would diverge from
+  round-off, and :func:`fbr_core.run.run` refuses it.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from fbr_core.analysis.stability import spectrum
+from fbr_core.errors import InputError, SimulationError, SteadyStateError
+from fbr_core.experiment.build import digester_of, initial_state, inputs_of, system_of
+from fbr_core.experiment.scenarios import scenario_settings
+from fbr_core.experiment.settings import Settings
+from fbr_core.solvers.characteristics import characteristics_simulate
+from fbr_core.solvers.open_loop import simulate
+
+__all__ = ["BenchRow", "Case", "COLLOCATION_FAMILIES", "FD_GRIDS", "P_RANGE", "REFERENCE_N", "REFERENCE_ERROR",
+           "all_cases", "quick_cases", "reference_outlet", "relative_rms", "run_case", "bench",
+           "rows_to_json", "rows_to_table", "family_of", "write_plot", "equivalent_fd"]
+
+#: (alpha, beta) of the collocation families of the study
+COLLOCATION_FAMILIES = ((0.0, 0.0), (2.0, 2.0), (0.0, 4.0), (1.0, 1.0), (1.0, 0.0))
+#: interior collocation points of the study
+P_RANGE = tuple(range(2, 13))
+#: finite-difference grids of the study
+FD_GRIDS = (25, 50, 100, 200, 500, 1000, 2000)
+#: cells of the two characteristics runs combined by Richardson extrapolation
+REFERENCE_N = (800, 1600)
+#: estimated relative RMS error of the reference on S_out (see the module docstring)
+REFERENCE_ERROR = 1.3e-7
+
+
+@dataclass(frozen=True)
+class Case:
+    """One discretisation of the study: ``method`` with its (p, alpha, beta) or N."""
+
+    method: str
+    p: int | None = None
+    alpha: float | None = None
+    beta: float | None = None
+    N: int | None = None
+
+    def overrides(self) -> dict:
+        if self.method == "collocation":
+            return {"method": "collocation", "p": self.p, "alpha": self.alpha, "beta": self.beta}
+        return {"method": self.method, "N": self.N}
+
+
+@dataclass(frozen=True)
+class BenchRow:
+    """One row of the study.
+
+    Attributes
+    ----------
+    method : str
+        "collocation", "upwind1" or "upwind2".
+    p : int or None
+        Interior collocation points (collocation only).
+    alpha, beta : float or None
+        Jacobi exponents (collocation only).
+    N : int or None
+        Grid points (finite differences only).
+    error : float or None
+        Relative RMS error of S_out against the reference (dimensionless);
+        None when the discretisation is unstable or the integration failed.
+    seconds : float or None
+        Median wall time of one simulation, s; None as for ``error``.
+    stable : bool
+        The linearisation at the discrete steady state is stable.
+    """
+
+    method: str
+    p: int | None
+    alpha: float | None
+    beta: float | None
+    N: int | None
+    error: float | None
+    seconds: float | None
+    stable: bool
+
+
+def all_cases(methods=("collocation", "upwind1", "upwind2")) -> list[Case]:
+    """Every row of the study, in table order, for the given methods."""
+    cases = []
+    if "collocation" in methods:
+        cases += [Case("collocation", p=p, alpha=a, beta=b) for a, b in COLLOCATION_FAMILIES for p in P_RANGE]
+    for m in ("upwind1", "upwind2"):
+        if m in methods:
+            cases += [Case(m, N=N) for N in FD_GRIDS]
+    return cases
+
+
+def quick_cases(methods=("collocation", "upwind1", "upwind2")) -> list[Case]:
+    """A fast subset (a few seconds): collocation p = 4 of every family, p = 10 of (0, 0), FD with N <= 100."""
+    cases = []
+    if "collocation" in methods:
+        cases += [Case("collocation", p=4, alpha=a, beta=b) for a, b in COLLOCATION_FAMILIES]
+        cases.append(Case("collocation", p=10, alpha=0.0, beta=0.0))
+    for m in ("upwind1", "upwind2"):
+        if m in methods:
+            cases += [Case(m, N=N) for N in (25, 50, 100)]
+    return cases
+
+
+def base_settings() -> Settings:
+    """The experiment: scenario ``fig3`` (open loop, Sin step 5 -> 6 g COD/l at 5 h, 80 h, dt_out 0.05 h)."""
+    return scenario_settings("fig3")
+
+
+@lru_cache(maxsize=4)
+def _reference(base: Settings) -> tuple[np.ndarray, np.ndarray]:
+    d = digester_of(base)
+    outs = []
+    for N in REFERENCE_N:
+        grid = np.linspace(0.0, base.H, N + 1)
+        X, S = d.exact_steady_state(grid, base.F0, base.Sin0)
+        res = characteristics_simulate(d.network(), inputs_of(base), X[None], S[None], base.t_end, base.dt_out,
+                                       N=N, nz=2)
+        outs.append(res.S_out)
+    t = res.t
+    coarse, fine = outs
+    return t, 2.0 * fine - coarse
+
+
+def reference_outlet(base: Settings | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Reference ``(t (h), S_out (g COD/l))``: Richardson extrapolation of two characteristics runs.
+
+    Cached per settings; see the module docstring for its accuracy.
+    """
+    t, S = _reference(base or base_settings())
+    return t.copy(), S.copy()
+
+
+def relative_rms(S: np.ndarray, S_ref: np.ndarray) -> float:
+    """``sqrt(mean((S - S_ref)^2)) / mean(S_ref)`` (dimensionless)."""
+    S, S_ref = np.asarray(S, float), np.asarray(S_ref, float)
+    return float(np.sqrt(np.mean((S - S_ref) ** 2)) / np.mean(S_ref))
+
+
+def _time(fn, repeats: int) -> tuple[float, object]:
+    out = fn()  # warm-up
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times)), out
+
+
+def run_case(case: Case, base: Settings | None = None, repeats: int = 3) -> BenchRow:
+    """Measure one row: stability, error against the reference, median seconds."""
+    base = base or base_settings()
+    s = Settings.from_mapping(case.overrides(), base)
+    system = system_of(s)
+    inputs = inputs_of(s)
+    try:
+        x0 = initial_state(s, system)
+        stable = spectrum(system, s.F0, [s.Sin0], x=x0).stable
+    except (SteadyStateError, np.linalg.LinAlgError):
+        x0, stable = None, False
+    error = seconds = None
+    if stable:
+        try:
+            seconds, res = _time(lambda: simulate(system, inputs, x0, s.t_end, s.dt_out), repeats)
+        except SimulationError:
+            seconds, res = None, None
+        if res is not None:
+            t_ref, S_ref = reference_outlet(base)
+            if res.t.shape != t_ref.shape or not np.allclose(res.t, t_ref):
+                raise SimulationError("the method's output grid differs from the reference's")
+            error = relative_rms(res.S_out, S_ref)
+            if not np.isfinite(error):
+                error = seconds = None
+    return BenchRow(method=case.method, p=case.p, alpha=case.alpha, beta=case.beta, N=case.N,
+                    error=error, seconds=seconds, stable=bool(stable))
+
+
+def bench(cases=None, repeats: int = 3, base: Settings | None = None, progress=None) -> list[BenchRow]:
+    """Run the study (default every case of :func:`all_cases`).
+
+    Parameters
+    ----------
+    cases : list of Case, optional
+    repeats : int
+        Timed runs per case after one warm-up (>= 3 as the study defines it; 1 allowed for tests).
+    base : Settings, optional
+        The experiment (default scenario ``fig3``).
+    progress : callable, optional
+        Called with each finished row.
+    """
+    if isinstance(repeats, bool) or int(repeats) != repeats or not 1 <= repeats <= 100:
+        raise InputError("--repeats", repeats, "an integer from 1 to 100")
+    base = base or base_settings()
+    reference_outlet(base)
+    rows = []
+    for case in all_cases() if cases is None else cases:
+        row = run_case(case, base, int(repeats))
+        rows.append(row)
+        if progress is not None:
+            progress(row)
+    return rows
+
+
+def equivalent_fd(rows, row: BenchRow, scheme: str) -> tuple[float, float] | None:
+    """The ``scheme`` grid with the same error as ``row``: ``(N, seconds)`` by log-log interpolation.
+
+    Interpolates log N and log seconds against log error between the two
+    measured ``scheme`` rows that bracket ``row.error``.  Returns None when
+    no pair brackets it (the error is outside the scheme's measured range).
+    """
+    fd = sorted((r for r in rows if r.method == scheme and r.error is not None and r.seconds is not None),
+                key=lambda r: r.N)
+    for lo, hi in zip(fd[:-1], fd[1:]):
+        e1, e2 = np.log(lo.error), np.log(hi.error)
+        e = np.log(row.error)
+        if min(e1, e2) <= e <= max(e1, e2) and e1 != e2:
+            w = (e - e1) / (e2 - e1)
+            N = float(np.exp((1 - w) * np.log(lo.N) + w * np.log(hi.N)))
+            sec = float(np.exp((1 - w) * np.log(lo.seconds) + w * np.log(hi.seconds)))
+            return N, sec
+    return None
+
+
+def rows_to_json(rows) -> str:
+    """The rows as a JSON list of objects (keys method, p, alpha, beta, N, error, seconds, stable)."""
+    return json.dumps([asdict(r) for r in rows])
+
+
+def _fmt(x, spec):
+    return "-" if x is None else format(x, spec)
+
+
+def rows_to_table(rows) -> str:
+    """A plain-text table of the rows, one per line."""
+    head = f"{'method':<12}{'p':>4}{'alpha':>7}{'beta':>6}{'N':>6}{'error':>11}{'ms':>10}  stable"
+    lines = [head]
+    for r in rows:
+        ms = None if r.seconds is None else 1e3 * r.seconds
+        lines.append(f"{r.method:<12}{_fmt(r.p, 'd'):>4}{_fmt(r.alpha, 'g'):>7}{_fmt(r.beta, 'g'):>6}"
+                     f"{_fmt(r.N, 'd'):>6}{_fmt(r.error, '.3e'):>11}{_fmt(ms, '.2f'):>10}  {'yes' if r.stable else 'NO'}")
+    lines.append(f"# error: relative RMS of S_out vs characteristics Richardson {REFERENCE_N} "
+                 f"(own error ~{REFERENCE_ERROR:.1e}); ms: median of one simulation")
+    return "\n".join(lines) + "\n"
+
+
+def family_of(row: BenchRow) -> str:
+    """Label of the row's family: "collocation (a, b)" or the FD scheme."""
+    if row.method == "collocation":
+        return f"collocation ({row.alpha:g},{row.beta:g})"
+    return row.method
+
+
+def write_plot(rows, path: str, title: str = "Work-precision, Figs 3-4 experiment") -> None:
+    """Write the work-precision chart (log error vs log seconds, one line per family) as standalone HTML.
+
+    Unstable or failed rows have no point.  Bokeh resources are inlined, so
+    the file opens offline.
+    """
+    from bokeh.embed import file_html
+    from bokeh.models import BasicTickFormatter, ColumnDataSource, FixedTicker, HoverTool
+    from bokeh.palettes import Category10
+    from bokeh.plotting import figure
+    from bokeh.resources import INLINE
+
+    fig = figure(title=title, x_axis_type="log", y_axis_type="log", width=820, height=560,
+                 x_axis_label="seconds per simulation (median, in-process)",
+                 y_axis_label="relative RMS error of S_out", tools="pan,wheel_zoom,box_zoom,reset,save")
+    families = []
+    for r in rows:
+        if family_of(r) not in families:
+            families.append(family_of(r))
+    colours = Category10[10]
+    for k, fam in enumerate(families):
+        pts = [r for r in rows if family_of(r) == fam and r.error is not None and r.seconds is not None]
+        if not pts:
+            continue
+        pts.sort(key=lambda r: (r.p or 0, r.N or 0))
+        src = ColumnDataSource(dict(
+            seconds=[r.seconds for r in pts], error=[r.error for r in pts],
+            size=[f"p={r.p}" if r.p is not None else f"N={r.N}" for r in pts], family=[fam] * len(pts)))
+        dash = "solid" if fam.startswith("collocation") else "dashed"
+        fig.line("seconds", "error", source=src, color=colours[k % 10], line_width=2, line_dash=dash,
+                 legend_label=fam)
+        fig.scatter("seconds", "error", source=src, color=colours[k % 10], size=7, legend_label=fam)
+    fig.add_tools(HoverTool(tooltips=[("", "@family @size"), ("error", "@error{0.000e}"),
+                                      ("seconds", "@seconds{0.0000}")]))
+    # labelled ticks at 1, 2, 5 x 10^k over the whole range (Bokeh's log ticker labels only two decades here)
+    ticks = [m * 10.0 ** e for e in range(-6, 3) for m in (1, 2, 5)]
+    fig.yaxis.ticker = FixedTicker(ticks=ticks)
+    fig.xaxis.ticker = FixedTicker(ticks=ticks)
+    fig.xaxis.formatter = BasicTickFormatter(use_scientific=False)
+    fig.yaxis.formatter = BasicTickFormatter(use_scientific=False)
+    fig.legend.location = "top_right"
+    fig.legend.click_policy = "hide"
+    html = file_html(fig, INLINE, title)
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(html)

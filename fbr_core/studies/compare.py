@@ -1,0 +1,143 @@
+"""Collocation against finite differences, both against the reference solution.
+
+One open-loop experiment (the settings' model, inputs and horizon, with the
+flow held at F0) is simulated three ways: orthogonal collocation with the
+settings' (p, alpha, beta), a finite-difference scheme on the settings' N
+points, and the method of characteristics (the yardstick, paper §5 and
+SPEC §4).  Errors are always measured against the reference, never against
+each other, on the common output grid.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+
+import numpy as np
+
+from fbr_core.analysis.stability import Spectrum
+from fbr_core.experiment.runner import run, spectrum_of
+from fbr_core.experiment.settings import Settings
+from fbr_core.results import SimulationResult
+
+__all__ = ["SchemeError", "Comparison", "open_loop_settings", "reference_settings", "scheme_error", "compare",
+           "REFERENCE_N", "FD_SCHEMES"]
+
+#: cells of the reference grid: its outlet error against N = 1600 is about 2e-5 g/l for the Fig. 3 experiment
+REFERENCE_N = 400
+
+#: finite-difference schemes the comparison offers
+FD_SCHEMES = ("upwind1", "upwind2")
+
+
+@dataclass(frozen=True)
+class SchemeError:
+    """One discretisation of the experiment, measured against the reference.
+
+    Attributes
+    ----------
+    label : str
+        The discretisation, e.g. "collocation p=4, alpha=0, beta=4".
+    result : SimulationResult or None
+        Its run; None when it was refused (unstable) or failed.
+    outlet_max_error : float
+        max over t of |S_out - S_out_ref|, g/l.
+    outlet_rms_error : float
+        Root mean square over the output grid of S_out - S_out_ref, g/l.
+    profile_max_error : float
+        max over t and z of |S(t, z) - S_ref(t, z)| on the fine profile grid, g/l.
+    wall_time : float
+        Integration time of the run, s.
+    spectrum : Spectrum or None
+        Spectrum of the discretised system at its steady state (F0, Sin0).
+    failure : str
+        Why the run is missing (empty when it ran).
+    """
+
+    label: str
+    result: SimulationResult | None
+    outlet_max_error: float
+    outlet_rms_error: float
+    profile_max_error: float
+    wall_time: float
+    spectrum: Spectrum | None
+    failure: str = ""
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """The reference run and each scheme measured against it."""
+
+    reference: SimulationResult
+    collocation: SchemeError
+    fd: SchemeError
+
+
+def open_loop_settings(s: Settings) -> Settings:
+    """The settings' experiment in open loop (controller off, plant = the discretisation itself)."""
+    changes = {"controller": "open"}
+    names = {f.name for f in fields(Settings)}
+    if "plant" in names:
+        changes["plant"] = "same"
+    return replace(s, **changes)
+
+
+def reference_settings(s: Settings, N: int = REFERENCE_N) -> Settings:
+    """The reference run of the settings' open-loop experiment: characteristics on N cells from the exact profile."""
+    return replace(open_loop_settings(s), method="characteristics", N=int(N), init="exact")
+
+
+def scheme_error(s: Settings, reference: SimulationResult) -> SchemeError:
+    """Run the open-loop settings ``s`` (a method-of-lines scheme) and measure it against ``reference``.
+
+    An unstable discretisation or a solver failure is reported in
+    ``failure`` (with NaN errors) instead of raised, so that the other
+    scheme of a comparison still shows.
+    """
+    from fbr_core.errors import SimulationError, SteadyStateError
+
+    try:
+        sp_ = spectrum_of(s)
+    except (SteadyStateError, np.linalg.LinAlgError) as exc:
+        sp_ = None
+        spec_failure = str(exc)
+    else:
+        spec_failure = ""
+    try:
+        res = run(s)
+    except (SimulationError, SteadyStateError, np.linalg.LinAlgError) as exc:
+        label = sp_.label if sp_ is not None else s.method
+        return SchemeError(label, None, np.nan, np.nan, np.nan, np.nan, sp_, str(exc) or spec_failure)
+    if res.t.shape != reference.t.shape or np.max(np.abs(res.t - reference.t)) > 1e-9:
+        raise ValueError("the run and the reference must share their output times (same t_end and dt_out)")
+    e = res.S_out - reference.S_out
+    ep = res.flowing_profile[:, 0, :] - reference.flowing_profile[:, 0, :]
+    return SchemeError(
+        label=res.label, result=res, outlet_max_error=float(np.max(np.abs(e))),
+        outlet_rms_error=float(np.sqrt(np.mean(e**2))), profile_max_error=float(np.max(np.abs(ep))),
+        wall_time=float(res.info.get("wall_time", np.nan)), spectrum=sp_,
+    )
+
+
+def compare(s: Settings, fd_scheme: str = "upwind1", reference: SimulationResult | None = None,
+            N_ref: int = REFERENCE_N) -> Comparison:
+    """Collocation (p, alpha, beta of ``s``) and ``fd_scheme`` on N points against the reference.
+
+    Parameters
+    ----------
+    s : Settings
+        The experiment; its controller is switched off (flow F0).
+    fd_scheme : {"upwind1", "upwind2"}
+    reference : SimulationResult, optional
+        A precomputed ``run(reference_settings(s, N_ref))`` (it depends only on
+        the model, the inputs and the horizon, so callers may cache it).
+    N_ref : int
+        Cells of the reference grid.
+    """
+    if fd_scheme not in FD_SCHEMES:
+        raise ValueError(f"fd_scheme must be one of {', '.join(FD_SCHEMES)}, got {fd_scheme!r}")
+    base = open_loop_settings(s)
+    if reference is None:
+        reference = run(reference_settings(s, N_ref))
+    colloc = scheme_error(replace(base, method="collocation"), reference)
+    fd = scheme_error(replace(base, method=fd_scheme), reference)
+    return Comparison(reference=reference, collocation=colloc, fd=fd)
