@@ -1,1 +1,7 @@
-"""control"""
+"""Controllers: the contract and the registry (:mod:`~fbr_core.control.base`), the PI, the adaptive law,
+the sensor, and the digital implementation (sampling, noise, delay, flow bounds).
+
+Importing the package registers the built-in controllers.
+"""
+
+from fbr_core.control import adaptive, pi  # noqa: F401  (registers the built-in controllers)

@@ -41,8 +41,11 @@ from typing import Callable
 
 import numpy as np
 
+from fbr_core.control.base import CONTROLLERS, ControllerBase, ControllerSpec
 from fbr_core.control.kernel import ScalarKernel
 from fbr_core.errors import ControlLawError
+from fbr_core.fields import number, optional_number
+from fbr_core.spatial.base import gradient_weights
 
 __all__ = ["ControlLawError", "LeastSquaresEstimator", "ZObserver", "AdaptiveLinearizingController",
            "paper_regressor"]
@@ -151,7 +154,7 @@ def paper_regressor(Y, Z_hat, m):
     return (-Y * (Z_hat - Y))[None, ...] if np.ndim(Y) else np.array([-Y * (Z_hat - Y)])
 
 
-class AdaptiveLinearizingController:
+class AdaptiveLinearizingController(ControllerBase):
     """The adaptive linearizing controller (paper eqs 18, 23, 24), general vector form.
 
     Parameters
@@ -323,3 +326,57 @@ class AdaptiveLinearizingController:
 
 
 
+
+
+def _death_rate(ctx) -> float:
+    kd = ctx.params["kd_ctrl"]
+    return ctx.preset.outlet_death_rate if kd is None else kd
+
+
+def _build(ctx):
+    v = ctx.params
+    est = LeastSquaresEstimator(1, v["omega"], v["gamma"], v["Gamma0"], [v["rho0"]])
+    return AdaptiveLinearizingController(gradient_weights(ctx.model.scheme), ctx.A, v["lam"], _death_rate(ctx),
+                                         v["Z0"], estimator=est)
+
+
+def _linearised(ctx, m_op, F_op):
+    """The non-adaptive law in equilibrium at (m_op, F_op): rho = kd / Y, Z^ = Y + F (-G) / (A kd).
+
+    These are the values the adaptive law's observer and estimator settle
+    at, so the law's linearisation is the adaptive loop's with adaptation frozen.
+    """
+    kd = _death_rate(ctx)
+    w = gradient_weights(ctx.model.scheme)
+    Y, G = float(m_op[-1]), float(w @ m_op)
+    Zh = Y + F_op * (-G) / (ctx.A * kd)
+    law = AdaptiveLinearizingController(w, ctx.A, ctx.params["lam"], kd, Zh, theta=[kd / Y])
+    return law, np.array([Zh])
+
+
+_G = "Controller"
+CONTROLLERS.register(ControllerSpec(
+    name="adaptive", label="adaptive linearizing", color="#1f77b4",
+    doc="adaptive linearizing controller (paper eqs 18, 23, 24)",
+    fields=(
+        number("lam", 2.0, "1/h", "rate of the reference model dY/dt = lam (S* - Y)", 0, 1e3, lo_open=True, group=_G,
+               ui=(0.1, 10.0, 0.1)),
+        number("omega", 0.5, "1/h", "filter constant of the least-squares estimator", 0, 1e3, lo_open=True,
+               group=_G, ui=(0.05, 5.0, 0.05)),
+        number("gamma", 0.1, "1/h", "forgetting rate of the least-squares estimator", 0, 1e3, group=_G,
+               ui=(0.0, 1.0, 0.01)),
+        number("Gamma0", 1.0, "(l/g COD)^4/h^3", "initial gain of the least-squares estimator", 0, 1e9,
+               lo_open=True, group=_G, ui=(0.1, 100.0, 0.1)),
+        number("rho0", 0.181, "l/(g COD h)", "initial estimate of rho = mu_out / S_out", 0, 1e3, group=_G,
+               ui=(0.01, 1.0, 0.005)),
+        number("Z0", 1.59, "g COD/l", "initial estimate of Z = S_out + k1 X_out", 0, 1e4, group=_G,
+               ui=(0.1, 10.0, 0.01)),
+        optional_number("kd_ctrl", None, "1/h", "death rate used inside the controller (auto: the model's)", 0, 10,
+                        lo_open=True, group=_G, ui=(0.01, 0.2, 0.005)),
+    ),
+    build=_build,
+    linearised=_linearised,
+    verdict_label=lambda v: "Adaptive law linearised (adaptation frozen)",
+    slower=lambda v, Ts: "a smaller lam",
+    truth=lambda preset, X_out, S_out: preset.outlet_truth(X_out, S_out),
+))

@@ -13,12 +13,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from fbr_core.control.base import CONTROLLERS, ControllerBase, ControllerSpec
 from fbr_core.control.kernel import ScalarKernel
+from fbr_core.fields import number
 
 __all__ = ["PIController"]
 
 
-class PIController:
+class PIController(ControllerBase):
     """PI regulator with anti-windup (see the module docstring).
 
     Parameters
@@ -86,3 +88,27 @@ class PIController:
         if self.Kp == 0:
             return np.zeros(1)
         return np.array([self.Ti * (F - self.F0) / self.Kp])
+
+
+def _build(ctx):
+    return PIController(ctx.F0, ctx.params["Kp"], ctx.params["Ti"])
+
+
+def _linearised(ctx, m_op, F_op):
+    ctrl = _build(ctx)
+    return ctrl, ctrl.equilibrium(F_op)
+
+
+CONTROLLERS.register(ControllerSpec(
+    name="pi", label="PI", color="#d62728",
+    doc="PI regulator F = F0 + Kp (e + int e / Ti), e = S* - S_out, with anti-windup (paper §5, Figs 8-9)",
+    fields=(
+        number("Kp", 0.1, "m^3/h per g COD/l", "PI gain (F = F0 + Kp (e + int e / Ti), e = S* - S_out)", 0, 100,
+               group="PI regulator", ui=(0.0, 0.5, 0.005)),
+        number("Ti", 2.0, "h", "PI integral time", 0, 1e5, lo_open=True, group="PI regulator", ui=(0.1, 10.0, 0.1)),
+    ),
+    build=_build,
+    linearised=_linearised,
+    verdict_label=lambda v: f"PI (Kp = {v['Kp']:g}, Ti = {v['Ti']:g} h)",
+    slower=lambda v, Ts: "a smaller Kp, a larger Ti" + (" or a shorter Ts" if Ts > 0 else ""),
+))

@@ -1,6 +1,14 @@
-"""From :class:`Settings` to a result: model -> discretised system -> simulation.
+"""From :class:`Settings` to the parts of a run: model preset, discretised system, plant, controller, inputs.
 
-This is the path the CLI and the dashboard share.
+Every builder reads the registries (:data:`~fbr_core.model.base.MODELS`,
+:data:`~fbr_core.spatial.base.SCHEMES`,
+:data:`~fbr_core.control.base.CONTROLLERS`), so a registered part is built
+here without a change; the keys each builder reads are listed by
+:mod:`fbr_core.experiment.keys`.
+
+* The controller's *model* is the settings' discretisation (``method`` and its fields).
+* The *plant* is ``plant`` (``same``: the model itself, as in the paper;
+  or any method-of-lines scheme with its ``plant_`` fields).
 """
 
 from __future__ import annotations
@@ -8,52 +16,97 @@ from __future__ import annotations
 import numpy as np
 
 from fbr_core.analysis.steady import discrete_steady_state
-from fbr_core.control.adaptive import AdaptiveLinearizingController, LeastSquaresEstimator
+from fbr_core.control.base import CONTROLLERS, ControlContext
 from fbr_core.control.digital import Digital
-from fbr_core.control.pi import PIController
-from fbr_core.experiment.settings import Settings
+from fbr_core.experiment.settings import PLANT_PREFIX, Settings
 from fbr_core.inputs import Constant, Inputs, Ramp, Step
-from fbr_core.model.presets import Digester
-from fbr_core.spatial.base import gradient_weights, make_scheme
+from fbr_core.model.base import MODELS
+from fbr_core.spatial.base import SCHEMES
 from fbr_core.system import DiscreteSystem
 
-__all__ = ["digester_of", "system_of", "inputs_of", "initial_state", "setpoint_of", "plant_of", "controller_of", "digital_of"]
+__all__ = ["preset_of", "digester_of", "network_of", "scheme_of", "system_of", "plant_of", "grid_of", "inlet_of",
+           "inputs_of", "inlet_at_rest", "steady_profile_of", "initial_state", "setpoint_of", "controller_of",
+           "digital_of", "state_count", "simulated_system_spec"]
 
 
-def digester_of(s: Settings) -> Digester:
-    """The digester preset with the settings' model parameters."""
-    return Digester(A=s.A, H=s.H, k1=s.k1, kd=s.kd, mumax=s.mumax, Kc=s.Kc)
+def preset_of(s: Settings):
+    """The model preset of the settings (``model`` with its parameters, the bed A and H)."""
+    spec = MODELS[s.model]
+    return spec.build(spec.params(s), s.A, s.H)
 
 
-def system_of(s: Settings, method: str | None = None, p=None, alpha=None, beta=None, N=None) -> DiscreteSystem:
-    """The discretised digester for the settings (a method-of-lines scheme).
+#: the name the digester-only code used; it is the preset of any ``model``
+digester_of = preset_of
 
-    For ``method = characteristics`` this is the upwind1 grid of the same N,
-    used for its nodes and interpolation.
+
+def network_of(s: Settings):
+    """The :class:`~fbr_core.model.network.ReactionNetwork` of the settings' model preset."""
+    return preset_of(s).network()
+
+
+def scheme_of(s: Settings, method: str | None = None, prefix: str = "", **params):
+    """The spatial scheme ``method`` (default ``s.method``) with its fields from ``s`` (``prefix`` "plant_").
+
+    ``params`` override single fields (e.g. ``p=5``).  A reference solver
+    gives the grid its output lives on.
     """
-    method = method or s.method
-    if method == "characteristics":
-        method = "upwind1"
-    scheme = make_scheme(method, s.H, p=s.p if p is None else p, alpha=s.alpha if alpha is None else alpha,
-                         beta=s.beta if beta is None else beta, N=s.N if N is None else N)
-    return DiscreteSystem(digester_of(s).network(), scheme)
+    spec = SCHEMES[method or s.method]
+    values = {**spec.params(s, prefix), **{k: v for k, v in params.items() if v is not None and k in spec.keys}}
+    return spec.build(values, s.H)
 
 
-def inputs_of(s: Settings) -> Inputs:
-    """Open-loop inputs: constant F0 and the Sin ramp (a step when Sin_t0 == Sin_t1)."""
+def system_of(s: Settings, method: str | None = None, **params) -> DiscreteSystem:
+    """The settings' model discretised by ``method`` (default ``s.method``); ``params`` override its fields.
+
+    For a reference solver (``characteristics``) this is the grid its
+    output lives on, used for its nodes and interpolation.
+    """
+    return DiscreteSystem(network_of(s), scheme_of(s, method, **params))
+
+
+def plant_of(s: Settings) -> DiscreteSystem:
+    """The plant's discretisation (``plant = same``: the controller's model)."""
+    if s.plant == "same":
+        return system_of(s)
+    return DiscreteSystem(network_of(s), scheme_of(s, s.plant, prefix=PLANT_PREFIX))
+
+
+def grid_of(s: Settings):
+    """The nodes (inlet included) on which a reference solver starts, m."""
+    return np.asarray(scheme_of(s).nodes, float)
+
+
+def inlet_of(s: Settings) -> tuple:
+    """The inlet of every flowing component: the Sin ramp (a step when Sin_t0 == Sin_t1) for the first."""
     if s.Sin_t0 == s.Sin_t1:
         sin = Step(s.Sin0, s.Sin1, s.Sin_t0)
     else:
         sin = Ramp(s.Sin0, s.Sin1, s.Sin_t0, s.Sin_t1)
-    return Inputs(F=Constant(s.F0), inlet=(sin,))
+    return preset_of(s).inlet(sin)
+
+
+def inputs_of(s: Settings) -> Inputs:
+    """Open-loop inputs: constant F0 and the inlet of :func:`inlet_of`."""
+    return Inputs(F=Constant(s.F0), inlet=inlet_of(s))
+
+
+def inlet_at_rest(s: Settings, Sin: float | None = None) -> np.ndarray:
+    """Inlet concentrations (n2,) before the disturbance (``Sin`` instead of Sin0 when given), g/l."""
+    inlet = preset_of(s).inlet(Constant(s.Sin0 if Sin is None else Sin))
+    return np.array([float(u(0.0)) for u in Inputs(F=s.F0, inlet=inlet).inlet])
+
+
+def steady_profile_of(s: Settings, z, F: float | None = None, Sin: float | None = None):
+    """The model's steady profile ``(xi1, xi2)`` at positions z (m), at F (default F0) and the rest inlet."""
+    return preset_of(s).steady_profile(np.asarray(z, float), s.F0 if F is None else F, inlet_at_rest(s, Sin))
 
 
 def initial_state(s: Settings, system: DiscreteSystem) -> np.ndarray:
     """Steady state at F0 and Sin0: exact profile at the nodes, or the discrete one (``init``)."""
-    X, S = digester_of(s).exact_steady_state(system.scheme.z, s.F0, s.Sin0)
-    x = system.pack(X[None, :], S[None, :])
+    xi1, xi2 = steady_profile_of(s, system.scheme.z)
+    x = system.pack(xi1, xi2)
     if s.init == "discrete":
-        x = discrete_steady_state(system, s.F0, [s.Sin0], x0=x)
+        x = discrete_steady_state(system, s.F0, inlet_at_rest(s), x0=x)
     return x
 
 
@@ -64,30 +117,42 @@ def setpoint_of(s: Settings, S_out0: float):
     return Step(s0, s1, s.S_star_t) if s.S_star_t > 0 else Constant(s1)
 
 
-def plant_of(s: Settings) -> DiscreteSystem:
-    """The plant's discretisation (``plant = same``: the controller's model)."""
-    from fbr_core.experiment.build import system_of
-
-    if s.plant == "same":
-        return system_of(s)
-    return system_of(s, method=s.plant, p=s.plant_p, alpha=s.plant_alpha, beta=s.plant_beta, N=s.plant_N)
-
-
-def _kd_ctrl(s: Settings) -> float:
-    return s.kd if s.kd_ctrl is None else s.kd_ctrl
+def control_context(s: Settings, model: DiscreteSystem) -> ControlContext:
+    """What the settings' controller is built from (its fields, the model, the preset)."""
+    spec = CONTROLLERS[s.controller]
+    return ControlContext(model=model, preset=preset_of(s), params=spec.params(s), F0=s.F0, A=s.A)
 
 
 def controller_of(s: Settings, model: DiscreteSystem):
     """The controller the settings describe, built on the controller's ``model``."""
-    if s.controller == "pi":
-        return PIController(s.F0, s.Kp, s.Ti)
-    if s.controller == "adaptive":
-        est = LeastSquaresEstimator(1, s.omega, s.gamma, s.Gamma0, [s.rho0])
-        return AdaptiveLinearizingController(gradient_weights(model.scheme), s.A, s.lam, _kd_ctrl(s), s.Z0,
-                                             estimator=est)
-    raise ValueError(f"controller={s.controller!r} has no closed loop; choose adaptive or pi")
+    spec = CONTROLLERS[s.controller]
+    if not spec.closed_loop:
+        raise ValueError(f"controller={s.controller!r} has no closed loop; choose one of "
+                         + ", ".join(CONTROLLERS.names(lambda c: c.closed_loop)))
+    return spec.build(control_context(s, model))
 
 
 def digital_of(s: Settings) -> Digital:
     """Sampling, noise, delay and flow bounds of the settings."""
     return Digital(Ts=s.Ts, Fmin=s.Fmin, Fmax=s.Fmax, noise=s.noise, delay=s.delay, seed=s.seed)
+
+
+def simulated_system_spec(s: Settings) -> tuple:
+    """(scheme spec, its field values) of the system a run of ``s`` integrates: the plant of a closed loop, else the model."""
+    if CONTROLLERS[s.controller].closed_loop and s.plant != "same":
+        spec = SCHEMES[s.plant]
+        return spec, spec.params(s, PLANT_PREFIX)
+    spec = SCHEMES[s.method]
+    return spec, spec.params(s)
+
+
+def state_count(s: Settings) -> int:
+    """ODE states a run of ``s`` integrates (and stores per output time), from the settings alone.
+
+    The plant's for a closed loop on its own plant, else the model's:
+    ``(n1 + n2)`` components times the scheme's nodes (a reference solver
+    counts its grid the same way).
+    """
+    spec, params = simulated_system_spec(s)
+    net = network_of(s)
+    return (net.n1 + net.n2) * int(spec.nodes(params))

@@ -2,258 +2,294 @@
 
 The same keys are used by ``fbr simulate --set KEY=VALUE``, by the JSON
 settings files, by the dashboard's controls (CSS class ``fbr-<key>``) and
-by the Python API.  Every value is checked here for type, finiteness and
-range; a bad one raises :class:`InputError`, whose message names the key,
-the value and what is allowed.
+by the Python API.  The keys are not listed here: the bed, the inputs, the
+run and the digital loop declare theirs below, and every registered part
+(model preset, spatial scheme, controller) declares its own
+(:mod:`fbr_core.model.base`, :mod:`fbr_core.spatial.base`,
+:mod:`fbr_core.control.base`); each method-of-lines scheme's fields also
+get a ``plant_`` twin for the plant.  :data:`FIELDS` is that table, kept
+up to date when a part is registered.
+
+Every value is checked for type, finiteness and range; a bad one raises
+:class:`~fbr_core.errors.InputError`, whose message names the key, the
+value and what is allowed.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
-import math
-from dataclasses import dataclass, fields, replace
-from typing import Any
+from typing import Any, Iterator
 
+import fbr_core.control  # noqa: F401  (registers the built-in controllers)
+import fbr_core.model  # noqa: F401  (registers the built-in model presets)
+import fbr_core.solvers  # noqa: F401  (registers the built-in schemes and the reference solver)
+from fbr_core.control.base import CONTROLLERS
 from fbr_core.errors import InputError
+from fbr_core.fields import FieldSpec, choice, integer, number, optional_number
+from fbr_core.model.base import MODELS
+from fbr_core.spatial.base import SCHEMES
 
-__all__ = ["InputError", "Settings", "FIELDS", "FieldSpec", "parse_assignment", "settings_from_json"]
+__all__ = ["InputError", "Settings", "FIELDS", "FieldSpec", "spec_of", "parse_assignment", "settings_from_json",
+           "PLANT_PREFIX", "GROUP_ORDER"]
 
+#: the prefix of the plant's twin of a scheme field (``plant_N`` for ``N``)
+PLANT_PREFIX = "plant_"
 
+#: dashboard groups (card titles) in display order
+GROUP_ORDER = ("Discretisation", "Controller", "PI regulator", "Digital implementation and flow bounds", "Plant",
+               "Setpoint and Sin disturbance", "Model", "Run")
 
-
-@dataclass(frozen=True)
-class FieldSpec:
-    """Type, range, unit and meaning of one setting."""
-
-    key: str
-    kind: str  # "float", "int", "choice", "optional_float"
-    default: Any
-    unit: str = ""
-    doc: str = ""
-    lo: float | None = None
-    hi: float | None = None
-    lo_open: bool = False
-    hi_open: bool = False
-    choices: tuple = ()
-    group: str = ""
-
-    def allowed(self) -> str:
-        if self.kind == "choice":
-            return "one of " + ", ".join(self.choices)
-        what = "an integer" if self.kind == "int" else "a finite number"
-        parts = []
-        if self.lo is not None:
-            parts.append(f"{'>' if self.lo_open else '>='} {self.lo:g}")
-        if self.hi is not None:
-            parts.append(f"{'<' if self.hi_open else '<='} {self.hi:g}")
-        unit = f" {self.unit}" if self.unit else ""
-        rng = (" " + " and ".join(parts)) if parts else ""
-        extra = " (or 'auto')" if self.kind == "optional_float" else ""
-        return f"{what}{rng}{unit}{extra}"
-
-    def coerce(self, value: Any):
-        """Parse and check one value (a string from the command line, or a JSON/Python value)."""
-        key = self.key
-        if self.kind == "choice":
-            if not isinstance(value, str) or value not in self.choices:
-                raise InputError(key, value, self.allowed())
-            return value
-        if self.kind == "optional_float" and (value is None or (isinstance(value, str) and value.strip().lower() in ("auto", "none", ""))):
-            return None
-        if isinstance(value, bool):
-            raise InputError(key, value, self.allowed())
-        if isinstance(value, str):
-            text = value.strip()
-            try:
-                num = float(text)
-            except ValueError:
-                raise InputError(key, value, self.allowed()) from None
-        elif isinstance(value, (int, float)):
-            num = float(value)
-        else:
-            raise InputError(key, value, self.allowed())
-        if not math.isfinite(num):
-            raise InputError(key, value, self.allowed())
-        if self.kind == "int":
-            if num != int(num):
-                raise InputError(key, value, self.allowed())
-            num = int(num)
-        if self.lo is not None and (num < self.lo or (self.lo_open and num == self.lo)):
-            raise InputError(key, value, self.allowed())
-        if self.hi is not None and (num > self.hi or (self.hi_open and num == self.hi)):
-            raise InputError(key, value, self.allowed())
-        return num
-
-
-def _f(key, default, unit="", doc="", lo=None, hi=None, lo_open=False, hi_open=False, group="", kind="float"):
-    return FieldSpec(key, kind, default, unit, doc, lo, hi, lo_open, hi_open, (), group)
-
-
-def _c(key, default, choices, doc="", group=""):
-    return FieldSpec(key, "choice", default, "", doc, choices=tuple(choices), group=group)
-
-
-#: every setting, in display order
-FIELDS: tuple[FieldSpec, ...] = (
-    # model (paper §5)
-    _f("A", 0.02, "m^2", "cross-section of the bed", 0, 100, lo_open=True, group="model"),
-    _f("H", 1.0, "m", "height of the bed", 0, 100, lo_open=True, group="model"),
-    _f("k1", 0.4, "g COD/g VSS", "yield coefficient", 0, 100, lo_open=True, group="model"),
-    _f("kd", 0.05, "1/h", "death rate of the biomass", 0, 10, lo_open=True, group="model"),
-    _f("mumax", 0.35, "1/h", "maximal specific growth rate (must exceed kd)", 0, 10, lo_open=True, group="model"),
-    _f("Kc", 0.4, "g COD/g VSS", "Contois constant", 0, 100, lo_open=True, group="model"),
-    # discretisation
-    _c("method", "collocation", ("collocation", "upwind1", "upwind2", "characteristics"),
-       "spatial discretisation", group="discretisation"),
-    _f("p", 4, "", "interior collocation points", 1, 30, kind="int", group="discretisation"),
-    _f("alpha", 0.0, "", "Jacobi exponent of (1 - z)", -1, 50, lo_open=True, group="discretisation"),
-    _f("beta", 4.0, "", "Jacobi exponent of z", -1, 50, lo_open=True, group="discretisation"),
-    _f("N", 200, "", "finite-difference / characteristics grid points", 2, 20000, kind="int", group="discretisation"),
-    _c("init", "discrete", ("exact", "discrete"),
-       "initial state: the exact steady profile at the nodes, or the scheme's own discrete steady state",
-       group="discretisation"),
-    # inputs
-    _f("F0", 0.002, "m^3/h", "flow rate (open loop) / nominal flow", 0, 10, lo_open=True, group="inputs"),
-    _f("Sin0", 5.0, "g COD/l", "inlet substrate before the disturbance", 0, 1000, group="inputs"),
-    _f("Sin1", 6.0, "g COD/l", "inlet substrate after the disturbance", 0, 1000, group="inputs"),
-    _f("Sin_t0", 5.0, "h", "start of the Sin ramp", 0, 1e6, group="inputs"),
-    _f("Sin_t1", 5.0, "h", "end of the Sin ramp (equal to Sin_t0: a step)", 0, 1e6, group="inputs"),
-    _f("S_star0", None, "g COD/l", "setpoint before S_star_t (auto: the initial outlet concentration)", 0, 1000,
-       lo_open=True, kind="optional_float", group="inputs"),
-    _f("S_star1", None, "g COD/l", "setpoint from S_star_t on (auto: S_star0)", 0, 1000, lo_open=True,
-       kind="optional_float", group="inputs"),
-    _f("S_star_t", 0.0, "h", "time of the setpoint change", 0, 1e6, group="inputs"),
-    # run
-    _f("t_end", 80.0, "h", "horizon", 0, 1e5, lo_open=True, group="run"),
-    _f("dt_out", 0.05, "h", "output interval", 0, 1e5, lo_open=True, group="run"),
-    _c("controller", "open", ("open", "adaptive", "pi"),
-       "controller: open loop, adaptive linearizing (paper eqs 18, 23, 24) or PI", group="control"),
-    # adaptive linearizing controller (paper §4-5; SPEC §5)
-    _f("lam", 2.0, "1/h", "rate of the reference model dY/dt = lam (S* - Y)", 0, 1e3, lo_open=True, group="control"),
-    _f("omega", 0.5, "1/h", "filter constant of the least-squares estimator", 0, 1e3, lo_open=True, group="control"),
-    _f("gamma", 0.1, "1/h", "forgetting rate of the least-squares estimator", 0, 1e3, group="control"),
-    _f("Gamma0", 1.0, "(l/g COD)^4/h^3", "initial gain of the least-squares estimator", 0, 1e9, lo_open=True,
-       group="control"),
-    _f("rho0", 0.181, "l/(g COD h)", "initial estimate of rho = mu_out / S_out", 0, 1e3, group="control"),
-    _f("Z0", 1.59, "g COD/l", "initial estimate of Z = S_out + k1 X_out", 0, 1e4, group="control"),
-    _f("kd_ctrl", None, "1/h", "death rate used inside the controller (auto: kd)", 0, 10, lo_open=True,
-       kind="optional_float", group="control"),
-    # PI regulator (paper §5, Figs 8-9)
-    _f("Kp", 0.1, "m^3/h per g COD/l", "PI gain (F = F0 + Kp (e + int e / Ti), e = S* - S_out)", 0, 100,
-       group="control"),
-    _f("Ti", 2.0, "h", "PI integral time", 0, 1e5, lo_open=True, group="control"),
-    # digital implementation and actuator
-    _f("Fmin", 0.0, "m^3/h", "lower bound of the flow rate", 0, 10, group="control"),
-    _f("Fmax", 0.01, "m^3/h", "upper bound of the flow rate", 0, 10, lo_open=True, group="control"),
-    _f("Ts", 0.0, "h", "sampling period of the controller (0: continuous)", 0, 1e4, group="control"),
-    _f("noise", 0.0, "g COD/l", "standard deviation of the measurement noise (needs Ts > 0)", 0, 100,
-       group="control"),
-    _f("delay", 0.0, "h", "analyser delay of the measurements (needs Ts > 0)", 0, 1e4, group="control"),
-    _f("seed", 0, "", "seed of the measurement noise", 0, 2**31 - 1, kind="int", group="control"),
-    # the plant the controller acts on (default: its own model, as in the paper)
-    _c("plant", "same", ("same", "collocation", "upwind1", "upwind2"),
-       "discretisation simulating the plant (same: the controller's model)", group="plant"),
-    _f("plant_p", 4, "", "plant: interior collocation points", 1, 30, kind="int", group="plant"),
-    _f("plant_alpha", 0.0, "", "plant: Jacobi exponent of (1 - z)", -1, 50, lo_open=True, group="plant"),
-    _f("plant_beta", 4.0, "", "plant: Jacobi exponent of z", -1, 50, lo_open=True, group="plant"),
-    _f("plant_N", 400, "", "plant: finite-difference grid points", 2, 20000, kind="int", group="plant"),
+_BED = (
+    number("A", 0.02, "m^2", "cross-section of the bed", 0, 100, lo_open=True, group="Model"),
+    number("H", 1.0, "m", "height of the bed", 0, 100, lo_open=True, group="Model"),
+)
+_INIT = choice("init", "discrete", ("exact", "discrete"),
+               "initial state: the exact steady profile at the nodes, or the scheme's own discrete steady state",
+               group="Discretisation")
+_G_IN = "Setpoint and Sin disturbance"
+_INPUTS = (
+    number("F0", 0.002, "m^3/h", "flow rate (open loop) / nominal flow", 0, 10, lo_open=True, group=_G_IN,
+           ui=(0.0005, 0.006, 0.0001)),
+    number("Sin0", 5.0, "g COD/l", "inlet substrate before the disturbance", 0, 1000, group=_G_IN, ui=(1.0, 10.0, 0.1)),
+    number("Sin1", 6.0, "g COD/l", "inlet substrate after the disturbance", 0, 1000, group=_G_IN, ui=(1.0, 10.0, 0.1)),
+    number("Sin_t0", 5.0, "h", "start of the Sin ramp", 0, 1e6, group=_G_IN, ui=(0.0, 300.0, 0.5)),
+    number("Sin_t1", 5.0, "h", "end of the Sin ramp (equal to Sin_t0: a step)", 0, 1e6, group=_G_IN,
+           ui=(0.0, 300.0, 0.5)),
+    optional_number("S_star0", None, "g COD/l", "setpoint before S_star_t (auto: the initial outlet concentration)",
+                    0, 1000, lo_open=True, group=_G_IN),
+    optional_number("S_star1", None, "g COD/l", "setpoint from S_star_t on (auto: S_star0)", 0, 1000, lo_open=True,
+                    group=_G_IN, ui=(0.05, 2.0, 0.01)),
+    number("S_star_t", 0.0, "h", "time of the setpoint change", 0, 1e6, group=_G_IN, ui=(0.0, 300.0, 1.0)),
+)
+_RUN = (
+    number("t_end", 80.0, "h", "horizon", 0, 1e5, lo_open=True, group="Run", ui=(10.0, 400.0, 5.0)),
+    number("dt_out", 0.05, "h", "output interval", 0, 1e5, lo_open=True, group="Run"),
+)
+_G_LOOP = "Digital implementation and flow bounds"
+#: the digital loop and the actuator: read by every closed loop
+LOOP_FIELDS = (
+    number("Fmin", 0.0, "m^3/h", "lower bound of the flow rate", 0, 10, group=_G_LOOP, ui=(0.0, 0.002, 0.0001)),
+    number("Fmax", 0.01, "m^3/h", "upper bound of the flow rate", 0, 10, lo_open=True, group=_G_LOOP,
+           ui=(0.002, 0.02, 0.0005)),
+    number("Ts", 0.0, "h", "sampling period of the controller (0: continuous)", 0, 1e4, group=_G_LOOP,
+           ui=(0.0, 2.0, 0.05)),
+    number("noise", 0.0, "g COD/l", "standard deviation of the measurement noise (needs Ts > 0)", 0, 100,
+           group=_G_LOOP, ui=(0.0, 0.05, 0.001)),
+    number("delay", 0.0, "h", "analyser delay of the measurements (needs Ts > 0)", 0, 1e4, group=_G_LOOP,
+           ui=(0.0, 2.0, 0.05)),
+    integer("seed", 0, "", "seed of the measurement noise", 0, 2**31 - 1, group=_G_LOOP, ui=(0, 100, 1)),
 )
 
-_SPECS = {f.key: f for f in FIELDS}
+
+def _merge(out: dict, specs) -> None:
+    """Add ``specs`` to ``out``; a key declared twice must be declared the same way."""
+    for f in specs:
+        if f.key in out and out[f.key] != f:
+            raise ValueError(f"the setting {f.key!r} is declared twice with different specs: {out[f.key]} and {f}")
+        out[f.key] = f
 
 
-@dataclass(frozen=True)
+def _scheme_fields(plant: bool) -> list:
+    out: dict = {}
+    for spec in SCHEMES.values():
+        if plant and not spec.ode:
+            continue
+        fs = spec.fields
+        if plant:
+            fs = tuple(f.renamed(PLANT_PREFIX + f.key, group="Plant", doc="plant: " + f.doc,
+                                 **spec.plant_changes.get(f.key, {})) for f in fs)
+        else:
+            fs = tuple(dataclasses.replace(f, group=f.group or "Discretisation") for f in fs)
+        _merge(out, fs)
+    return list(out.values())
+
+
+def _compose() -> tuple[FieldSpec, ...]:
+    """Every setting, in display order, from the core fields and the registries."""
+    out: dict = {}
+    _merge(out, [choice("model", "digester", MODELS.names(), "reaction network preset", group="Model"), *_BED])
+    for spec in MODELS.values():
+        _merge(out, spec.fields)
+    _merge(out, [choice("method", "collocation", SCHEMES.names(), "spatial discretisation", group="Discretisation")])
+    _merge(out, _scheme_fields(plant=False))
+    _merge(out, [_INIT, *_INPUTS, *_RUN])
+    _merge(out, [choice("controller", "open", CONTROLLERS.names(),
+                        "controller: " + ", ".join(f"{c.name} ({c.label})" for c in CONTROLLERS.values()),
+                        group="Controller")])
+    for spec in CONTROLLERS.values():
+        _merge(out, spec.fields)
+    _merge(out, LOOP_FIELDS)
+    _merge(out, [choice("plant", "same", ("same",) + SCHEMES.names(lambda s: s.ode),
+                        "discretisation simulating the plant (same: the controller's model)", group="Plant")])
+    _merge(out, _scheme_fields(plant=True))
+    return tuple(out.values())
+
+
+class _FieldTable:
+    """The live table of settings: iterates like a tuple of :class:`FieldSpec`, follows the registries."""
+
+    def __init__(self):
+        self._fields: tuple[FieldSpec, ...] = ()
+        self._by_key: dict[str, FieldSpec] = {}
+
+    def rebuild(self) -> None:
+        self._fields = _compose()
+        self._by_key = {f.key: f for f in self._fields}
+
+    def __iter__(self) -> Iterator[FieldSpec]:
+        return iter(self._fields)
+
+    def __len__(self) -> int:
+        return len(self._fields)
+
+    def __getitem__(self, i):
+        return self._fields[i]
+
+    def __contains__(self, spec) -> bool:
+        return spec in self._fields
+
+    def keys(self) -> tuple[str, ...]:
+        return tuple(self._by_key)
+
+    def spec(self, key: str) -> FieldSpec:
+        return self._by_key[key]
+
+    def has(self, key: str) -> bool:
+        return key in self._by_key
+
+
+#: every setting, in display order (follows the registries)
+FIELDS = _FieldTable()
+
+
+def spec_of(key: str) -> FieldSpec:
+    """The :class:`FieldSpec` of setting ``key`` (KeyError if there is none)."""
+    return FIELDS.spec(key)
+
+
+def _dataclass_fields() -> dict:
+    """``dataclasses.Field`` objects for :data:`FIELDS`, so that ``dataclasses.fields`` and ``replace`` work."""
+    out = {}
+    for f in FIELDS:
+        fld = dataclasses.field(default=f.default)
+        fld.name, fld.type = f.key, object
+        fld._field_type = dataclasses._FIELD  # what dataclasses.fields() selects on
+        out[f.key] = fld
+    return out
+
+
 class Settings:
-    """All settings of one run; see :data:`FIELDS` for units and ranges."""
+    """All settings of one run: a frozen record of every key in :data:`FIELDS` (see it for units and ranges).
 
-    A: float = 0.02
-    H: float = 1.0
-    k1: float = 0.4
-    kd: float = 0.05
-    mumax: float = 0.35
-    Kc: float = 0.4
-    method: str = "collocation"
-    p: int = 4
-    alpha: float = 0.0
-    beta: float = 4.0
-    N: int = 200
-    init: str = "discrete"
-    F0: float = 0.002
-    Sin0: float = 5.0
-    Sin1: float = 6.0
-    Sin_t0: float = 5.0
-    Sin_t1: float = 5.0
-    S_star0: float | None = None
-    S_star1: float | None = None
-    S_star_t: float = 0.0
-    t_end: float = 80.0
-    dt_out: float = 0.05
-    controller: str = "open"
-    lam: float = 2.0
-    omega: float = 0.5
-    gamma: float = 0.1
-    Gamma0: float = 1.0
-    rho0: float = 0.181
-    Z0: float = 1.59
-    kd_ctrl: float | None = None
-    Kp: float = 0.1
-    Ti: float = 2.0
-    Fmin: float = 0.0
-    Fmax: float = 0.01
-    Ts: float = 0.0
-    noise: float = 0.0
-    delay: float = 0.0
-    seed: int = 0
-    plant: str = "same"
-    plant_p: int = 4
-    plant_alpha: float = 0.0
-    plant_beta: float = 4.0
-    plant_N: int = 400
+    ``Settings(p=6, method="collocation")`` parses and checks every value
+    and the rules across them; missing keys take their defaults.  It
+    behaves as a frozen dataclass: ``dataclasses.replace(s, p=5)``,
+    ``dataclasses.fields(Settings)``, equality and hashing by value.
+    """
 
-    def __post_init__(self):
-        for f in fields(self):
-            spec = _SPECS[f.name]
-            object.__setattr__(self, f.name, spec.coerce(getattr(self, f.name)))
-        if self.mumax <= self.kd:
-            raise InputError("mumax", self.mumax, f"must exceed kd = {self.kd:g} 1/h, or the biomass dies out")
-        if self.Sin_t1 < self.Sin_t0:
-            raise InputError("Sin_t1", self.Sin_t1, f"must be >= Sin_t0 = {self.Sin_t0:g} h")
-        if self.dt_out > self.t_end:
-            raise InputError("dt_out", self.dt_out, f"must be > 0 and <= t_end = {self.t_end:g} h")
-        if self.t_end / self.dt_out > 2_000_000:
-            raise InputError("dt_out", self.dt_out, f"gives more than 2e6 output rows for t_end = {self.t_end:g} h")
-        if self.Fmin >= self.Fmax:
-            raise InputError("Fmin", self.Fmin, f"must be >= 0 and < Fmax = {self.Fmax:g} m^3/h")
-        if self.controller != "open":
-            if not self.Fmin <= self.F0 <= self.Fmax:
-                raise InputError("F0", self.F0, f"must lie in [Fmin, Fmax] = [{self.Fmin:g}, {self.Fmax:g}] m^3/h "
-                                 "for a closed-loop run")
-            if self.method == "characteristics":
-                raise InputError("method", self.method, "collocation, upwind1 or upwind2 for a closed-loop run "
-                                 "(the characteristics solver needs a constant flow rate)")
-            if self.Ts > self.t_end:
-                raise InputError("Ts", self.Ts, f"must be >= 0 and <= t_end = {self.t_end:g} h")
-            for key in ("noise", "delay"):
-                if getattr(self, key) > 0 and self.Ts == 0:
-                    raise InputError(key, getattr(self, key), "0 for a continuous controller (Ts = 0); a noisy or "
-                                     "delayed analyser samples: set Ts > 0")
+    __slots__ = ("_values",)
+    __dataclass_fields__: dict = {}
+
+    def __init__(self, **values):
+        unknown = [k for k in values if not FIELDS.has(k)]
+        if unknown:
+            raise InputError(str(unknown[0]), values[unknown[0]], "unknown key; the keys are "
+                             + " ".join(sorted(FIELDS.keys(), key=str.lower)))
+        out = {}
+        for f in FIELDS:
+            out[f.key] = f.coerce(values[f.key]) if f.key in values else f.default
+        object.__setattr__(self, "_values", out)
+        _check_rules(self)
+
+    def __getattr__(self, key: str) -> Any:
+        try:
+            return object.__getattribute__(self, "_values")[key]
+        except KeyError:
+            if FIELDS.has(key):  # a part registered after this object was made
+                return FIELDS.spec(key).default
+            raise AttributeError(f"Settings has no key {key!r}") from None
+
+    def __setattr__(self, key, value):
+        raise dataclasses.FrozenInstanceError(f"cannot assign to field {key!r}")
+
+    def _items(self) -> tuple:
+        return tuple((f.key, getattr(self, f.key)) for f in FIELDS)
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Settings) and self._items() == other._items()
+
+    def __hash__(self) -> int:
+        return hash(self._items())
+
+    def __repr__(self) -> str:
+        return "Settings(" + ", ".join(f"{k}={v!r}" for k, v in self._items()) + ")"
+
+    def __reduce__(self):
+        return (_from_dict, (self.to_dict(),))
 
     @classmethod
     def from_mapping(cls, values: dict, base: "Settings | None" = None) -> "Settings":
         """Settings from a mapping of key -> value (strings are parsed); unknown keys are refused."""
-        base = base or cls()
-        known = {f.name for f in fields(cls)}
+        merged = (base or cls()).to_dict()
         for key in values:
-            if key not in known:
-                raise InputError(str(key), values[key], "unknown key; the keys are " + " ".join(sorted(known, key=str.lower)))
-        return replace(base, **dict(values))
+            if not FIELDS.has(key):
+                raise InputError(str(key), values[key], "unknown key; the keys are "
+                                 + " ".join(sorted(FIELDS.keys(), key=str.lower)))
+        merged.update(values)
+        return cls(**merged)
 
     def to_dict(self) -> dict:
         """Plain JSON-able dict of every key."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        return dict(self._items())
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=1)
+
+
+def _from_dict(values: dict) -> Settings:
+    return Settings(**values)
+
+
+def _rebuild() -> None:
+    FIELDS.rebuild()
+    Settings.__dataclass_fields__ = _dataclass_fields()
+
+
+for _registry in (MODELS, SCHEMES, CONTROLLERS):
+    _registry.subscribe(_rebuild)
+_rebuild()
+
+
+def _check_rules(s: Settings) -> None:
+    """The rules across fields: the model's own, the inputs and the run, and those of a closed loop."""
+    model = MODELS[s.model]
+    if model.rules is not None:
+        model.rules(model.params(s))
+    if s.Sin_t1 < s.Sin_t0:
+        raise InputError("Sin_t1", s.Sin_t1, f"must be >= Sin_t0 = {s.Sin_t0:g} h")
+    if s.dt_out > s.t_end:
+        raise InputError("dt_out", s.dt_out, f"must be > 0 and <= t_end = {s.t_end:g} h")
+    if s.t_end / s.dt_out > 2_000_000:
+        raise InputError("dt_out", s.dt_out, f"gives more than 2e6 output rows for t_end = {s.t_end:g} h")
+    if s.Fmin >= s.Fmax:
+        raise InputError("Fmin", s.Fmin, f"must be >= 0 and < Fmax = {s.Fmax:g} m^3/h")
+    if CONTROLLERS[s.controller].closed_loop:
+        _check_closed_loop(s)
+
+
+def _check_closed_loop(s: Settings) -> None:
+    if not s.Fmin <= s.F0 <= s.Fmax:
+        raise InputError("F0", s.F0, f"must lie in [Fmin, Fmax] = [{s.Fmin:g}, {s.Fmax:g}] m^3/h for a closed-loop run")
+    if not SCHEMES[s.method].ode:
+        raise InputError("method", s.method, f"{', '.join(SCHEMES.names(lambda x: x.ode))} for a closed-loop run "
+                         f"(the {s.method} solver needs a constant flow rate)")
+    if s.Ts > s.t_end:
+        raise InputError("Ts", s.Ts, f"must be >= 0 and <= t_end = {s.t_end:g} h")
+    for key in ("noise", "delay"):
+        if getattr(s, key) > 0 and s.Ts == 0:
+            raise InputError(key, getattr(s, key), "0 for a continuous controller (Ts = 0); a noisy or "
+                             "delayed analyser samples: set Ts > 0")
 
 
 def parse_assignment(text: str) -> tuple[str, str]:
@@ -276,10 +312,8 @@ def settings_from_json(text: str, base: Settings | None = None, source: str | No
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise InputError("settings", shown, f"valid JSON (error at line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+        raise InputError("settings", shown, f"valid JSON (error at line {exc.lineno}, column {exc.colno}: "
+                         f"{exc.msg})") from None
     if not isinstance(data, dict):
         raise InputError("settings", shown, f"a JSON object of KEY: VALUE pairs, not a {type(data).__name__}")
     return Settings.from_mapping(data, base)
-
-
-

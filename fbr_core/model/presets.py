@@ -23,8 +23,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fbr_core.errors import InputError
+from fbr_core.fields import number
+from fbr_core.inputs import Constant
 from fbr_core.model import kinetics
+from fbr_core.model.base import MODELS, ModelSpec
 from fbr_core.model.network import ReactionNetwork
+from fbr_core.model.profile import exact_steady_state
 
 __all__ = ["Digester", "TwoStepDigester", "PRESETS"]
 
@@ -143,6 +148,28 @@ class Digester:
         S = Sin * np.exp(-self.k1 * self.kd * r * np.asarray(z, dtype=float) / v)
         return r * S, S
 
+    def steady_profile(self, z, F: float, xi2_in):
+        """:meth:`exact_steady_state` as ``(xi1, xi2)`` of shapes (1, nz), g/l (the preset contract)."""
+        X, S = self.exact_steady_state(z, F, float(np.ravel(xi2_in)[0]))
+        return X[None, :], S[None, :]
+
+    def inlet(self, sin) -> tuple:
+        """The inlet of the one flowing component S: ``sin`` itself."""
+        return (sin,)
+
+    @property
+    def outlet_death_rate(self) -> float:
+        """kd, 1/h."""
+        return self.kd
+
+    def outlet_truth(self, X_out, S_out) -> dict:
+        """``Z_true = S_out + k1 X_out`` and ``rho_true = mu_out / S_out`` (l/(g h)) of the plant."""
+        X_out, S_out = np.asarray(X_out, float), np.asarray(S_out, float)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rho = np.where(S_out > 0, kinetics.contois(S_out, X_out, self.mumax, self.Kc)
+                           / np.where(S_out > 0, S_out, 1.0), np.nan)
+        return {"Z_true": S_out + self.k1 * X_out, "rho_true": rho}
+
 
 @dataclass(frozen=True)
 class TwoStepDigester:
@@ -203,8 +230,88 @@ class TwoStepDigester:
             name="two-step",
         )
 
+    #: inlet of the volatile fatty acids S2, g COD/l (constant)
+    S2in: float = 0.0
+
+    def steady_profile(self, z, F: float, xi2_in):
+        """The steady profile by integration in z (:func:`~fbr_core.model.profile.exact_steady_state`)."""
+        return exact_steady_state(self.network(), F, xi2_in, z)
+
+    def inlet(self, sin) -> tuple:
+        """S1 from ``sin``, S2 constant at ``S2in``."""
+        return (sin, Constant(self.S2in))
+
+    @property
+    def outlet_death_rate(self) -> float:
+        """kd1 (the acidogens grow on S1, the controlled substrate), 1/h."""
+        return self.kd1
+
+    def outlet_truth(self, X_out, S_out) -> dict:
+        """``Z_true = S1_out + k1 X1_out`` and ``rho_true = mu1_out / S1_out`` (l/(g h))."""
+        X_out, S_out = np.asarray(X_out, float), np.asarray(S_out, float)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rho = np.where(S_out > 0, kinetics.contois(S_out, X_out, self.mu1max, self.Kc1)
+                           / np.where(S_out > 0, S_out, 1.0), np.nan)
+        return {"Z_true": S_out + self.k1 * X_out, "rho_true": rho}
+
 
 PRESETS = {
     "digester": Digester,
-    "two-step": TwoStepDigester,
+    "two_step": TwoStepDigester,
 }
+
+_G = "model"
+_K1 = number("k1", 0.4, "g COD/g VSS", "yield coefficient", 0, 100, lo_open=True, group=_G, ui=(0.1, 1.0, 0.05))
+
+
+def _positive(key, default, unit, doc, ui, hi=100):
+    return number(key, default, unit, doc, 0, hi, lo_open=True, group=_G, ui=ui)
+
+
+def _digester_rules(v) -> None:
+    if v["mumax"] <= v["kd"]:
+        raise InputError("mumax", v["mumax"], f"must exceed kd = {v['kd']:g} 1/h, or the biomass dies out")
+
+
+def _two_step_rules(v) -> None:
+    for mu, kd in (("mu1max", "kd1"), ("mu2max", "kd2")):
+        if v[mu] <= v[kd]:
+            raise InputError(mu, v[mu], f"must exceed {kd} = {v[kd]:g} 1/h, or that biomass dies out")
+
+
+MODELS.register(ModelSpec(
+    name="digester",
+    doc="the paper's anaerobic digester: growth S -> X (Contois) and death X -> Xd (Dochain et al. 1992, §2, §5)",
+    fields=(
+        _K1,
+        _positive("kd", 0.05, "1/h", "death rate of the biomass", (0.01, 0.2, 0.005), hi=10),
+        _positive("mumax", 0.35, "1/h", "maximal specific growth rate (must exceed kd)", (0.1, 1.0, 0.01), hi=10),
+        _positive("Kc", 0.4, "g COD/g VSS", "Contois constant", (0.1, 2.0, 0.05)),
+    ),
+    build=lambda v, A, H: Digester(A=A, H=H, **v),
+    rules=_digester_rules,
+))
+
+MODELS.register(ModelSpec(
+    name="two_step",
+    doc="two-step digestion, acidogenesis S1 -> X1 -> S2 then methanogenesis S2 -> X2 (AM2 structure, "
+        "Bernard et al. 2001, ratio-dependent kinetics; illustrative values)",
+    fields=(
+        _K1,
+        _positive("k2", 0.3, "g COD/g VSS", "VFA produced per acidogen grown", (0.05, 1.0, 0.05)),
+        _positive("k3", 0.5, "g COD/g VSS", "VFA consumed per methanogen grown", (0.05, 2.0, 0.05)),
+        _positive("mu1max", 0.35, "1/h", "maximal growth rate of the acidogens (must exceed kd1)", (0.1, 1.0, 0.01),
+                  hi=10),
+        _positive("Kc1", 0.4, "g COD/g VSS", "Contois constant of the acidogens", (0.1, 2.0, 0.05)),
+        _positive("kd1", 0.05, "1/h", "death rate of the acidogens", (0.01, 0.2, 0.005), hi=10),
+        _positive("mu2max", 0.25, "1/h", "maximal growth rate of the methanogens (must exceed kd2)",
+                  (0.05, 1.0, 0.01), hi=10),
+        _positive("Kc2", 0.3, "g COD/g VSS", "Contois constant of the methanogens", (0.1, 2.0, 0.05)),
+        _positive("Ki2", 4.0, "g COD/l", "Haldane inhibition constant of the methanogens", (0.5, 20.0, 0.5), hi=1e3),
+        _positive("kd2", 0.03, "1/h", "death rate of the methanogens", (0.005, 0.2, 0.005), hi=10),
+        number("S2in", 0.0, "g COD/l", "inlet VFA concentration (constant)", 0, 1000, group="inputs",
+               ui=(0.0, 5.0, 0.1)),
+    ),
+    build=lambda v, A, H: TwoStepDigester(A=A, H=H, **v),
+    rules=_two_step_rules,
+))

@@ -23,7 +23,8 @@ from fbr_core.errors import SimulationError
 from fbr_core.inputs import Constant, Inputs
 from fbr_core.model.network import ReactionNetwork
 from fbr_core.solvers.open_loop import build_result, output_times
-from fbr_core.spatial.finite_differences import FiniteDifferences
+from fbr_core.spatial.base import SCHEMES, SchemeSpec
+from fbr_core.spatial.finite_differences import GRID_FIELD, FiniteDifferences
 from fbr_core.system import DiscreteSystem
 
 __all__ = ["characteristics_simulate"]
@@ -111,3 +112,19 @@ def characteristics_simulate(network: ReactionNetwork, inputs: Inputs, xi1_0: np
                        info={"wall_time": wall, "method": "characteristics", "steps": n_steps, "dt": dt})
     res.label = f"characteristics N={N}"
     return res
+
+
+def _solve(network, inputs, xi1_0, xi2_0, t_end, dt_out, params):
+    return characteristics_simulate(network, inputs, xi1_0, xi2_0, t_end, dt_out, N=params["N"])
+
+
+SCHEMES.register(SchemeSpec(
+    name="characteristics",
+    doc="method of characteristics (Courant 1, Strang splitting): the open-loop reference, constant F only",
+    family="reference",
+    fields=(GRID_FIELD,),
+    build=lambda v, H: FiniteDifferences("upwind1", N=v["N"], H=H),
+    nodes=lambda v: v["N"],
+    ode=False,
+    solve=_solve,
+))

@@ -1,39 +1,168 @@
-"""Model + spatial scheme -> a system of ODEs (method of lines).
+"""The spatial-scheme contract and the registry of schemes.
 
-A spatial scheme is any object with this contract (``Collocation`` and
-``FiniteDifferences`` both satisfy it):
+A spatial scheme replaces ``d/dz`` on the bed [0, H] by a linear map on a
+finite set of state nodes.  Any object with the attributes of
+:class:`SpatialScheme` can be handed to
+:class:`~fbr_core.system.DiscreteSystem`; registering a :class:`SchemeSpec`
+in :data:`SCHEMES` makes it a choice of ``method`` (and of ``plant``) in the
+settings, the CLI and the dashboard, with its own fields.
 
-1. ``z``: positions of the M state nodes (inlet excluded), m; the last is the outlet.
-2. ``D`` (M x M, dense or sparse) and ``d0`` (M,): ``d xi/dz ~ D xi + d0 xi_in``, 1/m.
-3. ``nodes``: all M + 1 positions including the inlet, m.
-4. ``interpolation_matrix(z_eval)``: (nz, M+1) matrix mapping values at
-   ``nodes`` to values at ``z_eval`` (the Lagrange interpolant, or linear).
-5. ``quadrature_weights``: (M+1,) weights for integrals over [0, H], m.
-6. ``sparse`` (bool), ``name`` and ``label`` (str).
+The contract, rule by rule:
 
-The state vector is ``x = [xi1.ravel(), xi2.ravel()]`` with xi1 of shape
-(n1, M) and xi2 of shape (n2, M): component-major.
+1. ``z`` (M,): positions of the state nodes (inlet excluded), increasing, m;
+   the last is the outlet ``z[-1] = H``.
+2. ``D`` (M x M, dense ndarray or scipy sparse) and ``d0`` (M,):
+   ``d xi/dz ~ D xi + d0 xi_in`` at the state nodes, 1/m; constants are
+   differentiated exactly (``D 1 + d0 = 0``).
+3. ``nodes`` (M + 1,): the inlet 0 followed by ``z``, m.
+4. ``interpolation_matrix(z_eval)`` -> (nz, M + 1): values at ``nodes`` to
+   values at ``z_eval`` (m) through the scheme's interpolant.
+5. ``extrapolate_inlet(values)``: the value at z = 0 of a field known only
+   at the state nodes (the fixed components), shape ``values.shape[:-1]``.
+6. ``quadrature_weights`` (M + 1,): weights on ``nodes`` for integrals
+   over [0, H], m.
+7. ``sparse`` (bool): True when ``D`` is sparse (finite differences);
+   ``name`` (the registry name) and ``label`` (e.g. "upwind1 N=200").
+8. ``H`` (float): the bed height the scheme spans, m.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping, Protocol, runtime_checkable
+
 import numpy as np
 
-from fbr_core.spatial.collocation import Collocation
-from fbr_core.spatial.finite_differences import FiniteDifferences
+from fbr_core.fields import FieldSpec
+from fbr_core.registry import Registry
 
-__all__ = ["METHODS", "make_scheme", "gradient_weights"]
-
-METHODS = ("collocation", "upwind1", "upwind2", "characteristics")
+__all__ = ["SpatialScheme", "SchemeSpec", "SCHEMES", "make_scheme", "gradient_weights", "METHODS"]
 
 
-def make_scheme(method: str, H: float, p: int = 4, alpha: float = 0.0, beta: float = 4.0, N: int = 100):
-    """Build the spatial scheme named ``method`` ("collocation", "upwind1" or "upwind2")."""
-    if method == "collocation":
-        return Collocation(p=p, alpha=alpha, beta=beta, H=H)
-    if method in ("upwind1", "upwind2"):
-        return FiniteDifferences(scheme=method, N=N, H=H)
-    raise ValueError(f"method must be one of collocation, upwind1, upwind2 for a method-of-lines scheme, got {method!r}")
+@runtime_checkable
+class SpatialScheme(Protocol):
+    """What :class:`~fbr_core.system.DiscreteSystem` and the analyses read of a scheme (see the module rules)."""
+
+    name: str
+    label: str
+    H: float
+    sparse: bool
+    z: np.ndarray
+    nodes: np.ndarray
+    D: Any
+    d0: np.ndarray
+    quadrature_weights: np.ndarray
+
+    def interpolation_matrix(self, z_eval: np.ndarray): ...
+
+    def extrapolate_inlet(self, values: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class SchemeSpec:
+    """A registered spatial scheme (or reference solver): its settings and how to build it.
+
+    Attributes
+    ----------
+    name : str
+        The word of ``method=`` and ``plant=``.
+    doc : str
+        One line for the CLI help and the dashboard.
+    family : str
+        "collocation", "finite differences" or "reference": the comparison
+        view and the work-precision study group rows by family.
+    fields : tuple of FieldSpec
+        The settings this scheme reads (unprefixed); fields of the same key
+        declared by several schemes (``N``) must be equal.
+    build : callable
+        ``build(params, H) -> SpatialScheme`` with ``params`` a mapping of
+        this scheme's field keys to values.  For a reference solver the
+        grid its output lives on.
+    nodes : callable
+        ``nodes(params) -> M``: state nodes per component, from the settings alone.
+    ode : bool
+        True for a method-of-lines scheme (spectrum, closed loop, plant);
+        False for a reference solver, which must give ``solve``.
+    solve : callable or None
+        Reference solvers only: ``solve(network, inputs, xi1_0, xi2_0, t_end,
+        dt_out, params) -> SimulationResult`` from the initial state on the
+        grid's nodes (inlet included).
+    plant_changes : dict
+        key -> changes of the plant's twin field (``{"N": {"default": 400}}``
+        makes ``plant_N`` default to 400).
+    order_key : str or None
+        The integer field counted down to find a stable setting when the
+        scheme is unstable (``p``), for the message's hint.
+    hint : str
+        What to change when the scheme is unstable; ``{best}`` is replaced
+        by the largest stable ``order_key`` when one exists.
+    work_precision : tuple of dict
+        Parameter sets of this scheme in the work-precision study (``fbr bench``).
+    work_precision_quick : tuple of dict
+        The subset of ``fbr bench --quick``.
+    """
+
+    name: str
+    doc: str
+    family: str
+    fields: tuple[FieldSpec, ...]
+    build: Callable[[Mapping, float], Any]
+    nodes: Callable[[Mapping], int]
+    ode: bool = True
+    solve: Callable | None = None
+    plant_changes: dict = field(default_factory=dict)
+    order_key: str | None = None
+    hint: str = "use another scheme or grid"
+    hint_fallback: str = ""
+    work_precision: tuple = ()
+    work_precision_quick: tuple = ()
+
+    @property
+    def keys(self) -> tuple[str, ...]:
+        """The settings keys this scheme reads."""
+        return tuple(f.key for f in self.fields)
+
+    def params(self, s, prefix: str = "") -> dict:
+        """This scheme's field values from settings ``s`` (``prefix="plant_"`` for the plant's twins)."""
+        return {k: getattr(s, prefix + k) for k in self.keys}
+
+
+#: every registered scheme, by name
+SCHEMES: Registry[SchemeSpec] = Registry("scheme")
+
+
+def method_names(ode_only: bool = False) -> tuple[str, ...]:
+    """Registered schemes (only the method-of-lines ones with ``ode_only``)."""
+    return SCHEMES.names((lambda s: s.ode) if ode_only else None)
+
+
+class _Methods:
+    """Live tuple-like view of the registered method names (kept for the old ``METHODS`` constant)."""
+
+    def __iter__(self):
+        return iter(SCHEMES.names())
+
+    def __contains__(self, name):
+        return name in SCHEMES
+
+    def __len__(self):
+        return len(SCHEMES)
+
+    def __repr__(self):
+        return repr(SCHEMES.names())
+
+
+METHODS = _Methods()
+
+
+def make_scheme(method: str, H: float, **params):
+    """Build the registered method-of-lines scheme ``method`` with its parameters (missing ones: defaults)."""
+    spec = SCHEMES.get(method)
+    if spec is None or not spec.ode:
+        raise ValueError(f"method must be one of {', '.join(method_names(True))} for a method-of-lines scheme, "
+                         f"got {method!r}")
+    values = {f.key: params.get(f.key, f.default) for f in spec.fields}
+    return spec.build(values, H)
 
 
 def gradient_weights(scheme) -> np.ndarray:

@@ -18,6 +18,9 @@ from functools import cached_property
 import numpy as np
 from scipy.special import roots_jacobi
 
+from fbr_core.fields import integer, number
+from fbr_core.spatial.base import SCHEMES, SchemeSpec
+
 __all__ = [
     "jacobi_roots",
     "jacobi_recurrence_roots",
@@ -181,7 +184,7 @@ class Collocation:
         """The paper's b_ij: rows i = 1..p+1, columns j = 0..p+1, 1/m."""
         return self.full_matrix[1:, :]
 
-    # --- the spatial-scheme contract (see discretise.SpatialScheme) ---
+    # --- the spatial-scheme contract (fbr_core.spatial.base.SpatialScheme) ---
     @property
     def z(self) -> np.ndarray:
         """Positions of the state nodes z_1 .. z_{p+1}, m."""
@@ -213,3 +216,36 @@ class Collocation:
         xg, wg = np.polynomial.legendre.leggauss(self.p + 4)
         zg = (xg + 1.0) / 2.0 * self.H
         return (wg * self.H / 2.0) @ self.interpolation_matrix(zg)
+
+    @cached_property
+    def _inlet_weights(self) -> np.ndarray:
+        return lagrange_matrix(self.z, np.array([0.0]))[0]
+
+    def extrapolate_inlet(self, values: np.ndarray) -> np.ndarray:
+        """Value at z = 0 of the polynomial through the state nodes' ``values`` (..., p+1)."""
+        return np.asarray(values, float) @ self._inlet_weights
+
+
+#: (alpha, beta) families and p of the work-precision study (``fbr bench``)
+_WP_FAMILIES = ((0.0, 0.0), (2.0, 2.0), (0.0, 4.0), (1.0, 1.0), (1.0, 0.0))
+
+SCHEMES.register(SchemeSpec(
+    name="collocation",
+    doc="orthogonal collocation on p interior Jacobi(alpha, beta) nodes (paper §3)",
+    family="collocation",
+    fields=(
+        integer("p", 4, "", "interior collocation points", 1, 30, group="discretisation", ui=(1, 14, 1)),
+        number("alpha", 0.0, "", "Jacobi exponent of (1 - z)", -1, 50, lo_open=True, group="discretisation",
+               ui=(-0.5, 8.0, 0.5)),
+        number("beta", 4.0, "", "Jacobi exponent of z", -1, 50, lo_open=True, group="discretisation",
+               ui=(-0.5, 8.0, 0.5)),
+    ),
+    build=lambda v, H: Collocation(p=v["p"], alpha=v["alpha"], beta=v["beta"], H=H),
+    nodes=lambda v: v["p"] + 1,
+    order_key="p",
+    hint="use p <= {best} or other alpha, beta (e.g. alpha=1, beta=1)",
+    hint_fallback="use other alpha, beta (e.g. alpha=1, beta=1)",
+    work_precision=tuple({"p": p, "alpha": a, "beta": b} for a, b in _WP_FAMILIES for p in range(2, 13)),
+    work_precision_quick=tuple({"p": 4, "alpha": a, "beta": b} for a, b in _WP_FAMILIES)
+    + ({"p": 10, "alpha": 0.0, "beta": 0.0},),
+))

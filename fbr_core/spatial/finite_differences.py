@@ -19,9 +19,13 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["FiniteDifferences", "SCHEMES"]
+from fbr_core.fields import integer
+from fbr_core.spatial.base import SCHEMES, SchemeSpec
 
-SCHEMES = ("upwind1", "upwind2")
+__all__ = ["FiniteDifferences", "STENCILS", "GRID_FIELD"]
+
+#: the stencils this module offers
+STENCILS = ("upwind1", "upwind2")
 
 
 @dataclass(frozen=True)
@@ -43,8 +47,8 @@ class FiniteDifferences:
     H: float = 1.0
 
     def __post_init__(self):
-        if self.scheme not in SCHEMES:
-            raise ValueError(f"scheme must be one of {', '.join(SCHEMES)}, got {self.scheme!r}")
+        if self.scheme not in STENCILS:
+            raise ValueError(f"scheme must be one of {', '.join(STENCILS)}, got {self.scheme!r}")
         if isinstance(self.N, bool) or int(self.N) != self.N or self.N < 2:
             raise ValueError(f"N must be an integer >= 2, got {self.N!r}")
         if not (np.isfinite(self.H) and self.H > 0):
@@ -120,3 +124,27 @@ class FiniteDifferences:
         w = np.full(self.N + 1, self.dz)
         w[0] = w[-1] = self.dz / 2.0
         return w
+
+    def extrapolate_inlet(self, values: np.ndarray) -> np.ndarray:
+        """Value at z = 0 by linear extrapolation from the first two grid points."""
+        values = np.asarray(values, float)
+        return 2.0 * values[..., 0] - values[..., 1]
+
+
+#: the grid field every finite-difference scheme (and the characteristics reference) reads
+GRID_FIELD = integer("N", 200, "", "finite-difference / characteristics grid points", 2, 20000,
+                     group="discretisation", ui=(10, 5000, 10))
+#: grids of the work-precision study (``fbr bench``) and of its quick subset
+_WP_GRIDS, _WP_QUICK = (25, 50, 100, 200, 500, 1000, 2000), (25, 50, 100)
+
+for _name, _doc in (("upwind1", "first-order upwind differences (paper §5)"),
+                    ("upwind2", "second-order upwind-biased differences, first order at the first point")):
+    SCHEMES.register(SchemeSpec(
+        name=_name, doc=_doc, family="finite differences", fields=(GRID_FIELD,),
+        build=lambda v, H, _n=_name: FiniteDifferences(scheme=_n, N=v["N"], H=H),
+        nodes=lambda v: v["N"],
+        plant_changes={"N": {"default": 400, "ui": (50, 5000, 10)}},
+        hint="use another scheme or N",
+        work_precision=tuple({"N": n} for n in _WP_GRIDS),
+        work_precision_quick=tuple({"N": n} for n in _WP_QUICK),
+    ))

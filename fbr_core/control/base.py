@@ -1,0 +1,175 @@
+"""The controller contract and the registry of controllers.
+
+A controller of the outlet concentration with the flow rate is any object
+with the attributes of :class:`Controller`; the closed loop
+(:mod:`fbr_core.solvers.closed_loop`) and the linearised verdict
+(:mod:`fbr_core.analysis.loop_spectrum`) treat every controller alike.
+Registering a :class:`ControllerSpec` in :data:`CONTROLLERS` makes it a
+choice of ``controller`` in the settings, the CLI and the dashboard (its
+fields, its colour, its verdict).
+
+The contract, rule by rule (``m = [S_in, S_1, ..., S_M]`` is the
+measurement vector, g/l: the inlet and the substrate at the controller's own
+nodes, the last being the outlet; ``xc`` the controller's states):
+
+1. ``label`` (str): what the controller is, with its tuning ("PI Kp=0.1, Ti=2 h").
+2. ``n_states`` (int) and ``state_names`` (tuple of str): its continuous states.
+3. ``initial_state(m0, r0)`` -> ndarray (n_states,): the states at t = 0
+   given the first measurement ``m0`` and setpoint ``r0`` (g/l).
+4. ``law(t, xc, m, r)`` -> F (m^3/h), the flow asked for before the actuator
+   bounds.  ``xc`` has shape (n_states,) or (n_states, nt) and ``m`` (nm,)
+   or (nm, nt): the law is vectorised along the last axis.
+5. ``derivative(t, xc, m, r, F, F_law)`` -> d xc/dt, with ``F`` the flow
+   applied (after the bounds) and ``F_law`` the one asked for.
+6. ``signals(xc, m, r)`` -> dict name -> values, vectorised like ``law``.
+7. ``guard`` -> None, or a callable ``guard(t, xc, m)`` that stays positive
+   while the law is defined (the loop stops with a terminal event at its
+   zero), and ``check(t, xc, m)`` which raises
+   :class:`~fbr_core.errors.ControlLawError` where the law is undefined.
+8. ``scalar_kernel(nm)`` -> :class:`~fbr_core.control.kernel.ScalarKernel`
+   or None: the law and the dynamics on plain floats for the fused
+   right-hand side (None: the loop is assembled from the methods above).
+
+:class:`ControllerBase` supplies rules 6-8 for a controller that needs none of them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping, Protocol, runtime_checkable
+
+import numpy as np
+
+from fbr_core.fields import FieldSpec
+from fbr_core.registry import Registry
+
+__all__ = ["Controller", "ControllerBase", "ControllerSpec", "ControlContext", "CONTROLLERS"]
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """What the closed loop reads of a controller (see the module rules)."""
+
+    label: str
+    n_states: int
+    state_names: tuple
+    guard: Any
+
+    def initial_state(self, m0, r0) -> np.ndarray: ...
+
+    def law(self, t, xc, m, r): ...
+
+    def derivative(self, t, xc, m, r, F, F_law): ...
+
+    def signals(self, xc, m, r) -> dict: ...
+
+    def check(self, t, xc, m) -> None: ...
+
+    def scalar_kernel(self, nm: int): ...
+
+
+class ControllerBase:
+    """Defaults for rules 6-8 of the contract: no signals, no guard, no fast path."""
+
+    label = "controller"
+    guard = None
+
+    def signals(self, xc, m, r) -> dict:
+        return {}
+
+    def check(self, t, xc, m) -> None:
+        return None
+
+    def scalar_kernel(self, nm: int):
+        return None
+
+
+@dataclass(frozen=True)
+class ControlContext:
+    """What a controller is built from.
+
+    Attributes
+    ----------
+    model : DiscreteSystem
+        The controller's own discretised model: its nodes are where S is
+        measured, its outlet row gives the outlet gradient.
+    preset : object
+        The model preset (:mod:`fbr_core.model.presets`): its
+        ``outlet_death_rate`` (1/h) and ``outlet_truth``.
+    params : Mapping
+        The controller's own field values, by key.
+    F0 : float
+        Nominal flow, m^3/h.
+    A : float
+        Cross-section of the bed, m^2.
+    """
+
+    model: Any
+    preset: Any
+    params: Mapping
+    F0: float
+    A: float
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A registered controller.
+
+    Attributes
+    ----------
+    name : str
+        The word of ``controller=``.
+    label : str
+        Its name in legends and verdicts ("adaptive linearizing", "PI").
+    color : str
+        Its colour in every plot (CSS hex).
+    doc : str
+        One line for the CLI help and the dashboard.
+    fields : tuple of FieldSpec
+        The settings it reads (its tuning); its card in the dashboard is titled ``group``.
+    build : callable or None
+        ``build(ctx: ControlContext) -> Controller``; None for the open loop.
+    linearised : callable or None
+        ``linearised(ctx, m_op, F_op) -> (controller, xc_op)``: the
+        controller in equilibrium at the operating point (measurements
+        ``m_op``, flow ``F_op``), for the closed-loop verdict; None: no verdict.
+    verdict_label : callable
+        ``verdict_label(params) -> str``: the line of the verdict ("PI (Kp = 0.1, Ti = 2 h)").
+    slower : callable
+        ``slower(params, Ts) -> str``: how to make the loop gentler, for the
+        warning when F sits on a bound ("a smaller Kp, a larger Ti").
+    truth : callable or None
+        ``truth(preset, X_out, S_out) -> dict``: signals of the plant's truth
+        beside the controller's estimates (``Z_true``, ``rho_true``).
+    """
+
+    name: str
+    label: str
+    color: str
+    doc: str
+    fields: tuple[FieldSpec, ...] = ()
+    build: Callable | None = None
+    linearised: Callable | None = None
+    verdict_label: Callable[[Mapping], str] = lambda params: ""
+    slower: Callable[[Mapping, float], str] = lambda params, Ts: "a gentler tuning"
+    truth: Callable | None = None
+
+    @property
+    def closed_loop(self) -> bool:
+        """True when the controller closes the loop (everything but the open loop)."""
+        return self.build is not None
+
+    @property
+    def keys(self) -> tuple[str, ...]:
+        return tuple(f.key for f in self.fields)
+
+    def params(self, s) -> dict:
+        """This controller's field values from settings ``s``."""
+        return {k: getattr(s, k) for k in self.keys}
+
+
+#: every registered controller, by name
+CONTROLLERS: Registry[ControllerSpec] = Registry("controller")
+
+CONTROLLERS.register(ControllerSpec(name="open", label="open loop", color="#7f7f7f",
+                                    doc="open loop: the flow is held at F0"))
