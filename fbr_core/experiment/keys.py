@@ -16,7 +16,7 @@ import functools
 from typing import Callable
 
 from fbr_core.control.base import CONTROLLERS
-from fbr_core.experiment.settings import FIELDS, LOOP_FIELDS, PLANT_PREFIX, Settings
+from fbr_core.experiment.settings import FIELDS, INPUT_FIELDS, LOOP_FIELDS, PLANT_PREFIX, Settings
 from fbr_core.model.base import MODELS
 from fbr_core.spatial.base import SCHEMES
 
@@ -24,7 +24,7 @@ __all__ = ["model_keys", "scheme_keys", "plant_keys", "controller_keys", "input_
            "RestrictedSettings", "keyed_cache", "clear_caches", "INPUT_KEYS", "LOOP_KEYS"]
 
 #: the inputs of time and the run's horizon (every run reads them)
-INPUT_KEYS = ("F0", "Sin0", "Sin1", "Sin_t0", "Sin_t1", "S_star0", "S_star1", "S_star_t", "t_end", "dt_out")
+INPUT_KEYS = tuple(f.key for f in INPUT_FIELDS)
 #: the digital loop and the actuator (every closed loop reads them)
 LOOP_KEYS = tuple(f.key for f in LOOP_FIELDS)
 

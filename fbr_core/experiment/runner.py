@@ -14,6 +14,7 @@ from fbr_core.analysis.steady import discrete_steady_state
 from fbr_core.control.base import CONTROLLERS
 from fbr_core.control.sensor import Sensor
 from fbr_core.errors import SimulationError, UnstableDiscretisation
+from fbr_core.experiment.budget import CLI_BUDGET, Budget, check_budget
 from fbr_core.experiment.build import (
     controller_of,
     digital_of,
@@ -40,14 +41,17 @@ __all__ = ["run", "run_open_loop", "run_closed_loop", "NEGATIVE_TOLERANCE", "che
            "clear_spectrum_cache", "largest_stable_p", "largest_stable", "check_stability", "spectrum_keys"]
 
 
-def run(s: Settings, check: bool = True) -> SimulationResult:
+def run(s: Settings, check: bool = True, budget: Budget = CLI_BUDGET) -> SimulationResult:
     """Simulate the settings; see :func:`fbr_core.solvers.open_loop.simulate` for tolerances.
 
     With ``check`` (the default) an unstable discretisation is refused with
     :class:`UnstableDiscretisation` before anything is integrated.  With a
     closed-loop ``controller`` the loop is simulated (:func:`run_closed_loop`):
     ``F`` is then the applied flow and ``signals`` holds the controller's signals.
+    A run beyond ``budget`` (:mod:`fbr_core.experiment.budget`) is refused
+    with :class:`~fbr_core.errors.InputError` before it starts.
     """
+    check_budget(s, budget)
     if CONTROLLERS[s.controller].closed_loop:
         return run_closed_loop(s, check=check)
     return run_open_loop(s, check=check)

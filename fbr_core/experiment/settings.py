@@ -31,7 +31,7 @@ from fbr_core.model.base import MODELS
 from fbr_core.spatial.base import SCHEMES
 
 __all__ = ["InputError", "Settings", "FIELDS", "FieldSpec", "spec_of", "parse_assignment", "settings_from_json",
-           "PLANT_PREFIX", "GROUP_ORDER"]
+           "PLANT_PREFIX", "GROUP_ORDER", "INPUT_FIELDS", "LOOP_FIELDS", "MAX_SAMPLES"]
 
 #: the prefix of the plant's twin of a scheme field (``plant_N`` for ``N``)
 PLANT_PREFIX = "plant_"
@@ -41,8 +41,8 @@ GROUP_ORDER = ("Discretisation", "Controller", "PI regulator", "Digital implemen
                "Setpoint and Sin disturbance", "Model", "Run")
 
 _BED = (
-    number("A", 0.02, "m^2", "cross-section of the bed", 0, 100, lo_open=True, group="Model"),
-    number("H", 1.0, "m", "height of the bed", 0, 100, lo_open=True, group="Model"),
+    number("A", 0.02, "m^2", "cross-section of the bed", 1e-6, 100, group="Model"),
+    number("H", 1.0, "m", "height of the bed", 1e-3, 100, group="Model"),
 )
 _INIT = choice("init", "discrete", ("exact", "discrete"),
                "initial state: the exact steady profile at the nodes, or the scheme's own discrete steady state",
@@ -66,6 +66,9 @@ _RUN = (
     number("t_end", 80.0, "h", "horizon", 0, 1e5, lo_open=True, group="Run", ui=(10.0, 400.0, 5.0)),
     number("dt_out", 0.05, "h", "output interval", 0, 1e5, lo_open=True, group="Run"),
 )
+#: the inputs of time and the run's horizon: read by every run
+INPUT_FIELDS = _INPUTS + _RUN
+
 _G_LOOP = "Digital implementation and flow bounds"
 #: the digital loop and the actuator: read by every closed loop
 LOOP_FIELDS = (
@@ -132,10 +135,12 @@ class _FieldTable:
     def __init__(self):
         self._fields: tuple[FieldSpec, ...] = ()
         self._by_key: dict[str, FieldSpec] = {}
+        self.generation = 0
 
     def rebuild(self) -> None:
         self._fields = _compose()
         self._by_key = {f.key: f for f in self._fields}
+        self.generation += 1
 
     def __iter__(self) -> Iterator[FieldSpec]:
         return iter(self._fields)
@@ -188,7 +193,6 @@ class Settings:
     ``dataclasses.fields(Settings)``, equality and hashing by value.
     """
 
-    __slots__ = ("_values",)
     __dataclass_fields__: dict = {}
 
     def __init__(self, **values):
@@ -196,31 +200,35 @@ class Settings:
         if unknown:
             raise InputError(str(unknown[0]), values[unknown[0]], "unknown key; the keys are "
                              + " ".join(sorted(FIELDS.keys(), key=str.lower)))
-        out = {}
+        d = self.__dict__
         for f in FIELDS:
-            out[f.key] = f.coerce(values[f.key]) if f.key in values else f.default
-        object.__setattr__(self, "_values", out)
+            d[f.key] = f.coerce(values[f.key]) if f.key in values else f.default
         _check_rules(self)
 
     def __getattr__(self, key: str) -> Any:
-        try:
-            return object.__getattribute__(self, "_values")[key]
-        except KeyError:
-            if FIELDS.has(key):  # a part registered after this object was made
-                return FIELDS.spec(key).default
-            raise AttributeError(f"Settings has no key {key!r}") from None
+        # only reached for a key missing from the instance: a part registered after this object was made
+        if not key.startswith("_") and FIELDS.has(key):
+            return FIELDS.spec(key).default
+        raise AttributeError(f"Settings has no key {key!r}")
 
     def __setattr__(self, key, value):
         raise dataclasses.FrozenInstanceError(f"cannot assign to field {key!r}")
+
+    def __delattr__(self, key):
+        raise dataclasses.FrozenInstanceError(f"cannot delete field {key!r}")
 
     def _items(self) -> tuple:
         return tuple((f.key, getattr(self, f.key)) for f in FIELDS)
 
     def __eq__(self, other) -> bool:
-        return isinstance(other, Settings) and self._items() == other._items()
+        return isinstance(other, Settings) and (self is other or self._items() == other._items())
 
     def __hash__(self) -> int:
-        return hash(self._items())
+        d = self.__dict__
+        cached = d.get("_hash")
+        if cached is None or cached[0] != FIELDS.generation:  # the table changes when a part registers
+            cached = d["_hash"] = (FIELDS.generation, hash(self._items()))
+        return cached[1]
 
     def __repr__(self) -> str:
         return "Settings(" + ", ".join(f"{k}={v!r}" for k, v in self._items()) + ")"
@@ -278,6 +286,10 @@ def _check_rules(s: Settings) -> None:
         _check_closed_loop(s)
 
 
+#: most controller samples a sampled loop may take (t_end / Ts)
+MAX_SAMPLES = 20_000
+
+
 def _check_closed_loop(s: Settings) -> None:
     if not s.Fmin <= s.F0 <= s.Fmax:
         raise InputError("F0", s.F0, f"must lie in [Fmin, Fmax] = [{s.Fmin:g}, {s.Fmax:g}] m^3/h for a closed-loop run")
@@ -286,6 +298,12 @@ def _check_closed_loop(s: Settings) -> None:
                          f"(the {s.method} solver needs a constant flow rate)")
     if s.Ts > s.t_end:
         raise InputError("Ts", s.Ts, f"must be >= 0 and <= t_end = {s.t_end:g} h")
+    if s.Ts > 0 and s.t_end / s.Ts > MAX_SAMPLES:
+        raise InputError("Ts", s.Ts, f"gives {s.t_end / s.Ts:.4g} controller samples over t_end = {s.t_end:g} h; at "
+                         f"most {MAX_SAMPLES}: Ts >= {s.t_end / MAX_SAMPLES:.3g} h or a shorter t_end")
+    if s.delay > 0 and s.delay >= s.t_end:
+        raise InputError("delay", s.delay, f"must be shorter than the run, t_end = {s.t_end:g} h (the controller "
+                         "would never receive a measurement)")
     for key in ("noise", "delay"):
         if getattr(s, key) > 0 and s.Ts == 0:
             raise InputError(key, getattr(s, key), "0 for a continuous controller (Ts = 0); a noisy or "
@@ -314,6 +332,11 @@ def settings_from_json(text: str, base: Settings | None = None, source: str | No
     except json.JSONDecodeError as exc:
         raise InputError("settings", shown, f"valid JSON (error at line {exc.lineno}, column {exc.colno}: "
                          f"{exc.msg})") from None
+    except RecursionError:
+        raise InputError("settings", shown, "a flat JSON object of KEY: VALUE pairs (this one is nested too deep)") \
+            from None
+    except ValueError as exc:  # an integer of more than 4300 digits
+        raise InputError("settings", shown, f"valid JSON with numbers of sensible size ({exc})") from None
     if not isinstance(data, dict):
         raise InputError("settings", shown, f"a JSON object of KEY: VALUE pairs, not a {type(data).__name__}")
     return Settings.from_mapping(data, base)

@@ -24,8 +24,12 @@ from fbr_core.spatial.base import SCHEMES, SchemeSpec
 
 __all__ = ["FiniteDifferences", "STENCILS", "GRID_FIELD"]
 
-#: the stencils this module offers
-STENCILS = ("upwind1", "upwind2")
+#: the stencils this module offers, with their meaning
+_STENCIL_DOCS = {
+    "upwind1": "first-order upwind differences (paper §5)",
+    "upwind2": "second-order upwind-biased differences, first order at the first point",
+}
+STENCILS = tuple(_STENCIL_DOCS)
 
 
 @dataclass(frozen=True)
@@ -137,8 +141,7 @@ GRID_FIELD = integer("N", 200, "", "finite-difference / characteristics grid poi
 #: grids of the work-precision study (``fbr bench``) and of its quick subset
 _WP_GRIDS, _WP_QUICK = (25, 50, 100, 200, 500, 1000, 2000), (25, 50, 100)
 
-for _name, _doc in (("upwind1", "first-order upwind differences (paper §5)"),
-                    ("upwind2", "second-order upwind-biased differences, first order at the first point")):
+for _name, _doc in _STENCIL_DOCS.items():
     SCHEMES.register(SchemeSpec(
         name=_name, doc=_doc, family="finite differences", fields=(GRID_FIELD,),
         build=lambda v, H, _n=_name: FiniteDifferences(scheme=_n, N=v["N"], H=H),
