@@ -9,7 +9,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from fbr_core.analysis.stability import Spectrum, spectrum
+from fbr_core.analysis.stability import STABILITY_MARGIN, Spectrum, spectrum
 from fbr_core.analysis.steady import discrete_steady_state
 from fbr_core.control.base import CONTROLLERS
 from fbr_core.control.sensor import Sensor
@@ -165,12 +165,17 @@ def check_stability(s: Settings, system: DiscreteSystem | None = None) -> Spectr
     sp_ = spectrum_of(s) if system is None else _spectrum_at_F0(s, system)
     if not sp_.stable:
         spec = SCHEMES[s.method]
-        system = system or system_of(s)
-        hint = spec.hint
+        label = (system or system_of(s)).label
+        if sp_.max_real < 0:
+            raise UnstableDiscretisation(
+                f"{label} is only marginally stable (max Re lambda = {sp_.max_real:.3g} 1/h, within "
+                f"{STABILITY_MARGIN:g} 1/h of zero: its slowest mode neither decays nor grows over the run); "
+                "change the model (e.g. mumax further above kd) rather than the discretisation")
+        best = None
         if spec.order_key is not None:
             best = largest_stable(s, spec.order_key, getattr(s, spec.order_key) - 1)
-            hint = spec.hint.format(best=best) if best else (spec.hint_fallback or spec.hint)
-        raise UnstableDiscretisation(f"{system.label} is unstable (max Re lambda = {sp_.max_real:.3g} 1/h); {hint}")
+        raise UnstableDiscretisation(f"{label} is unstable (max Re lambda = {sp_.max_real:.3g} 1/h); "
+                                     f"{spec.hint_for(spec.params(s), best)}")
     return sp_
 
 

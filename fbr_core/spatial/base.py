@@ -93,9 +93,10 @@ class SchemeSpec:
     order_key : str or None
         The integer field counted down to find a stable setting when the
         scheme is unstable (``p``), for the message's hint.
-    hint : str
-        What to change when the scheme is unstable; ``{best}`` is replaced
-        by the largest stable ``order_key`` when one exists.
+    hint : str or callable
+        What to change when the scheme is unstable: a text, or
+        ``hint(params, best) -> str`` with ``best`` the largest stable value of
+        ``order_key`` below the current one (None when there is none).
     work_precision : tuple of dict
         Parameter sets of this scheme in the work-precision study (``fbr bench``).
     work_precision_quick : tuple of dict
@@ -112,8 +113,7 @@ class SchemeSpec:
     solve: Callable | None = None
     plant_changes: dict = field(default_factory=dict)
     order_key: str | None = None
-    hint: str = "use another scheme or grid"
-    hint_fallback: str = ""
+    hint: str | Callable = "use another scheme or grid"
     work_precision: tuple = ()
     work_precision_quick: tuple = ()
 
@@ -125,6 +125,10 @@ class SchemeSpec:
     def params(self, s, prefix: str = "") -> dict:
         """This scheme's field values from settings ``s`` (``prefix="plant_"`` for the plant's twins)."""
         return {k: getattr(s, prefix + k) for k in self.keys}
+
+    def hint_for(self, params: Mapping, best: int | None = None) -> str:
+        """The :attr:`hint` for these field values."""
+        return self.hint(params, best) if callable(self.hint) else self.hint
 
 
 #: every registered scheme, by name

@@ -226,6 +226,14 @@ class Collocation:
         return np.asarray(values, float) @ self._inlet_weights
 
 
+def _unstable_hint(v, best) -> str:
+    """What to change when collocation is unstable: a smaller p if one is stable, else other exponents."""
+    other = "alpha=0, beta=0" if (v["alpha"], v["beta"]) == (1.0, 1.0) else "alpha=1, beta=1"
+    if best:
+        return f"use p <= {best} or other alpha, beta (e.g. {other})"
+    return f"use other alpha, beta (e.g. {other})"
+
+
 #: (alpha, beta) families and p of the work-precision study (``fbr bench``)
 _WP_FAMILIES = ((0.0, 0.0), (2.0, 2.0), (0.0, 4.0), (1.0, 1.0), (1.0, 0.0))
 
@@ -243,8 +251,7 @@ SCHEMES.register(SchemeSpec(
     build=lambda v, H: Collocation(p=v["p"], alpha=v["alpha"], beta=v["beta"], H=H),
     nodes=lambda v: v["p"] + 1,
     order_key="p",
-    hint="use p <= {best} or other alpha, beta (e.g. alpha=1, beta=1)",
-    hint_fallback="use other alpha, beta (e.g. alpha=1, beta=1)",
+    hint=_unstable_hint,
     work_precision=tuple({"p": p, "alpha": a, "beta": b} for a, b in _WP_FAMILIES for p in range(2, 13)),
     work_precision_quick=tuple({"p": 4, "alpha": a, "beta": b} for a, b in _WP_FAMILIES)
     + ({"p": 10, "alpha": 0.0, "beta": 0.0},),
