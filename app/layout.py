@@ -25,7 +25,7 @@ import param
 from panel.io.document import hold
 from panel.io.state import set_curdoc
 
-from fbr_core.experiment.build import digester_of
+from fbr_core.experiment.build import preset_of, state_count, steady_profile_of
 from fbr_core.experiment.scenarios import SCENARIOS
 from fbr_core.studies.compare import FD_SCHEMES, REFERENCE_N
 
@@ -42,6 +42,7 @@ from .state import (
     compute_main,
     compute_performance,
     compute_verdicts,
+    model_field_keys,
     query_to_values,
 )
 
@@ -58,19 +59,9 @@ _CSS = """
 #: the busy indicator appears only when the main run takes longer than this
 _BUSY_AFTER_MS = 150
 
-#: a first run on at most this many states is computed with the page; a larger one after it has loaded
-_SYNC_STATES = 100
-
-
-def state_count(s) -> int:
-    """ODE states of the settings' model plus, for a closed loop on its own plant, the plant's (per component)."""
-    def n(method, p, N):
-        return p + 1 if method == "collocation" else N
-
-    count = n(s.method, s.p, s.N)
-    if s.controller != "open" and s.plant != "same":
-        count += n(s.plant, s.plant_p, s.plant_N)
-    return count
+#: a first run on at most this many ODE states (fbr_core.experiment.build.state_count) is computed with the page,
+#: a larger one after it has loaded (the paper's collocation runs have 10; 200 is N = 100 cells of the digester)
+_SYNC_STATES = 200
 
 
 class _FloatSlider(pn.widgets.FloatSlider):
@@ -149,12 +140,18 @@ class Dashboard(pn.viewable.Viewer):
             value = SPECS[key].default
             if value is not None:
                 return value
+        return self._auto_value(key)
+
+    def _auto_value(self, key):
+        """What an 'auto' setting stands for, from the settings' model preset."""
         s = self.state.settings
-        if key == "kd_ctrl":
-            return s.kd
-        if key in ("S_star0", "S_star1"):
-            _, S = digester_of(s).exact_steady_state(np.array([s.H]), s.F0, s.Sin0)
-            return float(S[-1])
+        if key == "kd_ctrl":  # the observer's death rate: the preset's, of the biomass on the controlled substrate
+            return preset_of(s).outlet_death_rate
+        if key == "S_star1" and s.S_star0 is not None:
+            return s.S_star0
+        if key in ("S_star0", "S_star1"):  # the outlet of the steady state at F0 and Sin0
+            _, xi2 = steady_profile_of(s, [s.H])
+            return float(xi2[0, -1])
         return CONTROLS[key][0]
 
     def _make_widget(self, key):
@@ -177,9 +174,9 @@ class Dashboard(pn.viewable.Viewer):
         w.param.watch(partial(self._on_control, key), "value_throttled")
         return w
 
-    def _build_widgets(self):
-        self.controls = {}
-        cards = []
+    def _build_cards(self):
+        """One card per control group (:data:`app.state.GROUPS`): a select per choice, a slider per ``ui``."""
+        self.controls, self.cards = {}, []
         for title, keys in GROUPS:
             ws = []
             for key in keys:
@@ -188,9 +185,21 @@ class Dashboard(pn.viewable.Viewer):
                 self.controls[key] = self._make_widget(key)
                 ws.append(self.controls[key])
             if ws:
-                cards.append(pn.Card(*ws, title=title, collapsed=title in ("Model", "Plant"),
-                                     sizing_mode="stretch_width"))
-        self.cards = cards
+                self.cards.append(pn.Card(*ws, title=title, collapsed=title in ("Model", "Plant"),
+                                          sizing_mode="stretch_width"))
+        self._preset_keys = model_field_keys()
+        self._sync_visibility()
+
+    def _sync_visibility(self):
+        """Show a model preset's fields only while that preset is selected (a card with none shown hides)."""
+        model = self.state.values.get("model", self.state.settings.model)
+        for key, w in self.controls.items():
+            w.visible = key not in self._preset_keys or model in self._preset_keys[key]
+        for card in self.cards:
+            card.visible = any(w.visible for w in card.objects)
+
+    def _build_widgets(self):
+        self._build_cards()
         self.preset = pn.widgets.Select(name="Scenario preset (sets every control)",
                                         options={f"{n}: {sc.figure}": n for n, sc in SCENARIOS.items()},
                                         value=self.state.scenario, css_classes=["fbr-scenario"],
@@ -283,8 +292,10 @@ class Dashboard(pn.viewable.Viewer):
         if isinstance(value, float) and key in CONTROLS:
             value = round(value, _decimals(CONTROLS[key][2]) + 6)  # 2.0 + 0.1 steps give 2.1, not 2.1000000000000005
         s = self.state.set_values(**{key: value})
-        if key == "method" and event.new in FD_SCHEMES:
+        if key == "method" and event.new in self.fd_select.options:
             self._set_quietly(self.fd_select, event.new)
+        if key == "model":
+            self._sync_visibility()
         if s is None:
             self._show_message()
             return
@@ -333,6 +344,7 @@ class Dashboard(pn.viewable.Viewer):
             self.preset.value = self.state.scenario
         finally:
             self._syncing = False
+        self._sync_visibility()
 
     # ------------------------------------------------------------ work
     def schedule(self):

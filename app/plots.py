@@ -11,23 +11,71 @@ a new figure.  Source names the tests read: ``outlet`` (t, S_out, ...),
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+
 import numpy as np
 from bokeh.models import ColorBar, ColumnDataSource, HoverTool, LinearColorMapper, Range1d, Span
 from bokeh.palettes import Viridis256
 from bokeh.plotting import figure
 
+from fbr_core.control.base import CONTROLLERS
 from fbr_core.results import SimulationResult
 
-__all__ = ["OUTLET_COLUMNS", "CONTROLLER_COLORS", "outlet_data", "profile_data", "nodes_data", "heatmap_data",
-           "comparison_data", "spectrum_data", "Plots"]
+__all__ = ["CONTROLLER_COLORS", "CONTROLLER_NAMES", "OUTLET_COLUMNS", "Plots", "comparison_data", "display_order",
+           "heatmap_data", "nodes_data", "outlet_columns", "outlet_data", "profile_data", "spectrum_data"]
 
-CONTROLLER_COLORS = {"adaptive": "#1f77b4", "pi": "#d62728", "open": "#7f7f7f"}
-CONTROLLER_NAMES = {"adaptive": "adaptive linearizing", "pi": "PI", "open": "open loop"}
+
+class _ByController(Mapping):
+    """controller name -> one attribute of its registered spec (``color``, ``label``), read live."""
+
+    def __init__(self, attribute: str):
+        self._attribute = attribute
+
+    def __getitem__(self, name):
+        if name not in CONTROLLERS:
+            raise KeyError(name)
+        return getattr(CONTROLLERS[name], self._attribute)
+
+    def __iter__(self):
+        return iter(display_order())
+
+    def __len__(self):
+        return len(CONTROLLERS)
+
+
+#: every registered controller's colour and legend name (``ControllerSpec.color``, ``.label``)
+CONTROLLER_COLORS: Mapping = _ByController("color")
+CONTROLLER_NAMES: Mapping = _ByController("label")
+
+#: the estimator signals of the closed-loop view (from whichever run carries them)
 _SIGNALS = ("rho_hat", "Z_hat", "Z_true")
+#: colour of the estimator signals
+_ESTIMATE_COLOR = "#1f77b4"
 
-#: columns of the ``outlet`` source
-OUTLET_COLUMNS = ("t", "S_out", "S_star", "F", "Sin", *(f"S_out_{c}" for c in CONTROLLER_COLORS),
-                  *(f"F_{c}" for c in CONTROLLER_COLORS), *_SIGNALS)
+
+def display_order() -> tuple:
+    """Registered controllers in the order of legends and tables: the closed loops first, then the open loop."""
+    return tuple(sorted(CONTROLLERS.names(), key=lambda c: not CONTROLLERS[c].closed_loop))
+
+
+def outlet_columns(controllers=None) -> tuple:
+    """Columns of the ``outlet`` source for ``controllers`` (default: every registered one)."""
+    cs = display_order() if controllers is None else tuple(controllers)
+    return ("t", "S_out", "S_star", "F", "Sin", *(f"S_out_{c}" for c in cs), *(f"F_{c}" for c in cs), *_SIGNALS)
+
+
+class _Columns(Sequence):
+    """:func:`outlet_columns` of the controllers registered now."""
+
+    def __getitem__(self, i):
+        return outlet_columns()[i]
+
+    def __len__(self):
+        return len(outlet_columns())
+
+
+#: columns of the ``outlet`` source (follows the registry of controllers)
+OUTLET_COLUMNS: Sequence = _Columns()
 
 _TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
 
@@ -36,7 +84,8 @@ def _nan(n: int) -> np.ndarray:
     return np.full(n, np.nan)
 
 
-def outlet_data(result: SimulationResult, controller: str, companions: dict | None = None) -> dict:
+def outlet_data(result: SimulationResult, controller: str, companions: dict | None = None,
+                controllers=None) -> dict:
     """Columns of the ``outlet`` source: the run itself, the companions' S_out and F, the estimator signals.
 
     Parameters
@@ -44,13 +93,17 @@ def outlet_data(result: SimulationResult, controller: str, companions: dict | No
     result : SimulationResult
         The run of the settings (controller ``controller``).
     controller : str
-        Its controller ("open", "adaptive", "pi").
+        Its controller (a name of :data:`~fbr_core.control.base.CONTROLLERS`).
     companions : dict, optional
         controller -> SimulationResult (or a message string) on the same output grid.
+    controllers : sequence of str, optional
+        The controllers that get ``S_out_<c>`` and ``F_<c>`` columns (default:
+        every registered one); runs of any other controller are left out.
     """
+    cs = display_order() if controllers is None else tuple(controllers)
     runs = {controller: result}
     for c, r in (companions or {}).items():
-        if isinstance(r, SimulationResult) and c in CONTROLLER_COLORS:
+        if isinstance(r, SimulationResult) and c in cs:
             runs[c] = r
     # a loop that broke down is shorter: every column is padded with NaN to the longest run's times
     longest = max(runs.values(), key=lambda r: r.t.size)
@@ -64,14 +117,14 @@ def outlet_data(result: SimulationResult, controller: str, companions: dict | No
     star = result if result is longest or "S_star" not in longest.signals else longest
     cols = {"t": t, "S_out": pad(result.S_out), "S_star": pad(star.signals.get("S_star", _nan(star.t.size))),
             "F": pad(result.F), "Sin": longest.Sin}
-    for c in CONTROLLER_COLORS:
+    for c in cs:
         r = runs.get(c)
         cols[f"S_out_{c}"] = pad(r.S_out) if r is not None else _nan(n)
         cols[f"F_{c}"] = pad(r.F) if r is not None else _nan(n)
-    adaptive = runs.get("adaptive")
     for key in _SIGNALS:
-        src = result if key in result.signals else adaptive
-        cols[key] = pad(src.signals[key]) if src is not None and key in src.signals else _nan(n)
+        # the run itself first, then the companions: the first that carries the signal
+        src = next((r for r in runs.values() if key in r.signals), None)
+        cols[key] = pad(src.signals[key]) if src is not None else _nan(n)
     return {k: np.asarray(v, float) for k, v in cols.items()}
 
 
@@ -140,7 +193,9 @@ class Plots:
     """Every figure and data source of one session (build once, then update the data)."""
 
     def __init__(self):
-        self.outlet = ColumnDataSource({k: np.zeros(0) for k in OUTLET_COLUMNS}, name="outlet")
+        #: the controllers registered when the figures were built: one line each, one pair of columns each
+        self.controllers = display_order()
+        self.outlet = ColumnDataSource({k: np.zeros(0) for k in outlet_columns(self.controllers)}, name="outlet")
         self.profile = ColumnDataSource({"z": np.zeros(0), "S": np.zeros(0), "X": np.zeros(0)}, name="profile")
         self.nodes = ColumnDataSource({"z": np.zeros(0), "S": np.zeros(0), "X": np.zeros(0)}, name="nodes")
         self.heatmap = ColumnDataSource({"image": [np.zeros((1, 1))], "x": [0.0], "y": [0.0], "dw": [1.0],
@@ -157,24 +212,26 @@ class Plots:
     def _build_closed_loop(self):
         src = self.outlet
         fs = _fig("Outlet substrate S(t) against the setpoint S*", "t (h)", "S_out (g COD/l)", height=300)
-        for c, color in CONTROLLER_COLORS.items():
-            fs.line("t", f"S_out_{c}", source=src, color=color, line_width=2, legend_label=CONTROLLER_NAMES[c])
+        for c in self.controllers:
+            spec = CONTROLLERS[c]
+            fs.line("t", f"S_out_{c}", source=src, color=spec.color, line_width=2, legend_label=spec.label)
         fs.line("t", "S_star", source=src, color="black", line_dash="dashed", line_width=1.5, legend_label="S*")
         fs.add_tools(HoverTool(tooltips=[("t", "@t{0.00} h"), ("S_out", "@S_out{0.0000}"), ("S*", "@S_star{0.0000}")],
                                mode="vline", renderers=[fs.renderers[0]]))
         _legend(fs)
         ff = _fig("Flow rate F(t)", "t (h)", "F (m^3/h)", x_range=fs.x_range, height=220)
-        for c, color in CONTROLLER_COLORS.items():
-            ff.line("t", f"F_{c}", source=src, color=color, line_width=2, legend_label=CONTROLLER_NAMES[c])
+        for c in self.controllers:
+            spec = CONTROLLERS[c]
+            ff.line("t", f"F_{c}", source=src, color=spec.color, line_width=2, legend_label=spec.label)
         _legend(ff)
         fin = _fig("Inlet substrate Sin(t) (the disturbance)", "t (h)", "Sin (g COD/l)", x_range=fs.x_range, height=180)
         fin.line("t", "Sin", source=src, color="#2ca02c", line_width=2)
         frho = _fig("Estimated rho(t) (adaptive)", "t (h)", "rho_hat (l/g/h)", x_range=fs.x_range, height=220)
-        frho.line("t", "rho_hat", source=src, color=CONTROLLER_COLORS["adaptive"], line_width=2)
+        frho.line("t", "rho_hat", source=src, color=_ESTIMATE_COLOR, line_width=2)
         fz = _fig("Observer: Z_hat(t) against the true Z = S_out + k1 X_out", "t (h)", "Z (g/l)", x_range=fs.x_range,
                   height=220)
         fz.line("t", "Z_true", source=src, color="black", line_width=2, legend_label="Z (true)")
-        fz.line("t", "Z_hat", source=src, color=CONTROLLER_COLORS["adaptive"], line_width=2, line_dash="dashed",
+        fz.line("t", "Z_hat", source=src, color=_ESTIMATE_COLOR, line_width=2, line_dash="dashed",
                 legend_label="Z_hat")
         _legend(fz)
         self.closed_loop = {"S": fs, "F": ff, "Sin": fin, "rho": frho, "Z": fz}
@@ -224,7 +281,7 @@ class Plots:
 
     # ---- updates
     def update_outlet(self, result: SimulationResult, controller: str, companions: dict | None = None):
-        self.outlet.data = outlet_data(result, controller, companions)
+        self.outlet.data = outlet_data(result, controller, companions, self.controllers)
 
     def update_heatmap(self, result: SimulationResult):
         data = heatmap_data(result)

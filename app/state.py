@@ -1,10 +1,12 @@
 """The dashboard's state: the settings, the last good results, the message. No widgets.
 
 Everything here runs without a server (the tests drive it directly).  The
-flat keys of :class:`fbr_core.settings.Settings` (and their ranges, units
-and meanings in :data:`fbr_core.settings.FIELDS`) are the only names used;
-:data:`CONTROLS` adds, per key, the slider range a user sensibly explores
-(always inside the range :data:`FIELDS` allows).
+flat keys of :class:`fbr_core.experiment.settings.Settings` (and their
+ranges, units, groups and slider ranges in
+:data:`fbr_core.experiment.settings.FIELDS`) are the only names used, and
+every choice (controllers, schemes, model presets) is read from the
+registries: :data:`SPECS`, :data:`CONTROLS` and :data:`GROUPS` follow the
+field table, so a part registered later appears in them.
 
 The work of one change is split into stages so that the view can show the
 main run first and the slower companions later:
@@ -23,17 +25,24 @@ import collections
 import threading
 import time
 import urllib.parse
-from dataclasses import dataclass, field, fields, replace
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import param
 
+from fbr_core.analysis.performance import performance
 from fbr_core.analysis.stability import Spectrum
+from fbr_core.control.base import CONTROLLERS
 from fbr_core.errors import InputError, SimulationError, SteadyStateError, UnstableDiscretisation
-from fbr_core.experiment.runner import run, spectrum_of
+from fbr_core.experiment import build, keys
+from fbr_core.experiment import verdicts as core_verdicts
+from fbr_core.experiment.runner import run, run_closed_loop, spectrum_of
 from fbr_core.experiment.scenarios import SCENARIOS
-from fbr_core.experiment.settings import FIELDS, Settings
+from fbr_core.experiment.settings import FIELDS, GROUP_ORDER, Settings
+from fbr_core.model.base import MODELS
 from fbr_core.results import SimulationResult, compacted
+from fbr_core.spatial.base import SCHEMES as SCHEME_REGISTRY
 from fbr_core.studies.compare import (
     FD_SCHEMES,
     REFERENCE_N,
@@ -44,54 +53,91 @@ from fbr_core.studies.compare import (
     scheme_error,
 )
 
-__all__ = ["CONTROLS", "GROUPS", "SPECS", "DashboardState", "MainOutcome", "compute_main", "compute_companions",
-           "compute_comparison", "compute_performance", "compute_verdicts", "default_scenario", "describe_failure", "settings_to_query", "query_to_values"]
+__all__ = ["CONTROLS", "GROUPS", "SPECS", "DashboardState", "MainOutcome", "compute_companions", "compute_comparison",
+           "compute_main", "compute_performance", "compute_verdicts", "controllers", "default_scenario",
+           "describe_failure", "groups", "model_field_keys", "query_to_values", "run_key", "settings_to_query",
+           "state_count"]
 
-SPECS = {f.key: f for f in FIELDS}
+#: the one state count (ODE states a run integrates): :func:`fbr_core.experiment.build.state_count`
+state_count = build.state_count
 
-#: slider range (start, end, step) per key; only keys present in FIELDS become controls
-CONTROLS: dict[str, tuple] = {
-    # discretisation
-    "p": (1, 14, 1), "alpha": (-0.5, 8.0, 0.5), "beta": (-0.5, 8.0, 0.5), "N": (10, 5000, 10),
-    # model
-    "k1": (0.1, 1.0, 0.05), "kd": (0.01, 0.2, 0.005), "mumax": (0.1, 1.0, 0.01), "Kc": (0.1, 2.0, 0.05),
-    # inputs: flow, Sin disturbance, setpoint
-    "F0": (0.0005, 0.006, 0.0001), "Sin0": (1.0, 10.0, 0.1), "Sin1": (1.0, 10.0, 0.1),
-    "Sin_t0": (0.0, 300.0, 0.5), "Sin_t1": (0.0, 300.0, 0.5),
-    "S_star1": (0.05, 2.0, 0.01), "S_star_t": (0.0, 300.0, 1.0),
-    # adaptive linearizing controller
-    "lam": (0.1, 10.0, 0.1), "omega": (0.05, 5.0, 0.05), "gamma": (0.0, 1.0, 0.01), "Gamma0": (0.1, 100.0, 0.1),
-    "rho0": (0.01, 1.0, 0.005), "Z0": (0.1, 10.0, 0.01), "kd_ctrl": (0.01, 0.2, 0.005),
-    # PI
-    "Kp": (0.0, 0.5, 0.005), "Ti": (0.1, 10.0, 0.1),
-    # digital implementation and actuator
-    "Ts": (0.0, 2.0, 0.05), "noise": (0.0, 0.05, 0.001), "delay": (0.0, 2.0, 0.05), "seed": (0, 100, 1),
-    "Fmin": (0.0, 0.002, 0.0001), "Fmax": (0.002, 0.02, 0.0005),
-    # plant
-    "plant_p": (1, 14, 1), "plant_alpha": (-0.5, 8.0, 0.5), "plant_beta": (-0.5, 8.0, 0.5),
-    "plant_N": (50, 5000, 10),
-    # run
-    "t_end": (10.0, 400.0, 5.0),
-}
 
-#: control groups in display order: (title, keys); select keys (choices) are included by name
-GROUPS: tuple = (
-    ("Discretisation", ("method", "p", "alpha", "beta", "N", "init")),
-    ("Controller", ("controller", "lam", "omega", "gamma", "Gamma0", "rho0", "Z0", "kd_ctrl")),
-    ("PI regulator", ("Kp", "Ti")),
-    ("Digital implementation and flow bounds", ("Ts", "noise", "delay", "seed", "Fmin", "Fmax")),
-    ("Plant", ("plant", "plant_p", "plant_alpha", "plant_beta", "plant_N")),
-    ("Setpoint and Sin disturbance", ("S_star1", "S_star_t", "Sin0", "Sin1", "Sin_t0", "Sin_t1", "F0")),
-    ("Model", ("k1", "kd", "mumax", "Kc")),
-    ("Run", ("t_end",)),
-)
+class _Specs(Mapping):
+    """key -> :class:`~fbr_core.fields.FieldSpec` of every setting, read live from :data:`FIELDS`."""
 
-_SETTINGS_KEYS = tuple(f.name for f in fields(Settings))
+    def __getitem__(self, key):
+        if not isinstance(key, str) or not FIELDS.has(key):
+            raise KeyError(key)
+        return FIELDS.spec(key)
+
+    def __iter__(self):
+        return iter(FIELDS.keys())
+
+    def __len__(self):
+        return len(FIELDS)
+
+
+class _Controls(Mapping):
+    """key -> slider range ``(start, end, step)`` of every setting whose field declares a ``ui``."""
+
+    def __getitem__(self, key):
+        ui = SPECS[key].ui
+        if ui is None:
+            raise KeyError(key)
+        return tuple(ui)
+
+    def __iter__(self):
+        return (f.key for f in FIELDS if f.ui is not None)
+
+    def __len__(self):
+        return sum(1 for _ in self)
+
+
+class _Groups(Sequence):
+    """The control groups :func:`groups` gives, recomputed on each use (a part registered later joins)."""
+
+    def __getitem__(self, i):
+        return groups()[i]
+
+    def __len__(self):
+        return len(groups())
+
+
+#: every setting's field, by key (follows the registries)
+SPECS: Mapping = _Specs()
+
+#: slider range (start, end, step) per key, from each field's ``ui`` (always inside the range the field allows)
+CONTROLS: Mapping = _Controls()
+
+
+def group_title(group: str) -> str:
+    """The card title of a field's ``group``: the entry of GROUP_ORDER it names (any case), else itself."""
+    for title in GROUP_ORDER:
+        if title.lower() == group.lower():
+            return title
+    return group or "Other"
+
+
+def groups() -> tuple:
+    """Control groups in display order: ``((title, keys), ...)``.
+
+    The titles of :data:`~fbr_core.experiment.settings.GROUP_ORDER` first,
+    then any other group in the order its first field appears; the keys of
+    a group (choices included) in :data:`FIELDS` order.
+    """
+    by_title: dict = {title: [] for title in GROUP_ORDER}
+    for f in FIELDS:
+        by_title.setdefault(group_title(f.group), []).append(f.key)
+    return tuple((title, tuple(ks)) for title, ks in by_title.items() if ks)
+
+
+#: control groups in display order: (title, keys), follows the registries (see :func:`groups`)
+GROUPS: Sequence = _Groups()
 
 
 def available(key: str) -> bool:
-    """True when ``key`` is a setting of this fbr_core (the controller keys arrive with the controllers)."""
-    return key in SPECS and key in _SETTINGS_KEYS
+    """True when ``key`` is a setting of this fbr_core (a part's keys arrive with its registration)."""
+    return isinstance(key, str) and FIELDS.has(key)
 
 
 def default_scenario() -> str:
@@ -103,8 +149,17 @@ def default_scenario() -> str:
 
 
 def controllers() -> tuple:
-    """The controller choices this fbr_core offers."""
-    return SPECS["controller"].choices if "controller" in SPECS else ("open",)
+    """The registered controllers' names, in registration order."""
+    return CONTROLLERS.names()
+
+
+def model_field_keys() -> dict:
+    """key -> names of the model presets that read it, for every preset field (shown with its preset only)."""
+    out: dict = {}
+    for name in MODELS.names():
+        for k in MODELS[name].keys:
+            out.setdefault(k, []).append(name)
+    return {k: tuple(v) for k, v in out.items()}
 
 
 def _coerced(key: str, value):
@@ -121,7 +176,7 @@ def settings_to_query(s: Settings, scenario: str, extra: dict | None = None) -> 
     """``?scenario=NAME&key=value...`` with only the keys that differ from the scenario's settings."""
     base = SCENARIOS[scenario].settings() if scenario in SCENARIOS else Settings()
     pairs = [("scenario", scenario)]
-    for key in _SETTINGS_KEYS:
+    for key in SPECS:
         v, b = getattr(s, key), getattr(base, key)
         if v != b:
             pairs.append((key, "auto" if v is None else repr(v) if isinstance(v, float) else str(v)))
@@ -142,8 +197,8 @@ def query_to_values(query: dict) -> tuple[str | None, dict, dict]:
 
     flat = {k: last(v) for k, v in query.items()}
     scenario = flat.pop("scenario", None)
-    overrides = {k: v for k, v in flat.items() if k in _SETTINGS_KEYS}
-    others = {k: v for k, v in flat.items() if k not in _SETTINGS_KEYS}
+    overrides = {k: v for k, v in flat.items() if available(k)}
+    others = {k: v for k, v in flat.items() if not available(k)}
     return scenario, overrides, others
 
 
@@ -177,61 +232,42 @@ class MainOutcome:
 
 
 def _bound_warnings(s: Settings, res: SimulationResult) -> tuple:
-    """Warn when F sits on a bound (the controller asks for more than the pump gives)."""
-    out = []
-    if s.controller == "open":
+    """Warn when F sits on a bound (the controller asks for more than the pump gives).
+
+    The hint how to make the loop gentler is the controller's own (``ControllerSpec.slower``).
+    """
+    spec = CONTROLLERS[s.controller]
+    if not spec.closed_loop:
         return ()
     dt = np.diff(res.t, prepend=res.t[0])
-    slower = ("a smaller lam" if s.controller == "adaptive" else
-              "a smaller Kp, a larger Ti" + (" or a shorter Ts" if s.Ts > 0 else ""))
+    slower = spec.slower(spec.params(s), s.Ts)
     lower_hint = (f"lower Fmin or try {slower}" if s.Fmin > 0 else f"the loop asks for a negative flow: try {slower}")
+    out = []
     for key, word, hint in (("Fmax", "upper", f"raise Fmax or try {slower}"), ("Fmin", "lower", lower_hint)):
-        if not available(key):
-            continue
         bound = getattr(s, key)
         on = np.abs(res.F - bound) <= 1e-9 + 1e-6 * abs(bound)
-        if bound is not None and np.any(on):
+        if np.any(on):
             hours = float(np.sum(dt[on]))
             out.append(f"F sat on its {word} bound {key} = {bound:g} m^3/h for {hours:.3g} h "
                        f"(first at t = {res.t[on][0]:.4g} h): {hint}.")
     return tuple(out)
 
 
-_ADAPTIVE_KEYS = ("lam", "omega", "gamma", "Gamma0", "rho0", "Z0", "kd_ctrl")
-_PI_KEYS = ("Kp", "Ti")
-_LOOP_KEYS = ("Fmin", "Fmax", "Ts", "noise", "delay", "seed", "plant", "plant_p", "plant_alpha", "plant_beta",
-              "plant_N")
-_UNUSED = {"open": _ADAPTIVE_KEYS + _PI_KEYS + _LOOP_KEYS, "adaptive": _PI_KEYS, "pi": _ADAPTIVE_KEYS}
-#: the discretisation keys each method does not read (the reference solver reads only N)
-_METHOD_UNUSED = {"collocation": ("N",), "upwind1": ("p", "alpha", "beta"), "upwind2": ("p", "alpha", "beta"),
-                  "characteristics": ("p", "alpha", "beta")}
-
-
 def run_key(s: Settings) -> Settings:
-    """``s`` with every key its controller and its method do not read reset to the default: equal keys, equal runs.
+    """``s`` with every key a run of it does not read reset to the default: equal keys, equal runs.
 
-    So a change of lam re-runs the adaptive loop but finds the PI and the
-    open-loop runs in the cache, and a change of p leaves every
-    finite-difference run and the reference where they are.
+    The unread keys come from the registries
+    (:func:`fbr_core.experiment.keys.unused_keys`): a change of lam re-runs
+    the adaptive loop but finds the PI and the open-loop runs in the cache,
+    a change of p leaves every finite-difference run and the reference
+    where they are, and a two_step parameter does not touch a digester run.
     """
-    unused = [k for k in _UNUSED.get(s.controller, ()) + _METHOD_UNUSED.get(s.method, ()) if available(k)]
-    key = replace(s, **{k: SPECS[k].default for k in unused})
+    key = replace(s, **{k: SPECS[k].default for k in keys.unused_keys(s)})
     return replace(key, dt_out=output_interval(key))
 
 
 #: most stored values (output times x states) one dashboard run may hold: 1.5e6 floats = 12 MB
 MAX_STORED_VALUES = 1_500_000
-
-
-def state_count(s: Settings) -> int:
-    """ODE states of the larger of the settings' model and plant, from the settings alone."""
-    def count(method, p, N):
-        return 2 * (p + 1) if method == "collocation" else 2 * (N + 1)
-
-    n = count(s.method, s.p, s.N)
-    if s.controller != "open" and getattr(s, "plant", "same") != "same":
-        n = max(n, count(s.plant, s.plant_p, s.plant_N))
-    return n
 
 
 def output_interval(s: Settings) -> float:
@@ -319,9 +355,7 @@ SCHEMES = ResultCache(28e6, 32)
 
 
 def _run_uncached(key: Settings) -> SimulationResult:
-    if key.controller != "open":
-        from fbr_core.experiment.runner import run_closed_loop
-
+    if CONTROLLERS[key.controller].closed_loop:
         # a loop that breaks down is shown up to the failure (info["failure"] says why), not hidden
         return compacted(run_closed_loop(key, on_failure="truncate"))
     return compacted(run(key))
@@ -338,7 +372,7 @@ def compute_main(s: Settings) -> MainOutcome:
     start = time.perf_counter()
     spec = None
     try:
-        if s.method != "characteristics":
+        if SCHEME_REGISTRY[s.method].ode:  # a reference solver has no discretised system to take a spectrum of
             spec = spectrum_of(s)
         res = cached_run(s)
         if not res.is_finite():
@@ -359,91 +393,67 @@ COMPANION_MAX_STATES = 1000
 
 
 def compute_companions(s: Settings, max_states: int = COMPANION_MAX_STATES) -> dict:
-    """Stage 2: the settings under every other controller, ``{controller: result or message}``."""
-    from fbr_core.experiment.build import plant_of, system_of
+    """Stage 2: the settings under every other controller, ``{controller: result or message}``.
 
+    A closed loop that would integrate more than ``max_states`` states
+    (:func:`state_count`) is not simulated beside the main run.
+    """
     out = {}
-    try:
-        n = max(system_of(s).n, plant_of(s).n)
-    except _FAILURES as exc:
-        return {c: describe_failure(exc) for c in controllers() if c != s.controller}
     for c in controllers():
         if c == s.controller:
             continue
-        if n > max_states and c != "open":
+        try:
+            sc = replace(s, controller=c)  # refused (InputError) where a closed loop cannot run, e.g. characteristics
+            n = state_count(sc)
+        except _FAILURES as exc:
+            out[c] = describe_failure(exc)
+            continue
+        if n > max_states and CONTROLLERS[c].closed_loop:
             out[c] = (f"not simulated beside the main run: {n} states (more than {max_states}) would take "
                       f"minutes; choose controller={c} to run it")
             continue
-        try:
-            res = cached_run(replace(s, controller=c))
-            if res.info.get("failure"):
-                out[c] = res
-                out[f"{c}_failure"] = f"broke down at t = {res.t[-1]:.4g} h: {res.info['failure']}"
-            else:
-                out[c] = res if res.is_finite() else "the solution is not finite"
-        except (InputError, SimulationError, SteadyStateError, np.linalg.LinAlgError, ValueError) as exc:
-            out[c] = describe_failure(exc)
+        out.update(_companion(sc, c))
     return out
+
+
+def _companion(sc: Settings, c: str) -> dict:
+    """``{c: result or message}`` (and ``{c}_failure`` when the loop broke down) for one companion run."""
+    try:
+        res = cached_run(sc)
+    except (InputError, SimulationError, SteadyStateError, np.linalg.LinAlgError, ValueError) as exc:
+        return {c: describe_failure(exc)}
+    if res.info.get("failure"):
+        return {c: res, f"{c}_failure": f"broke down at t = {res.t[-1]:.4g} h: {res.info['failure']}"}
+    return {c: res if res.is_finite() else "the solution is not finite"}
 
 
 #: largest state count for which the dense zero-dynamics and closed-loop eigenproblems are solved
 VERDICT_MAX_STATES = 1000
 
-_FAILURES = (InputError, SimulationError, SteadyStateError, np.linalg.LinAlgError, ValueError, RuntimeError)
+_FAILURES = core_verdicts.VERDICT_FAILURES
 
 
 def compute_verdicts(s: Settings, max_states: int = VERDICT_MAX_STATES) -> dict:
     """Stage 2 (with the companions): the verdicts that say whether to trust a design.
 
-    Returns a dict with ``zero_dynamics`` (:class:`~fbr_core.zero_dynamics.ZeroDynamics`
-    of the controller's model at the operating point, or a message string),
-    ``zero_dynamics_eigenvalues`` (or None), and ``closed_loop`` (controller ->
-    :class:`~fbr_core.closed_loop.ClosedLoopSpectrum` or a message) for the
-    adaptive law (adaptation frozen) and the PI on the settings' plant, and
-    ``closed_loop_after`` (controller -> (settings, verdict)) at the operating
-    point after the Sin disturbance and the setpoint change.
+    :func:`fbr_core.experiment.verdicts.assess` (the one assembler the CLI
+    uses too), as a dict: ``zero_dynamics``
+    (:class:`~fbr_core.analysis.zero_dynamics.ZeroDynamics` of the
+    controller's model at the operating point, or a message string),
+    ``zero_dynamics_eigenvalues`` (or None), ``closed_loop`` (controller ->
+    :class:`~fbr_core.analysis.loop_spectrum.ClosedLoopSpectrum` or a
+    message) for every registered controller with a verdict on the
+    settings' plant, and ``closed_loop_after`` (controller -> (settings,
+    verdict)) at the operating point after the Sin disturbance and the
+    setpoint change.
     """
-    from fbr_core.experiment.build import plant_of, system_of
-    from fbr_core.experiment.verdicts import after_disturbance, closed_loop_verdict_of, zero_dynamics_of
-
-    out = {"zero_dynamics": "", "zero_dynamics_eigenvalues": None, "closed_loop": {}, "closed_loop_after": {}}
-    if s.method == "characteristics":
-        out["zero_dynamics"] = ("method=characteristics is a reference solver, not a model a controller can use: "
-                                "choose collocation, upwind1 or upwind2")
-        return out
     try:
-        n_model, n_plant = system_of(s).n, plant_of(s).n
+        v = core_verdicts.assess(s, max_states=max_states, describe=describe_failure)
     except _FAILURES as exc:
-        out["zero_dynamics"] = describe_failure(exc)
-        return out
-    if n_model > max_states:
-        out["zero_dynamics"] = (f"not computed: the model has {n_model} states (more than {max_states}); "
-                                "lower N to get the minimum-phase verdict")
-    else:
-        try:
-            zd = zero_dynamics_of(s)
-            out["zero_dynamics"] = zd
-            out["zero_dynamics_eigenvalues"] = zd.eigenvalues
-        except _FAILURES as exc:
-            out["zero_dynamics"] = describe_failure(exc)
-    for c in controllers():
-        if c == "open":
-            continue
-        if n_model + n_plant > max_states:
-            out["closed_loop"][c] = (f"not computed: plant and model have {n_model + n_plant} states "
-                                     f"(more than {max_states}); lower N or plant_N")
-            continue
-        try:
-            out["closed_loop"][c] = closed_loop_verdict_of(replace(s, controller=c))
-        except _FAILURES as exc:
-            out["closed_loop"][c] = describe_failure(exc)
-        try:
-            after = after_disturbance(replace(s, controller=c))
-            if after is not None:
-                out["closed_loop_after"][c] = (after, closed_loop_verdict_of(after))
-        except _FAILURES as exc:
-            out["closed_loop_after"][c] = (None, describe_failure(exc))
-    return out
+        v = core_verdicts.Verdicts(zero_dynamics=describe_failure(exc))
+    zd = v.zero_dynamics
+    return {"zero_dynamics": zd, "zero_dynamics_eigenvalues": None if isinstance(zd, str) else zd.eigenvalues,
+            "closed_loop": dict(v.closed_loop), "closed_loop_after": dict(v.closed_loop_after)}
 
 
 def compute_performance(s: Settings, runs: dict) -> dict:
@@ -453,9 +463,6 @@ def compute_performance(s: Settings, runs: dict) -> dict:
     :mod:`fbr_core.performance` (the second through ``fbr_core.control.performance_of``,
     t >= Sin_t0).  A loop that broke down gets the reason instead.
     """
-    from fbr_core.analysis.performance import performance
-    from fbr_core.experiment.verdicts import performance_of
-
     out = {}
     for c, r in runs.items():
         if not isinstance(r, SimulationResult):
@@ -464,7 +471,7 @@ def compute_performance(s: Settings, runs: dict) -> dict:
             out[c] = f"broke down at t = {r.t[-1]:.4g} h"
             continue
         try:
-            out[c] = (performance(r, t_from=0.0), performance_of(replace(s, controller=c), r))
+            out[c] = (performance(r, t_from=0.0), core_verdicts.performance_of(replace(s, controller=c), r))
         except _FAILURES as exc:
             out[c] = describe_failure(exc)
     return out
@@ -517,6 +524,10 @@ def compute_comparison(s: Settings, fd_scheme: str) -> Comparison | str:
 
 # ---------------------------------------------------------------- state
 
+#: the comparison's finite-difference scheme when the URL names none: the first registered one
+DEFAULT_FD_SCHEME = next(iter(FD_SCHEMES))
+
+
 class DashboardState(param.Parameterized):
     """Settings of one session and the last good outcome of each stage.
 
@@ -527,7 +538,8 @@ class DashboardState(param.Parameterized):
     """
 
     scenario = param.Selector(objects=list(SCENARIOS), default=default_scenario(), doc="the preset applied last")
-    fd_scheme = param.Selector(objects=list(FD_SCHEMES), default="upwind1",
+    # not checked on assignment: a scheme registered after this import is a valid choice (compute_comparison checks)
+    fd_scheme = param.Selector(objects=list(FD_SCHEMES), default=DEFAULT_FD_SCHEME, check_on_set=False,
                                doc="finite-difference scheme of the comparison view")
     values = param.Dict(default={}, doc="raw control values, key -> value")
     settings = param.ClassSelector(class_=Settings, doc="the last valid settings")
@@ -562,7 +574,7 @@ class DashboardState(param.Parameterized):
 
     def set_values(self, **changes) -> Settings | None:
         """Change raw values; returns the new valid settings, or None (and a message) if they are invalid."""
-        unknown = [k for k in changes if k not in _SETTINGS_KEYS]
+        unknown = [k for k in changes if not available(k)]
         if unknown:
             self.message = describe_failure(InputError(unknown[0], changes[unknown[0]], "a settings key"))
             return None
@@ -632,5 +644,5 @@ class DashboardState(param.Parameterized):
 
     def query(self) -> str:
         """URL query that reproduces the view (scenario + the keys that differ from it)."""
-        extra = {} if self.fd_scheme == "upwind1" else {"fd_scheme": self.fd_scheme}
+        extra = {} if self.fd_scheme == DEFAULT_FD_SCHEME else {"fd_scheme": self.fd_scheme}
         return settings_to_query(self.settings, self.scenario, extra)

@@ -1,4 +1,9 @@
-"""Verdicts and tables of the dashboard as small HTML fragments; every number comes from fbr_core."""
+"""Verdicts and tables of the dashboard as small HTML fragments; every number comes from fbr_core.
+
+Every controller's name comes from its registered spec
+(:data:`fbr_core.control.base.CONTROLLERS`: ``label`` and
+``verdict_label``); a name the registry does not know is shown as it is.
+"""
 
 from __future__ import annotations
 
@@ -7,9 +12,32 @@ import math
 
 import numpy as np
 
+from fbr_core.control.base import CONTROLLERS
 from fbr_core.experiment.settings import Settings
 
-__all__ = ["closed_loop_html", "performance_html", "zero_dynamics_html", "comparison_html"]
+from .plots import display_order
+
+__all__ = ["closed_loop_html", "comparison_html", "performance_html", "zero_dynamics_html"]
+
+
+def _name(c: str) -> str:
+    """The controller's label ("adaptive linearizing", "PI"), or ``c`` itself if it is not registered."""
+    spec = CONTROLLERS.get(c)
+    return spec.label if spec is not None else c
+
+
+def _verdict_name(c: str, s: Settings) -> str:
+    """The line title of a controller's closed-loop verdict (``ControllerSpec.verdict_label``)."""
+    spec = CONTROLLERS.get(c)
+    if spec is None:
+        return c
+    return spec.verdict_label(spec.params(s)) or spec.label
+
+
+def _needs_minimum_phase(spec) -> bool:
+    """True for a controller that inverts the outlet dynamics (``ControllerSpec.needs_minimum_phase``): its law
+    is a working design only on a minimum-phase model."""
+    return spec.needs_minimum_phase
 
 
 def _fmt(x, digits=3) -> str:
@@ -53,13 +81,10 @@ def closed_loop_html(s: Settings, spectrum, checks: dict, companions: dict) -> s
                      f"{_badge(zd.minimum_phase, 'minimum phase', 'NOT minimum phase')} "
                      f"(max Re λ = {zd.max_real:.3g} 1/h)")
         if not zd.minimum_phase:
-            parts.append('<b style="color:#cf222e">The adaptive linearizing controller is built on a non-minimum-phase '
-                         "model: the law would drive the remaining states unstable; this is not a working design "
-                         "(change p, alpha, beta or N).</b>")
-    names = {"adaptive": "Adaptive law linearised (adaptation frozen)", "pi": f"PI (Kp = {s.Kp:g}, Ti = {s.Ti:g} h)"}
+            parts.extend(_non_minimum_phase_warnings())
     after = checks.get("closed_loop_after", {})
     for c, v in checks.get("closed_loop", {}).items():
-        line = _loop_line(names.get(c, c), v, s)
+        line = _loop_line(_verdict_name(c, s), v, s)
         if c in after:
             s_after, v_after = after[c]
             where = (f"after the disturbance (Sin = {s_after.Sin0:g} g/l, S* = {s_after.S_star0:.4g} g/l)"
@@ -76,7 +101,10 @@ def closed_loop_html(s: Settings, spectrum, checks: dict, companions: dict) -> s
     return '<div class="fbr-verdicts">' + "<br>".join(parts) + "</div>"
 
 
-_NAMES = {"adaptive": "adaptive linearizing", "pi": "PI", "open": "open loop"}
+def _non_minimum_phase_warnings() -> list:
+    return [f'<b style="color:#cf222e">The {_esc(spec.label)} controller is built on a non-minimum-phase model: '
+            "the law would drive the remaining states unstable; this is not a working design "
+            "(change p, alpha, beta or N).</b>" for spec in CONTROLLERS.values() if _needs_minimum_phase(spec)]
 
 
 def performance_html(s: Settings, perf: dict) -> str:
@@ -87,16 +115,15 @@ def performance_html(s: Settings, perf: dict) -> str:
             "<th>ISE after Sin (g² h/l²)</th><th>max |S_out − S*| after Sin (g/l)</th>"
             "<th>settling after Sin (h, ±1 %)</th><th>total variation of F (m³/h)</th></tr>")
     rows = []
-    for c in ("adaptive", "pi", "open"):
-        if c not in perf:
-            continue
+    order = display_order()
+    for c in (*(c for c in order if c in perf), *(c for c in perf if c not in order)):
         v = perf[c]
         if isinstance(v, str):
-            rows.append(f"<tr><td>{_esc(_NAMES[c])}</td><td colspan=6>{_esc(v)}</td></tr>")
+            rows.append(f"<tr><td>{_esc(_name(c))}</td><td colspan=6>{_esc(v)}</td></tr>")
             continue
         whole, after = v
         settle = _fmt(after.settling_time) + ("" if after.settled else " (not settled)")
-        rows.append(f"<tr><td>{_esc(_NAMES[c])}</td><td>{_fmt(whole.IAE)}</td><td>{_fmt(after.IAE)}</td>"
+        rows.append(f"<tr><td>{_esc(_name(c))}</td><td>{_fmt(whole.IAE)}</td><td>{_fmt(after.IAE)}</td>"
                     f"<td>{_fmt(after.ISE)}</td><td>{_fmt(after.max_deviation)}</td><td>{settle}</td>"
                     f"<td>{_fmt(whole.total_variation_F)}</td></tr>")
     note = f"<p>The disturbance window starts at Sin_t0 = {s.Sin_t0:g} h (fbr_core.control.performance_of).</p>"

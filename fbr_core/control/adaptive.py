@@ -379,4 +379,5 @@ CONTROLLERS.register(ControllerSpec(
     verdict_label=lambda v: "Adaptive law linearised (adaptation frozen)",
     slower=lambda v, Ts: "a smaller lam",
     truth=lambda preset, X_out, S_out: preset.outlet_truth(X_out, S_out),
+    needs_minimum_phase=True,
 ))

@@ -141,6 +141,10 @@ class ControllerSpec:
     truth : callable or None
         ``truth(preset, X_out, S_out) -> dict``: signals of the plant's truth
         beside the controller's estimates (``Z_true``, ``rho_true``).
+    needs_minimum_phase : bool
+        True for a law that inverts the outlet dynamics (the linearizing
+        law): on a model that is not minimum phase it drives the remaining
+        states unstable, and the verdicts say so beside it.
     """
 
     name: str
@@ -153,6 +157,7 @@ class ControllerSpec:
     verdict_label: Callable[[Mapping], str] = lambda params: ""
     slower: Callable[[Mapping, float], str] = lambda params, Ts: "a gentler tuning"
     truth: Callable | None = None
+    needs_minimum_phase: bool = False
 
     @property
     def closed_loop(self) -> bool:

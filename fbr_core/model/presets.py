@@ -260,7 +260,7 @@ PRESETS = {
     "two_step": TwoStepDigester,
 }
 
-_G = "model"
+_G = "Model"
 _K1 = number("k1", 0.4, "g COD/g VSS", "yield coefficient", 0, 100, lo_open=True, group=_G, ui=(0.1, 1.0, 0.05))
 
 
@@ -309,7 +309,8 @@ MODELS.register(ModelSpec(
         _positive("Kc2", 0.3, "g COD/g VSS", "Contois constant of the methanogens", (0.1, 2.0, 0.05)),
         _positive("Ki2", 4.0, "g COD/l", "Haldane inhibition constant of the methanogens", (0.5, 20.0, 0.5), hi=1e3),
         _positive("kd2", 0.03, "1/h", "death rate of the methanogens", (0.005, 0.2, 0.005), hi=10),
-        number("S2in", 0.0, "g COD/l", "inlet VFA concentration (constant)", 0, 1000, group="inputs",
+        number("S2in", 0.0, "g COD/l", "inlet VFA concentration (constant)", 0, 1000,
+               group="Setpoint and Sin disturbance",
                ui=(0.0, 5.0, 0.1)),
     ),
     build=lambda v, A, H: TwoStepDigester(A=A, H=H, **v),

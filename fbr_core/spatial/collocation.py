@@ -242,10 +242,10 @@ SCHEMES.register(SchemeSpec(
     doc="orthogonal collocation on p interior Jacobi(alpha, beta) nodes (paper §3)",
     family="collocation",
     fields=(
-        integer("p", 4, "", "interior collocation points", 1, 30, group="discretisation", ui=(1, 14, 1)),
-        number("alpha", 0.0, "", "Jacobi exponent of (1 - z)", -1, 50, lo_open=True, group="discretisation",
+        integer("p", 4, "", "interior collocation points", 1, 30, group="Discretisation", ui=(1, 14, 1)),
+        number("alpha", 0.0, "", "Jacobi exponent of (1 - z)", -1, 50, lo_open=True, group="Discretisation",
                ui=(-0.5, 8.0, 0.5)),
-        number("beta", 4.0, "", "Jacobi exponent of z", -1, 50, lo_open=True, group="discretisation",
+        number("beta", 4.0, "", "Jacobi exponent of z", -1, 50, lo_open=True, group="Discretisation",
                ui=(-0.5, 8.0, 0.5)),
     ),
     build=lambda v, H: Collocation(p=v["p"], alpha=v["alpha"], beta=v["beta"], H=H),

@@ -137,7 +137,7 @@ class FiniteDifferences:
 
 #: the grid field every finite-difference scheme (and the characteristics reference) reads
 GRID_FIELD = integer("N", 200, "", "finite-difference / characteristics grid points", 2, 20000,
-                     group="discretisation", ui=(10, 5000, 10))
+                     group="Discretisation", ui=(10, 5000, 10))
 #: grids of the work-precision study (``fbr bench``) and of its quick subset
 _WP_GRIDS, _WP_QUICK = (25, 50, 100, 200, 500, 1000, 2000), (25, 50, 100)
 
