@@ -6,13 +6,15 @@
   done or would give garbage (an unstable discretisation, an undefined
   control law, an integrator that gave up): exit 3 with a reason.
 * :class:`SteadyStateError` — no steady state to start from.
+* :class:`Cancelled` — the caller withdrew the work (:mod:`fbr_core.cancel`).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["InputError", "SimulationError", "UnstableDiscretisation", "ControlLawError", "SteadyStateError"]
+__all__ = ["InputError", "SimulationError", "UnstableDiscretisation", "ControlLawError", "SteadyStateError",
+           "Cancelled"]
 
 
 class InputError(ValueError):
@@ -37,3 +39,7 @@ class ControlLawError(SimulationError):
 
 class SteadyStateError(RuntimeError):
     """No steady state could be found; the message says where and why."""
+
+
+class Cancelled(RuntimeError):
+    """The computation was withdrawn by its caller (a newer setting, a closed session, a server stopping)."""

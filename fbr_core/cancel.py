@@ -1,0 +1,70 @@
+"""Cooperative cancellation of long computations.
+
+A caller that may withdraw its work (the dashboard, when a newer setting
+arrives, a session closes or the server stops) runs it inside
+``with cancellable(token):``; the integrators call :func:`checkpoint` between
+segments, samples and steps (and in the right-hand side of large systems),
+which raises :class:`~fbr_core.errors.Cancelled` once ``token.cancel()`` was
+called from any thread.  Outside such a block :func:`checkpoint` costs one
+attribute look-up and never raises.
+"""
+
+from __future__ import annotations
+
+import threading
+import weakref
+from contextlib import contextmanager
+
+from fbr_core.errors import Cancelled
+
+__all__ = ["CancelToken", "cancellable", "checkpoint", "cancel_all"]
+
+_local = threading.local()
+_live: "weakref.WeakSet[CancelToken]" = weakref.WeakSet()
+_live_lock = threading.Lock()
+
+
+class CancelToken:
+    """A flag one thread sets and the computing thread polls."""
+
+    def __init__(self, reason: str = "cancelled"):
+        self._event = threading.Event()
+        self.reason = reason
+        with _live_lock:
+            _live.add(self)
+
+    def cancel(self, reason: str | None = None) -> None:
+        if reason:
+            self.reason = reason
+        self._event.set()
+
+    @property
+    def cancelled(self) -> bool:
+        return self._event.is_set()
+
+
+@contextmanager
+def cancellable(token: CancelToken | None):
+    """Run the block with ``token`` polled by every :func:`checkpoint` of this thread."""
+    previous = getattr(_local, "token", None)
+    _local.token = token
+    try:
+        yield token
+    finally:
+        _local.token = previous
+
+
+def checkpoint() -> None:
+    """Raise :class:`Cancelled` if this thread's current token was cancelled."""
+    token = getattr(_local, "token", None)
+    if token is not None and token._event.is_set():
+        raise Cancelled(token.reason)
+
+
+def cancel_all(reason: str = "the server is stopping") -> int:
+    """Cancel every live token (at server shutdown); returns how many."""
+    with _live_lock:
+        tokens = list(_live)
+    for t in tokens:
+        t.cancel(reason)
+    return len(tokens)
