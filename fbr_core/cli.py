@@ -16,7 +16,19 @@ import warnings
 
 import numpy as np
 
-__all__ = ["main"]
+from fbr_core.control.base import CONTROLLERS
+from fbr_core.errors import InputError, SimulationError, SteadyStateError
+from fbr_core.experiment.runner import run, spectrum_of
+from fbr_core.experiment.scenarios import SCENARIOS, scenario_settings
+from fbr_core.experiment.settings import FIELDS, GROUP_ORDER, Settings, parse_assignment, settings_from_json
+from fbr_core.experiment.verdicts import assess
+from fbr_core.model.base import MODELS
+from fbr_core.spatial.base import SCHEMES
+from fbr_core.spatial.collocation import Collocation
+from fbr_core.studies import bench as wp
+from fbr_core.studies.reproduce import reproduce
+
+__all__ = ["main", "SPECTRUM_MAX_STATES"]
 
 EXIT_OK, EXIT_INPUT, EXIT_NUMERICAL = 0, 2, 3
 
@@ -31,10 +43,6 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _settings(args):
-    from fbr_core.errors import InputError
-    from fbr_core.experiment.scenarios import scenario_settings
-    from fbr_core.experiment.settings import Settings, parse_assignment, settings_from_json
-
     overrides = {}
     for item in args.set or []:
         key, value = parse_assignment(item)
@@ -56,8 +64,6 @@ def _settings(args):
 
 
 def _cmd_collocation(args):
-    from fbr_core.spatial.collocation import Collocation
-
     c = Collocation(p=args.p, alpha=args.alpha, beta=args.beta, H=args.height)
     if args.json:
         print(json.dumps({"p": c.p, "alpha": c.alpha, "beta": c.beta, "H": c.H,
@@ -80,22 +86,18 @@ def _write(text: str, out: str):
 
 
 def _check_out(out: str):
-    from fbr_core.errors import InputError
-
     if out == "-":
         return
     ext = os.path.splitext(out)[1].lower()
     if ext not in (".csv", ".json"):
         raise InputError("--out", out, "a path ending in .csv or .json, or - for CSV on stdout")
     folder = os.path.dirname(os.path.abspath(out))
-    if not os.path.isdir(folder) or not os.access(folder, os.W_OK) or (os.path.exists(out) and not os.access(out, os.W_OK)):
+    unwritable = os.path.exists(out) and not os.access(out, os.W_OK)
+    if not os.path.isdir(folder) or not os.access(folder, os.W_OK) or unwritable:
         raise InputError("--out", out, "a file in an existing, writable directory")
 
 
 def _cmd_simulate(args):
-    from fbr_core.errors import InputError
-    from fbr_core.experiment.runner import run
-
     s = _settings(args)
     if args.repeat < 1 or args.repeat > 10000:
         raise InputError("--repeat", args.repeat, "an integer from 1 to 10000")
@@ -106,8 +108,6 @@ def _cmd_simulate(args):
         res = run(s)
         times.append(time.perf_counter() - t0)
     if not res.is_finite():
-        from fbr_core.errors import SimulationError
-
         raise SimulationError(f"{res.label}: the solution is not finite; choose a stable discretisation")
     if args.repeat > 1:
         print(f"fbr simulate: {args.repeat} runs, median {1e3 * float(np.median(times)):.2f} ms, "
@@ -117,8 +117,6 @@ def _cmd_simulate(args):
 
 
 def _cmd_spectrum(args):
-    from fbr_core.experiment.runner import spectrum_of
-
     s = _settings(args)
     sp_ = spectrum_of(s)
     payload = {
@@ -135,88 +133,123 @@ def _cmd_spectrum(args):
         print("\n".join(lines))
 
 
-#: largest state count for which the dense zero-dynamics / closed-loop eigenproblems are solved
-_DENSE_LIMIT = 3000
+#: largest state count for which ``fbr spectrum`` solves the dense zero-dynamics and closed-loop eigenproblems
+#: (the dashboard, which must answer within a second, uses experiment.verdicts.DENSE_LIMIT = 1000; a command
+#: line user asked for this one answer and may wait the tens of seconds a 3000-state problem takes)
+SPECTRUM_MAX_STATES = 3000
+
+
+def _reraise(exc: BaseException):
+    """``describe`` for :func:`assess`: the CLI reports a failed verdict as its exit code, not as a message."""
+    raise exc
 
 
 def _control_verdicts(s, payload: dict) -> list:
-    """Add the zero-dynamics and (with a controller) closed-loop verdicts to ``payload``; return text lines."""
-    from fbr_core.experiment.build import plant_of, system_of
-    from fbr_core.experiment.verdicts import after_disturbance, closed_loop_verdict_of, zero_dynamics_of
+    """Add the zero-dynamics and (with a controller) closed-loop verdicts to ``payload``; return text lines.
 
+    The verdicts are :func:`fbr_core.experiment.verdicts.assess`'s, for the
+    settings' own controller; a verdict refused for its size is reported
+    with None in the JSON.
+    """
+    spec = CONTROLLERS[s.controller]
+    loops = (s.controller,) if spec.linearised is not None else ()
+    v = assess(s, controllers=loops, max_states=SPECTRUM_MAX_STATES, describe=_reraise)
     lines = []
-    if system_of(s).n <= _DENSE_LIMIT:
-        zd = zero_dynamics_of(s)
+    zd = v.zero_dynamics
+    if isinstance(zd, str):  # refused for its size (a failure was raised)
+        payload["zero_dynamics_max_real"] = None
+        payload["minimum_phase"] = None
+        lines.append(f"zero dynamics not computed: more than {SPECTRUM_MAX_STATES} states")
+    else:
         payload["zero_dynamics_max_real"] = zd.max_real
         payload["minimum_phase"] = zd.minimum_phase
         lines.append(zd.verdict)
-    else:
-        payload["zero_dynamics_max_real"] = None
-        payload["minimum_phase"] = None
-        lines.append(f"zero dynamics not computed: more than {_DENSE_LIMIT} states")
-    if s.controller != "open":
-        if plant_of(s).n <= _DENSE_LIMIT:
-            cl = closed_loop_verdict_of(s)
-            payload["closed_loop_max_real"] = cl.max_real
-            payload["closed_loop_stable"] = cl.stable
-            how = f"{s.controller}{', Ts = %g h' % s.Ts if s.Ts > 0 else ', continuous'}"
-            lines.append(f"closed loop ({how}): {'stable' if cl.stable else 'UNSTABLE'} "
-                         f"(max Re lambda = {cl.max_real:.4g} 1/h)")
-            after = after_disturbance(s)
-            if after is not None:
-                ca = closed_loop_verdict_of(after)
-                payload["closed_loop_after_max_real"] = ca.max_real
-                payload["closed_loop_after_stable"] = ca.stable
-                lines.append(f"closed loop after the disturbance (Sin = {after.Sin0:g} g/l, S* = {after.S_star0:.4g} "
-                             f"g/l): {'stable' if ca.stable else 'UNSTABLE'} (max Re lambda = {ca.max_real:.4g} 1/h)")
-        else:
-            payload["closed_loop_max_real"] = None
-            payload["closed_loop_stable"] = None
-            lines.append(f"closed loop not computed: the plant has more than {_DENSE_LIMIT} states")
+    if spec.closed_loop:
+        lines += _closed_loop_lines(s, v, payload)
+    return lines
+
+
+def _closed_loop_lines(s, v, payload: dict) -> list:
+    """The closed-loop verdicts of the settings' controller (before and after the disturbance)."""
+    cl = v.closed_loop.get(s.controller)
+    if cl is None or isinstance(cl, str):
+        payload["closed_loop_max_real"] = None
+        payload["closed_loop_stable"] = None
+        if cl is None:
+            return [f"closed loop ({s.controller}): not computed, the controller gives no linearisation"]
+        return [f"closed loop not computed: the plant has more than {SPECTRUM_MAX_STATES} states"]
+    payload["closed_loop_max_real"] = cl.max_real
+    payload["closed_loop_stable"] = cl.stable
+    how = s.controller + (f", Ts = {s.Ts:g} h" if s.Ts > 0 else ", continuous")
+    lines = [f"closed loop ({how}): {'stable' if cl.stable else 'UNSTABLE'} (max Re lambda = {cl.max_real:.4g} 1/h)"]
+    if s.controller in v.closed_loop_after:
+        after, ca = v.closed_loop_after[s.controller]
+        payload["closed_loop_after_max_real"] = ca.max_real
+        payload["closed_loop_after_stable"] = ca.stable
+        lines.append(f"closed loop after the disturbance (Sin = {after.Sin0:g} g/l, S* = {after.S_star0:.4g} "
+                     f"g/l): {'stable' if ca.stable else 'UNSTABLE'} (max Re lambda = {ca.max_real:.4g} 1/h)")
     return lines
 
 
 def _cmd_bench(args):
-    from fbr_core.errors import InputError
-    from fbr_core.studies import bench as b
-
-    methods = tuple(args.method or ("collocation", "upwind1", "upwind2"))
+    methods = tuple(args.method) if args.method else None
     if args.plot is not None:
         if not args.plot.lower().endswith(".html"):
             raise InputError("--plot", args.plot, "a path ending in .html")
         folder = os.path.dirname(os.path.abspath(args.plot))
         if not os.path.isdir(folder) or not os.access(folder, os.W_OK):
             raise InputError("--plot", args.plot, "a file in an existing, writable directory")
-    cases = b.quick_cases(methods) if args.quick else b.all_cases(methods)
+    cases = wp.quick_cases(methods) if args.quick else wp.all_cases(methods)
 
     def progress(row):
         if args.verbose:
-            print(b.rows_to_table([row]).splitlines()[1], file=sys.stderr)
+            print(wp.rows_to_table([row]).splitlines()[1], file=sys.stderr)
 
-    rows = b.bench(cases, repeats=args.repeats, progress=progress)
+    rows = wp.bench(cases, repeats=args.repeats, progress=progress)
     if args.plot is not None:
-        b.write_plot(rows, args.plot)
+        wp.write_plot(rows, args.plot)
     if args.json:
-        print(b.rows_to_json(rows))
+        print(wp.rows_to_json(rows))
     else:
-        sys.stdout.write(b.rows_to_table(rows))
+        sys.stdout.write(wp.rows_to_table(rows))
 
 
 def _cmd_reproduce(args):
-    from fbr_core.studies.reproduce import reproduce
-
     if args.N < 10 or args.N > 5000:
-        from fbr_core.errors import InputError
-
         raise InputError("--faithful-N", args.N, "an integer from 10 to 5000")
     reproduce(args.out, faithful_N=args.N, progress=(lambda msg: print(f"fbr reproduce: {msg}", file=sys.stderr))
               if args.verbose else None)
     print(os.path.join(args.out, "summary.md"))
 
 
+def _keys_help() -> str:
+    """The settings keys of ``--set``, by group, then each model preset's own, from the field table and MODELS."""
+    preset_keys = {k for spec in MODELS.values() for k in spec.keys}
+    canonical = {g.lower(): g for g in GROUP_ORDER}
+    groups: dict = {}
+    for f in FIELDS:
+        if f.key in preset_keys:
+            continue
+        word = f"{f.key}={'|'.join(f.choices)}" if f.kind == "choice" else f.key
+        groups.setdefault(canonical.get(f.group.lower(), f.group or "Other"), []).append(word)
+    lines = [f"  {g}: {' '.join(words)}" for g, words in groups.items()]
+    lines += [f"  model={spec.name}: {' '.join(spec.keys)}" for spec in MODELS.values()]
+    return "settings keys (--set KEY=VALUE):\n" + "\n".join(lines)
+
+
+def _add_settings_arguments(parser, scenario_help: str) -> None:
+    """--scenario, --set and --settings, shared by simulate and spectrum."""
+    parser.add_argument("--scenario", help=f"{scenario_help}: one of {', '.join(SCENARIOS)}")
+    parser.add_argument("--set", action="append", metavar="KEY=VALUE",
+                        help="override a setting (repeatable); the keys are listed below")
+    parser.add_argument("--settings", metavar="FILE.json",
+                        help="settings file (JSON object of KEY: VALUE), e.g. from the dashboard")
+
+
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="fbr", description="Fixed-bed bioreactor models: collocation, simulation, spectra.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    keys = dict(epilog=_keys_help(), formatter_class=argparse.RawDescriptionHelpFormatter)
 
     c = sub.add_parser("collocation", help="collocation nodes and the b_ij matrix")
     c.add_argument("--p", type=int, default=4, help="interior points (>= 1)")
@@ -226,25 +259,22 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--json", action="store_true", help="JSON with keys nodes and B")
     c.set_defaults(func=_cmd_collocation)
 
-    s = sub.add_parser("simulate", help="one simulation run")
-    s.add_argument("--scenario", help="a named experiment (fig3, fig4, reference, ...)")
-    s.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a setting (repeatable)")
-    s.add_argument("--settings", metavar="FILE.json", help="settings file (JSON object of KEY: VALUE), e.g. from the dashboard")
+    s = sub.add_parser("simulate", help="one simulation run", **keys)
+    _add_settings_arguments(s, "a named experiment")
     s.add_argument("--out", default="-", help="output file (.csv or .json) or - for CSV on stdout")
     s.add_argument("--repeat", type=int, default=1, help="run N times (timing); writes the last")
     s.set_defaults(func=_cmd_simulate)
 
-    sp_ = sub.add_parser("spectrum", help="stability of the discretised system at its steady state")
-    sp_.add_argument("--scenario", help="a named experiment")
-    sp_.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a setting (repeatable)")
-    sp_.add_argument("--settings", metavar="FILE.json", help="settings file (JSON object of KEY: VALUE)")
+    sp_ = sub.add_parser("spectrum", help="stability of the discretised system at its steady state", **keys)
+    _add_settings_arguments(sp_, "a named experiment")
     sp_.add_argument("--json", action="store_true", help="JSON with max_real (1/h) and stable")
     sp_.set_defaults(func=_cmd_spectrum)
+
     b = sub.add_parser("bench", help="work-precision study of the Figs 3-4 experiment (error vs seconds)")
     b.add_argument("--json", action="store_true", help="JSON list of rows (method p alpha beta N error seconds stable)")
     b.add_argument("--plot", metavar="FILE.html", help="write the work-precision chart (Bokeh, opens offline)")
     b.add_argument("--quick", action="store_true", help="a fast subset of the rows")
-    b.add_argument("--method", action="append", choices=("collocation", "upwind1", "upwind2"),
+    b.add_argument("--method", action="append", choices=SCHEMES.names(lambda spec: spec.ode),
                    help="only this method (repeatable)")
     b.add_argument("--repeats", type=int, default=3, help="timed runs per row after one warm-up (default 3)")
     b.add_argument("--verbose", action="store_true", help="print each row to stderr as it finishes")
@@ -265,8 +295,6 @@ def _one_line(text: str) -> str:
 
 def main(argv=None) -> int:
     """Entry point of the ``fbr`` console script; returns the exit code."""
-    from fbr_core.errors import InputError, SimulationError, SteadyStateError
-
     try:
         args = _parser().parse_args(argv)
         # numerical warnings (ill-conditioned steps, overflow in a diverging trial) are not messages for the

@@ -1,6 +1,6 @@
 """The paper's experiments as named scenarios (Dochain, Babary & Tali-Maamar 1992, §5).
 
-Each scenario is a full :class:`~fbr_core.settings.Settings`: the defaults
+Each scenario is a full :class:`~fbr_core.experiment.settings.Settings`: the defaults
 (the paper's model values) plus the overrides listed here.  ``fbr simulate
 --scenario NAME --set KEY=VALUE`` applies further overrides on top.
 """

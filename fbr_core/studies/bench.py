@@ -5,7 +5,11 @@ The experiment is the open-loop run of Fig. 3: a step in Sin from 5 to
 Every method starts from its own discrete steady state (a reactor at rest);
 the reference starts from the exact steady profile.
 
-* **Reference.** The method of characteristics (:mod:`fbr_core.characteristics`)
+* **Cases.** Each registered method-of-lines scheme declares its rows
+  (``SchemeSpec.work_precision``, and ``work_precision_quick`` for
+  ``--quick``): collocation with five (alpha, beta) and p = 2..12, upwind1
+  and upwind2 on N = 25..2000.
+* **Reference.** The method of characteristics (:mod:`fbr_core.solvers.characteristics`)
   on N = 800 and N = 1600 cells, combined by Richardson extrapolation
   ``S_ref = 2 S_1600 - S_800``.  On this experiment the characteristics
   solver is only first order after the Sin front has passed (the Strang
@@ -20,62 +24,70 @@ the reference starts from the exact steady profile.
 * **Error** of a method: relative RMS of S_out on the uniform 0.05-h grid
   over [0, 80] h, ``sqrt(mean((S - S_ref)^2)) / mean(S_ref)``.
 * **Seconds**: median in-process wall time of one simulation
-  (:func:`fbr_core.simulate.simulate` from the prepared initial state, which
+  (:func:`fbr_core.solvers.open_loop.simulate` from the prepared initial state, which
   includes packaging the result), ``repeats`` runs after one warm-up.  The
   set-up (scheme, discrete steady state, stability check) is not timed.
 * **Stability.** A collocation whose linearisation at its discrete steady
   state has an eigenvalue with positive real part is listed with
   ``stable = False`` and ``error = seconds = None``: it would diverge from
-  round-off, and :func:`fbr_core.run.run` refuses it.
+  round-off, and :func:`fbr_core.experiment.runner.run` refuses it.  A run
+  that fails (or gives a negative concentration, which ``run`` refuses too)
+  is listed as stable with no numbers.
+
+Each row is one :func:`fbr_core.studies.evaluate.evaluate` of the measures
+``stable``, ``error`` and ``seconds``.
 """
 
 from __future__ import annotations
 
 import json
-import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from functools import lru_cache
 
 import numpy as np
 
-from fbr_core.analysis.stability import spectrum
-from fbr_core.errors import InputError, SimulationError, SteadyStateError
-from fbr_core.experiment.build import digester_of, initial_state, inputs_of, system_of
+from fbr_core.errors import InputError
+from fbr_core.experiment.build import inputs_of, network_of, steady_profile_of
 from fbr_core.experiment.scenarios import scenario_settings
 from fbr_core.experiment.settings import Settings
 from fbr_core.solvers.characteristics import characteristics_simulate
-from fbr_core.solvers.open_loop import simulate
+from fbr_core.spatial.base import SCHEMES
+from fbr_core.studies.evaluate import evaluate, relative_rms
 
 __all__ = ["BenchRow", "Case", "COLLOCATION_FAMILIES", "FD_GRIDS", "P_RANGE", "REFERENCE_N", "REFERENCE_ERROR",
            "all_cases", "quick_cases", "reference_outlet", "relative_rms", "run_case", "bench",
-           "rows_to_json", "rows_to_table", "family_of", "write_plot", "equivalent_fd"]
+           "rows_to_json", "rows_to_table", "family_of", "write_plot", "equivalent_fd", "study_methods"]
 
-#: (alpha, beta) of the collocation families of the study
-COLLOCATION_FAMILIES = ((0.0, 0.0), (2.0, 2.0), (0.0, 4.0), (1.0, 1.0), (1.0, 0.0))
-#: interior collocation points of the study
-P_RANGE = tuple(range(2, 13))
-#: finite-difference grids of the study
-FD_GRIDS = (25, 50, 100, 200, 500, 1000, 2000)
 #: cells of the two characteristics runs combined by Richardson extrapolation
 REFERENCE_N = (800, 1600)
 #: estimated relative RMS error of the reference on S_out (see the module docstring)
 REFERENCE_ERROR = 1.3e-7
 
-
 @dataclass(frozen=True)
 class Case:
-    """One discretisation of the study: ``method`` with its (p, alpha, beta) or N."""
+    """One discretisation of the study: ``method`` with its (p, alpha, beta) or N.
+
+    ``extra`` holds ``(key, value)`` pairs of the fields of a scheme that
+    has others than these four.
+    """
 
     method: str
     p: int | None = None
     alpha: float | None = None
     beta: float | None = None
     N: int | None = None
+    extra: tuple = ()
+
+    @classmethod
+    def of(cls, method: str, params) -> Case:
+        """The case of scheme ``method`` with the field values ``params`` (a mapping)."""
+        return cls(method, **{k: params[k] for k in _COLUMNS if k in params},
+                   extra=tuple((k, v) for k, v in params.items() if k not in _COLUMNS))
 
     def overrides(self) -> dict:
-        if self.method == "collocation":
-            return {"method": "collocation", "p": self.p, "alpha": self.alpha, "beta": self.beta}
-        return {"method": self.method, "N": self.N}
+        """The settings of the case (over the study's experiment): ``method`` and its non-None parameters."""
+        values = {k: getattr(self, k) for k in _COLUMNS if getattr(self, k) is not None}
+        return {"method": self.method, **values, **dict(self.extra)}
 
 
 @dataclass(frozen=True)
@@ -85,7 +97,7 @@ class BenchRow:
     Attributes
     ----------
     method : str
-        "collocation", "upwind1" or "upwind2".
+        The scheme ("collocation", "upwind1", "upwind2", or another registered one).
     p : int or None
         Interior collocation points (collocation only).
     alpha, beta : float or None
@@ -111,27 +123,48 @@ class BenchRow:
     stable: bool
 
 
-def all_cases(methods=("collocation", "upwind1", "upwind2")) -> list[Case]:
-    """Every row of the study, in table order, for the given methods."""
+#: the scheme parameters a row of the study has columns for (the fields of Case between method and extra);
+#: a scheme's other fields go to ``Case.extra``
+_COLUMNS = tuple(f.name for f in fields(Case))[1:-1]
+
+
+def study_methods() -> tuple[str, ...]:
+    """The method-of-lines schemes that declare work-precision cases (registry order)."""
+    return SCHEMES.names(lambda spec: spec.ode and bool(spec.work_precision))
+
+
+def _cases(methods, quick: bool) -> list[Case]:
+    methods = study_methods() if methods is None else tuple(methods)
     cases = []
-    if "collocation" in methods:
-        cases += [Case("collocation", p=p, alpha=a, beta=b) for a, b in COLLOCATION_FAMILIES for p in P_RANGE]
-    for m in ("upwind1", "upwind2"):
-        if m in methods:
-            cases += [Case(m, N=N) for N in FD_GRIDS]
+    for name in SCHEMES.names(lambda spec: spec.ode):
+        if name in methods:
+            spec = SCHEMES[name]
+            cases += [Case.of(name, params) for params in (spec.work_precision_quick if quick else spec.work_precision)]
     return cases
 
 
-def quick_cases(methods=("collocation", "upwind1", "upwind2")) -> list[Case]:
-    """A fast subset (a few seconds): collocation p = 4 of every family, p = 10 of (0, 0), FD with N <= 100."""
-    cases = []
-    if "collocation" in methods:
-        cases += [Case("collocation", p=4, alpha=a, beta=b) for a, b in COLLOCATION_FAMILIES]
-        cases.append(Case("collocation", p=10, alpha=0.0, beta=0.0))
-    for m in ("upwind1", "upwind2"):
-        if m in methods:
-            cases += [Case(m, N=N) for N in (25, 50, 100)]
-    return cases
+def all_cases(methods=None) -> list[Case]:
+    """Every row of the study, in table order (registry order), for the given methods (default every one)."""
+    return _cases(methods, quick=False)
+
+
+def quick_cases(methods=None) -> list[Case]:
+    """A fast subset (a few seconds): each scheme's ``work_precision_quick`` (collocation p = 4 of every family
+    and p = 10 of (0, 0), FD with N <= 100)."""
+    return _cases(methods, quick=True)
+
+
+def _constants():
+    colloc = SCHEMES["collocation"].work_precision
+    families = tuple(dict.fromkeys((c["alpha"], c["beta"]) for c in colloc))
+    ps = tuple(dict.fromkeys(c["p"] for c in colloc))
+    grids = tuple(c["N"] for c in SCHEMES["upwind1"].work_precision)
+    return families, ps, grids
+
+
+#: (alpha, beta) of the collocation families, interior points, finite-difference grids of the study
+#: (from the schemes' ``work_precision``)
+COLLOCATION_FAMILIES, P_RANGE, FD_GRIDS = _constants()
 
 
 def base_settings() -> Settings:
@@ -141,12 +174,10 @@ def base_settings() -> Settings:
 
 @lru_cache(maxsize=4)
 def _reference(base: Settings) -> tuple[np.ndarray, np.ndarray]:
-    d = digester_of(base)
     outs = []
     for N in REFERENCE_N:
-        grid = np.linspace(0.0, base.H, N + 1)
-        X, S = d.exact_steady_state(grid, base.F0, base.Sin0)
-        res = characteristics_simulate(d.network(), inputs_of(base), X[None], S[None], base.t_end, base.dt_out,
+        xi1, xi2 = steady_profile_of(base, np.linspace(0.0, base.H, N + 1))
+        res = characteristics_simulate(network_of(base), inputs_of(base), xi1, xi2, base.t_end, base.dt_out,
                                        N=N, nz=2)
         outs.append(res.S_out)
     t = res.t
@@ -163,48 +194,16 @@ def reference_outlet(base: Settings | None = None) -> tuple[np.ndarray, np.ndarr
     return t.copy(), S.copy()
 
 
-def relative_rms(S: np.ndarray, S_ref: np.ndarray) -> float:
-    """``sqrt(mean((S - S_ref)^2)) / mean(S_ref)`` (dimensionless)."""
-    S, S_ref = np.asarray(S, float), np.asarray(S_ref, float)
-    return float(np.sqrt(np.mean((S - S_ref) ** 2)) / np.mean(S_ref))
-
-
-def _time(fn, repeats: int) -> tuple[float, object]:
-    out = fn()  # warm-up
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times)), out
-
-
 def run_case(case: Case, base: Settings | None = None, repeats: int = 3) -> BenchRow:
-    """Measure one row: stability, error against the reference, median seconds."""
+    """Measure one row: stability, error against the reference, median seconds (:func:`evaluate`)."""
     base = base or base_settings()
     s = Settings.from_mapping(case.overrides(), base)
-    system = system_of(s)
-    inputs = inputs_of(s)
-    try:
-        x0 = initial_state(s, system)
-        stable = spectrum(system, s.F0, [s.Sin0], x=x0).stable
-    except (SteadyStateError, np.linalg.LinAlgError):
-        x0, stable = None, False
-    error = seconds = None
-    if stable:
-        try:
-            seconds, res = _time(lambda: simulate(system, inputs, x0, s.t_end, s.dt_out), repeats)
-        except SimulationError:
-            seconds, res = None, None
-        if res is not None:
-            t_ref, S_ref = reference_outlet(base)
-            if res.t.shape != t_ref.shape or not np.allclose(res.t, t_ref):
-                raise SimulationError("the method's output grid differs from the reference's")
-            error = relative_rms(res.S_out, S_ref)
-            if not np.isfinite(error):
-                error = seconds = None
+    row = evaluate(s, ("stable", "error", "seconds"), repeats=repeats, reference=_reference(base))
+    error, seconds = row.get("error"), row.get("seconds")
+    if error is None or not np.isfinite(error):
+        error = seconds = None
     return BenchRow(method=case.method, p=case.p, alpha=case.alpha, beta=case.beta, N=case.N,
-                    error=error, seconds=seconds, stable=bool(stable))
+                    error=error, seconds=seconds, stable=bool(row.get("stable", False)))
 
 
 def bench(cases=None, repeats: int = 3, base: Settings | None = None, progress=None) -> list[BenchRow]:
@@ -269,16 +268,17 @@ def rows_to_table(rows) -> str:
     for r in rows:
         ms = None if r.seconds is None else 1e3 * r.seconds
         lines.append(f"{r.method:<12}{_fmt(r.p, 'd'):>4}{_fmt(r.alpha, 'g'):>7}{_fmt(r.beta, 'g'):>6}"
-                     f"{_fmt(r.N, 'd'):>6}{_fmt(r.error, '.3e'):>11}{_fmt(ms, '.2f'):>10}  {'yes' if r.stable else 'NO'}")
+                     f"{_fmt(r.N, 'd'):>6}{_fmt(r.error, '.3e'):>11}{_fmt(ms, '.2f'):>10}  "
+                     f"{'yes' if r.stable else 'NO'}")
     lines.append(f"# error: relative RMS of S_out vs characteristics Richardson {REFERENCE_N} "
                  f"(own error ~{REFERENCE_ERROR:.1e}); ms: median of one simulation")
     return "\n".join(lines) + "\n"
 
 
 def family_of(row: BenchRow) -> str:
-    """Label of the row's family: "collocation (a, b)" or the FD scheme."""
-    if row.method == "collocation":
-        return f"collocation ({row.alpha:g},{row.beta:g})"
+    """Label of the row's family: "collocation (a, b)" (a scheme with Jacobi exponents) or the scheme's name."""
+    if row.alpha is not None and row.beta is not None:
+        return f"{row.method} ({row.alpha:g},{row.beta:g})"
     return row.method
 
 
@@ -288,11 +288,11 @@ def write_plot(rows, path: str, title: str = "Work-precision, Figs 3-4 experimen
     Unstable or failed rows have no point.  Bokeh resources are inlined, so
     the file opens offline.
     """
-    from bokeh.embed import file_html
     from bokeh.models import BasicTickFormatter, ColumnDataSource, FixedTicker, HoverTool
     from bokeh.palettes import Category10
     from bokeh.plotting import figure
-    from bokeh.resources import INLINE
+
+    from fbr_core.studies.pages import write_page
 
     fig = figure(title=title, x_axis_type="log", y_axis_type="log", width=820, height=560,
                  x_axis_label="seconds per simulation (median, in-process)",
@@ -310,7 +310,7 @@ def write_plot(rows, path: str, title: str = "Work-precision, Figs 3-4 experimen
         src = ColumnDataSource(dict(
             seconds=[r.seconds for r in pts], error=[r.error for r in pts],
             size=[f"p={r.p}" if r.p is not None else f"N={r.N}" for r in pts], family=[fam] * len(pts)))
-        dash = "solid" if fam.startswith("collocation") else "dashed"
+        dash = "solid" if getattr(SCHEMES.get(pts[0].method), "family", "") == "collocation" else "dashed"
         fig.line("seconds", "error", source=src, color=colours[k % 10], line_width=2, line_dash=dash,
                  legend_label=fam)
         fig.scatter("seconds", "error", source=src, color=colours[k % 10], size=7, legend_label=fam)
@@ -324,6 +324,4 @@ def write_plot(rows, path: str, title: str = "Work-precision, Figs 3-4 experimen
     fig.yaxis.formatter = BasicTickFormatter(use_scientific=False)
     fig.legend.location = "top_right"
     fig.legend.click_policy = "hide"
-    html = file_html(fig, INLINE, title)
-    with open(path, "w", encoding="utf-8") as fh:
-        fh.write(html)
+    write_page(fig, title, path)

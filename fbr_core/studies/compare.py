@@ -15,18 +15,54 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 
 from fbr_core.analysis.stability import Spectrum
+from fbr_core.errors import SimulationError, SteadyStateError
 from fbr_core.experiment.runner import run, spectrum_of
 from fbr_core.experiment.settings import Settings
 from fbr_core.results import SimulationResult
+from fbr_core.spatial.base import SCHEMES
 
 __all__ = ["SchemeError", "Comparison", "open_loop_settings", "reference_settings", "scheme_error", "compare",
-           "REFERENCE_N", "FD_SCHEMES"]
+           "REFERENCE_N", "FD_SCHEMES", "FD_FAMILY"]
 
 #: cells of the reference grid: its outlet error against N = 1600 is about 2e-5 g/l for the Fig. 3 experiment
 REFERENCE_N = 400
 
-#: finite-difference schemes the comparison offers
-FD_SCHEMES = ("upwind1", "upwind2")
+#: the family of the schemes the comparison sets beside collocation
+FD_FAMILY = "finite differences"
+
+
+class _SchemeNames:
+    """Live tuple-like view of the registered schemes of one family (a scheme registered later shows up)."""
+
+    def __init__(self, family: str):
+        self.family = family
+
+    def _names(self) -> tuple[str, ...]:
+        return SCHEMES.names(lambda spec: spec.family == self.family)
+
+    def __iter__(self):
+        return iter(self._names())
+
+    def __contains__(self, name) -> bool:
+        return name in self._names()
+
+    def __len__(self) -> int:
+        return len(self._names())
+
+    def __getitem__(self, i):
+        return self._names()[i]
+
+    def __eq__(self, other) -> bool:
+        return tuple(self) == tuple(other) if isinstance(other, (tuple, list, _SchemeNames)) else NotImplemented
+
+    __hash__ = None
+
+    def __repr__(self) -> str:
+        return repr(self._names())
+
+
+#: finite-difference schemes the comparison offers: ``SCHEMES.names(where family == "finite differences")``
+FD_SCHEMES = _SchemeNames(FD_FAMILY)
 
 
 @dataclass(frozen=True)
@@ -93,8 +129,6 @@ def scheme_error(s: Settings, reference: SimulationResult) -> SchemeError:
     ``failure`` (with NaN errors) instead of raised, so that the other
     scheme of a comparison still shows.
     """
-    from fbr_core.errors import SimulationError, SteadyStateError
-
     try:
         sp_ = spectrum_of(s)
     except (SteadyStateError, np.linalg.LinAlgError) as exc:
@@ -126,7 +160,8 @@ def compare(s: Settings, fd_scheme: str = "upwind1", reference: SimulationResult
     ----------
     s : Settings
         The experiment; its controller is switched off (flow F0).
-    fd_scheme : {"upwind1", "upwind2"}
+    fd_scheme : str
+        One of :data:`FD_SCHEMES` ("upwind1", "upwind2", or another registered finite-difference scheme).
     reference : SimulationResult, optional
         A precomputed ``run(reference_settings(s, N_ref))`` (it depends only on
         the model, the inputs and the horizon, so callers may cache it).
