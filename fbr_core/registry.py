@@ -37,8 +37,17 @@ class Registry(Generic[T]):
             raise ValueError(f"a {self.kind} name must be an identifier-like word, got {name!r}")
         if name in self._items and not replace:
             raise ValueError(f"a {self.kind} named {name!r} is already registered")
+        previous = self._items.get(name)
         self._items[name] = spec
-        self._changed()
+        try:
+            self._changed()
+        except Exception:  # a listener refused it (e.g. a field declared twice differently): leave no trace
+            if previous is None:
+                del self._items[name]
+            else:
+                self._items[name] = previous
+            self._changed()
+            raise
         return spec
 
     def unregister(self, name: str) -> None:

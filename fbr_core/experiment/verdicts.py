@@ -201,9 +201,9 @@ def assess(s: Settings, controllers=None, max_states: int = DENSE_LIMIT, describ
 
 
 def _assess_loop(sc: Settings, name: str, n_model: int, max_states: int, out: Verdicts, describe) -> None:
-    n = n_model + state_count(sc)
+    n = state_count(sc)  # the linearised loop: the plant's states (and the controller's few)
     if n > max_states:
-        out.closed_loop[name] = (f"not computed: plant and model have {n} states (more than {max_states}); "
+        out.closed_loop[name] = (f"not computed: the plant has {n} states (more than {max_states}); "
                                  "lower N or plant_N")
         return
     try:

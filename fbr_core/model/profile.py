@@ -39,6 +39,11 @@ def living_fixed_root(network: ReactionNetwork, xi2: np.ndarray, guess: np.ndarr
             )
         guess = network.fixed_guess(xi2)
     x1 = np.array(guess, float).reshape(network.n1, -1)
+    if network.fixed_guess is not None:
+        # a washed-out component of the guess (zero where its substrate was absent, e.g. upstream at the
+        # inlet) would keep Newton on the washed-out branch: restart it from the network's own guess
+        fresh = np.asarray(network.fixed_guess(xi2), float).reshape(network.n1, -1)
+        x1 = np.where(x1 > 1e-9 * np.abs(fresh), x1, fresh)
     # Deflated Newton (Farrell, Birkisson & Funke 2015): the washed-out root xi1 = 0 also solves
     # K1 phi = 0 when growth is autocatalytic; G = g (1/|xi1|^2 + 1) removes it from the iteration.
     for _ in range(200):
