@@ -52,15 +52,27 @@ def _settings(args):
     else:
         base = Settings()
     if getattr(args, "settings", None):
-        try:
-            with open(args.settings, encoding="utf-8") as fh:
-                text = fh.read(1_000_001)
-        except OSError as exc:
-            raise InputError("--settings", args.settings, f"a readable JSON file ({exc.strerror})") from None
-        if len(text) > 1_000_000:
-            raise InputError("--settings", args.settings, "a settings file of at most 1 MB")
-        base = settings_from_json(text, base, source=args.settings)
+        base = settings_from_json(_read_settings_file(args.settings), base, source=args.settings)
     return Settings.from_mapping(overrides, base) if overrides else base
+
+
+#: largest settings file read, bytes
+MAX_SETTINGS_BYTES = 1_000_000
+
+
+def _read_settings_file(path: str) -> str:
+    """The text of a settings file: UTF-8 (a byte-order mark is accepted), at most 1 MB."""
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_SETTINGS_BYTES + 1)
+    except OSError as exc:
+        raise InputError("--settings", path, f"a readable JSON file ({exc.strerror})") from None
+    if len(raw) > MAX_SETTINGS_BYTES:
+        raise InputError("--settings", path, "a settings file of at most 1 MB")
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise InputError("--settings", path, f"a UTF-8 text file (byte {exc.start} is not UTF-8)") from None
 
 
 def _cmd_collocation(args):
@@ -81,16 +93,24 @@ def _write(text: str, out: str):
     if out == "-":
         sys.stdout.write(text)
         return
-    with open(out, "w", encoding="utf-8") as fh:
-        fh.write(text)
+    try:
+        with open(out, "w", encoding="utf-8") as fh:
+            fh.write(text)
+    except OSError as exc:
+        raise InputError("--out", out, f"a file that can be written ({exc.strerror})") from None
 
 
 def _check_out(out: str):
+    """Refuse, before any computing, an --out that cannot be written."""
     if out == "-":
         return
     ext = os.path.splitext(out)[1].lower()
     if ext not in (".csv", ".json"):
         raise InputError("--out", out, "a path ending in .csv or .json, or - for CSV on stdout")
+    if os.path.islink(out) and not os.path.exists(out):
+        raise InputError("--out", out, "a file path, not a symbolic link to nothing")
+    if os.path.exists(out) and not os.path.isfile(out):
+        raise InputError("--out", out, "a regular file (this is a directory or a device)")
     folder = os.path.dirname(os.path.abspath(out))
     unwritable = os.path.exists(out) and not os.access(out, os.W_OK)
     if not os.path.isdir(folder) or not os.access(folder, os.W_OK) or unwritable:

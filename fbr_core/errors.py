@@ -17,12 +17,24 @@ __all__ = ["InputError", "SimulationError", "UnstableDiscretisation", "ControlLa
            "Cancelled"]
 
 
+#: longest key or value text an error message repeats; longer ones are cut with their length
+MAX_ECHO = 80
+
+
+def _echo(text: str) -> str:
+    return text if len(text) <= MAX_ECHO else f"{text[:MAX_ECHO // 2]}...({len(text)} characters)"
+
+
 class InputError(ValueError):
-    """A bad input: ``key``, ``value`` and the allowed range in one message."""
+    """A bad input: ``key``, ``value`` and the allowed range in one message (long keys and values cut)."""
 
     def __init__(self, key: str, value: Any, allowed: str):
         self.key, self.value, self.allowed = key, value, allowed
-        super().__init__(f"{key}={value!r} is not allowed: {allowed}")
+        try:
+            shown = repr(value)
+        except ValueError:  # an integer too long for repr
+            shown = "a huge number"
+        super().__init__(f"{_echo(str(key))}={_echo(shown)} is not allowed: {allowed}")
 
 
 class SimulationError(RuntimeError):

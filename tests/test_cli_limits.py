@@ -1,0 +1,89 @@
+"""Bad input at the command line's edges: one line naming the problem, exit 2, before any computing."""
+
+import contextlib
+import io
+import json
+import os
+import time
+
+import pytest
+
+from fbr_core.cli import main
+from fbr_core.errors import MAX_ECHO
+
+
+def _cli(*argv):
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(list(argv))
+    return code, out.getvalue(), err.getvalue()
+
+
+def _settings_file(tmp_path, raw: bytes):
+    p = tmp_path / "s.json"
+    p.write_bytes(raw)
+    return str(p)
+
+
+@pytest.mark.parametrize("raw,needle", [
+    (b'{"p": ' + b"9" * 400 + b"}", "p="),
+    (b"[" * 100_000 + b"]" * 100_000, "nested too deep"),
+    (b'{"p": 5, "x": "\xff"}', "UTF-8"),
+])
+def test_malformed_settings_files_name_the_problem(tmp_path, raw, needle):
+    code, _, err = _cli("simulate", "--settings", _settings_file(tmp_path, raw), "--out", "-")
+    assert code == 2 and needle in err and len(err.splitlines()) == 1 and "internal error" not in err
+
+
+def test_a_settings_file_with_a_byte_order_mark_is_read(tmp_path):
+    path = _settings_file(tmp_path, b'\xef\xbb\xbf{"p": 3, "t_end": 1}')
+    code, out, err = _cli("simulate", "--settings", path, "--out", "-")
+    assert code == 0, err
+    assert out.splitlines()[-1].startswith("1,")
+
+
+def test_a_long_key_is_not_echoed_whole(tmp_path):
+    path = _settings_file(tmp_path, json.dumps({"k" * 500_000: 1}).encode())
+    code, _, err = _cli("simulate", "--settings", path, "--out", "-")
+    assert code == 2 and "500000 characters" in err and len(err) < 2 * MAX_ECHO + 1000
+
+
+@pytest.mark.parametrize("make", ["directory", "dangling", "device_link"])
+def test_an_unwritable_out_is_refused_before_computing(tmp_path, make):
+    target = tmp_path / "out.csv"
+    if make == "directory":
+        target.mkdir()
+    elif make == "dangling":
+        os.symlink(tmp_path / "missing" / "x.csv", target)
+    else:
+        os.symlink("/dev/full", target)
+    t0 = time.perf_counter()
+    # a run of minutes if it were started: refused at once
+    code, _, err = _cli("simulate", "--set", "method=upwind1", "--set", "N=20000", "--set", "t_end=100",
+                        "--set", "dt_out=1", "--out", str(target))
+    assert code == 2 and "--out" in err and time.perf_counter() - t0 < 5
+
+
+@pytest.mark.parametrize("args,key", [
+    (("--scenario", "fig9", "--set", "Ts=1e-6"), "Ts"),
+    (("--scenario", "fig5", "--set", "Ts=0.5", "--set", "delay=1e4"), "delay"),
+    (("--set", "A=1e-300", "--set", "method=characteristics"), "A"),
+    (("--set", "method=characteristics", "--set", "N=20000", "--set", "t_end=1000"), "dt_out"),
+])
+def test_runs_beyond_the_budget_are_refused_naming_the_key(args, key):
+    t0 = time.perf_counter()
+    code, _, err = _cli("simulate", *args, "--out", "-")
+    assert code == 2 and err.startswith(f"fbr: {key}=") and time.perf_counter() - t0 < 5
+
+
+def test_a_marginal_eigenvalue_is_not_called_unstable_and_the_hint_is_not_the_setting_in_use():
+    code, _, err = _cli("simulate", "--set", "kd=0.3499999999", "--set", "alpha=1", "--set", "beta=1", "--out", "-")
+    assert code == 3 and "marginally stable" in err and "e.g. alpha=1, beta=1" not in err
+
+
+def test_the_collocation_hint_never_recommends_the_exponents_in_use():
+    from fbr_core.spatial.base import SCHEMES
+
+    spec = SCHEMES["collocation"]
+    assert "e.g. alpha=0, beta=0" in spec.hint_for({"p": 9, "alpha": 1.0, "beta": 1.0}, None)
+    assert "p <= 7" in spec.hint_for({"p": 9, "alpha": 0.0, "beta": 4.0}, 7)
