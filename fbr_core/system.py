@@ -1,31 +1,185 @@
 """Model + spatial scheme -> a system of ODEs (method of lines).
 
-A spatial scheme is any object with this contract (``Collocation`` and
-``FiniteDifferences`` both satisfy it):
+The scheme is any :class:`~fbr_core.spatial.base.SpatialScheme` (the
+contract is written there, rule by rule).  The state vector is
+``x = [xi1.ravel(), xi2.ravel()]`` with xi1 of shape (n1, M) and xi2 of
+shape (n2, M): component-major.
 
-1. ``z``: positions of the M state nodes (inlet excluded), m; the last is the outlet.
-2. ``D`` (M x M, dense or sparse) and ``d0`` (M,): ``d xi/dz ~ D xi + d0 xi_in``, 1/m.
-3. ``nodes``: all M + 1 positions including the inlet, m.
-4. ``interpolation_matrix(z_eval)``: (nz, M+1) matrix mapping values at
-   ``nodes`` to values at ``z_eval`` (the Lagrange interpolant, or linear).
-5. ``quadrature_weights``: (M+1,) weights for integrals over [0, H], m.
-6. ``sparse`` (bool), ``name`` and ``label`` (str).
-
-The state vector is ``x = [xi1.ravel(), xi2.ravel()]`` with xi1 of shape
-(n1, M) and xi2 of shape (n2, M): component-major.
+The right-hand side has two parts: the kinetics (``network.source_terms``,
+node by node) and the linear part of the flowing components' balance,
+listed once in :attr:`DiscreteSystem.linear_terms` and assembled by
+:class:`LinearTransport`.  Every path reads that one description: the
+vectorised :meth:`~DiscreteSystem.rhs`, the node-major
+:meth:`~DiscreteSystem.rhs_node_major`, the Jacobians, the sparsity
+pattern, :meth:`~DiscreteSystem.flow_derivative`, the plain-float kernels
+of :mod:`fbr_core.solvers.kernels` and the spectrum's triangular shortcut
+(:mod:`fbr_core.analysis.stability`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
 from fbr_core.model.network import ReactionNetwork
+from fbr_core.spatial.base import SpatialScheme
 
-__all__ = ["DiscreteSystem"]
+__all__ = ["DiscreteSystem", "LinearTerm", "LinearTransport"]
+
+
+@dataclass(frozen=True, eq=False)
+class LinearTerm:
+    """One linear term of every flowing component's balance: ``c(F) (D xi2 + d0 xi2_in)``.
+
+    Attributes
+    ----------
+    name : str
+        What the term models ("advection", "dispersion").
+    D : ndarray or scipy sparse matrix, shape (M, M)
+        The operator on the state nodes.
+    d0 : ndarray, shape (M,)
+        Its column of the inlet value.
+    flow_scaled : bool
+        True: ``c(F) = -(F/A)`` and ``D``, ``d0`` are in 1/m (advection, ``D`` the
+        scheme's d/dz).  False: ``c = 1`` and ``D``, ``d0`` are in 1/h (an
+        F-independent term, e.g. axial dispersion ``Dax (D2 xi2 + d20 xi2_in)``
+        gives ``D = Dax D2``, ``d0 = Dax d20``).
+    """
+
+    name: str
+    D: Any
+    d0: np.ndarray
+    flow_scaled: bool = True
+
+
+class _Operator:
+    """``xi2 -> D xi2 + d0 xi2_in`` for every flowing component, applied the cheapest way for D's structure."""
+
+    def __init__(self, terms, sparse: bool):
+        if len(terms) == 1:
+            D, d0 = terms[0].D, np.asarray(terms[0].d0, float)
+        else:
+            D, d0 = sum(_matrix(t.D, sparse) for t in terms), sum(np.asarray(t.d0, float) for t in terms)
+        self.D, self.d0 = _matrix(D, sparse), d0
+        self.bands = _bands_of(self.D) if sparse else None
+        self._DT = None if sparse else np.ascontiguousarray(self.D.T)
+
+    def apply(self, xi2: np.ndarray, xi2_in: np.ndarray) -> np.ndarray:
+        """``D xi2 + d0 xi2_in`` at the state nodes, shape (n2, M), for xi2 (n2, M) and xi2_in (n2,)."""
+        if self.bands is not None:
+            out = np.zeros(xi2.shape)
+            M = xi2.shape[1]
+            for k, d in self.bands:
+                if k == 0:
+                    out += d * xi2
+                elif k > 0:
+                    out[:, k:] += d * xi2[:, : M - k]
+                else:
+                    out[:, : M + k] += d * xi2[:, -k:]
+        elif self._DT is not None:
+            out = xi2 @ self._DT
+        else:
+            out = (self.D @ xi2.T).T
+        out += xi2_in[:, None] * self.d0
+        return out
+
+
+def _matrix(D, sparse: bool):
+    """D as CSR (``sparse``) or as a float ndarray."""
+    if sparse:
+        return D.tocsr() if sp.issparse(D) else sp.csr_matrix(D)
+    return np.asarray(D.toarray() if sp.issparse(D) else D, float)
+
+
+def _bands_of(D: sp.csr_matrix) -> list:
+    """D as diagonals ``[(k, d_k)]``: ``D[i, i - k] = d_k[min(i, i - k)]`` (k < 0 above the diagonal).
+
+    A finite-difference operator has a few diagonals; applying it by slicing
+    avoids the per-call overhead of a sparse product.
+    """
+    coo = D.tocoo()
+    M = D.shape[0]
+    lags = coo.row - coo.col
+    bands = []
+    for k in np.unique(lags):
+        sel = lags == k
+        d = np.zeros(M - abs(int(k)))
+        d[np.minimum(coo.row[sel], coo.col[sel])] = coo.data[sel]
+        bands.append((int(k), d))
+    return bands
+
+
+class LinearTransport:
+    """The linear part of every flowing component's balance: ``-(F/A) (Df xi2 + df xi2_in) + (Dc xi2 + dc xi2_in)``.
+
+    ``Df``, ``df`` sum the flow-scaled :class:`LinearTerm` s (advection),
+    ``Dc``, ``dc`` the others (absent today).  The same operator acts on
+    each flowing component.
+
+    Parameters
+    ----------
+    terms : sequence of LinearTerm
+        At least one flow-scaled term (the flowing components flow).
+    A : float
+        Cross-section, m^2.
+    """
+
+    def __init__(self, terms, A: float):
+        terms = tuple(terms)
+        flow = [t for t in terms if t.flow_scaled]
+        fixed = [t for t in terms if not t.flow_scaled]
+        if not flow:
+            raise ValueError("the linear terms need a flow-scaled one (advection)")
+        self.terms, self.A = terms, float(A)
+        self.sparse = all(sp.issparse(t.D) for t in terms)
+        self.flow = _Operator(flow, self.sparse)
+        self.fixed = _Operator(fixed, self.sparse) if fixed else None
+        #: (flow_scaled, operator) of every group present
+        self.groups = ((True, self.flow),) + (((False, self.fixed),) if fixed else ())
+
+    def __call__(self, xi2: np.ndarray, xi2_in: np.ndarray, F: float) -> np.ndarray:
+        """The linear part of ``d xi2/dt`` at flow F (m^3/h), shape (n2, M), g/l/h."""
+        out = self.flow.apply(xi2, xi2_in)
+        out *= self.scale(True, F)
+        if self.fixed is not None:
+            out += self.fixed.apply(xi2, xi2_in)
+        return out
+
+    def scale(self, flow_scaled: bool, F: float) -> float:
+        """The coefficient of a group at flow F (m^3/h): ``-(F/A)`` (m/h) for the flow-scaled terms, else 1."""
+        return -(F / self.A) if flow_scaled else 1.0
+
+    def flow_derivative(self, xi2: np.ndarray, xi2_in: np.ndarray) -> np.ndarray:
+        """d/dF of :meth:`__call__`: ``-(1/A) (Df xi2 + df xi2_in)``, shape (n2, M), g/l/h per m^3/h."""
+        return -(1.0 / self.A) * self.flow.apply(xi2, xi2_in)
+
+    def matrix(self, F: float):
+        """The (M, M) operator on each flowing component at flow F (m^3/h), 1/h: dense, or CSR when sparse."""
+        L = self.scale(True, F) * self.flow.D
+        return L if self.fixed is None else L + self.fixed.D
+
+    @cached_property
+    def pattern(self) -> sp.csr_matrix:
+        """Nonzero pattern (1.0 entries) of the operator, the union over the terms, (M, M)."""
+        P = sum((sp.csr_matrix(op.D) != 0).astype(float) for _, op in self.groups)
+        return (P != 0).astype(float) if len(self.groups) > 1 else P
+
+    @cached_property
+    def lower_triangular(self) -> bool:
+        """True when no term couples a node to a downstream one (the operator is lower triangular)."""
+        return sp.triu(self.pattern, k=1).nnz == 0
+
+    @cached_property
+    def lags(self) -> tuple[int, int] | None:
+        """(lowest, highest) diagonal ``i - j`` of the operator, or None when it is dense."""
+        if not self.sparse:
+            return None
+        ks = [k for _, op in self.groups for k, _ in op.bands] or [0]
+        return min(min(ks), 0), max(max(ks), 0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -36,12 +190,12 @@ class DiscreteSystem:
     ----------
     network : ReactionNetwork
         The model.
-    scheme : Collocation or FiniteDifferences
+    scheme : SpatialScheme
         The spatial method (its H must equal the network's).
     """
 
     network: ReactionNetwork
-    scheme: object
+    scheme: SpatialScheme
 
     def __post_init__(self):
         if abs(self.scheme.nodes[-1] - self.network.H) > 1e-12 * self.network.H:
@@ -61,9 +215,9 @@ class DiscreteSystem:
 
     @cached_property
     def _layout(self):
-        """(n1, n2, M, n1 * M, n, d0, A): the constants of the right-hand side, looked up once."""
+        """(n1, n2, M, n1 * M, n): the sizes of the right-hand side, looked up once."""
         net = self.network
-        return (net.n1, net.n2, self.M, net.n1 * self.M, self.n, np.asarray(self.scheme.d0, float), float(net.A))
+        return net.n1, net.n2, self.M, net.n1 * self.M, self.n
 
     @property
     def label(self) -> str:
@@ -86,65 +240,43 @@ class DiscreteSystem:
         """Index in x of flowing component ``component`` at the outlet."""
         return self.network.n1 * self.M + component * self.M + self.M - 1
 
+    # --- the linear part: declared once, read by every path ---
     @cached_property
-    def _D(self):
-        D = self.scheme.D
-        return D.tocsr() if sp.issparse(D) else np.asarray(D)
+    def linear_terms(self) -> tuple[LinearTerm, ...]:
+        """The linear terms of the flowing components' balance: the one place such a model term is added.
 
-    @cached_property
-    def _bands(self):
-        """D as diagonals ``[(k, d_k)]`` with ``D[i, i - k] = d_k[i - k]`` (k >= 0), or None when D is dense.
-
-        A finite-difference D has a few sub-diagonals; applying it by slicing
-        avoids the per-call overhead of a sparse product.
+        Today the advection ``-(F/A) d xi2/dz`` with the scheme's ``D``,
+        ``d0``.  An F-independent term (axial dispersion ``Dax (D2 xi2 +
+        d20 xi2_in)``) is one more ``LinearTerm(..., flow_scaled=False)``
+        here; :attr:`transport_operator` carries it to every path.
         """
-        D = self._D
-        if not sp.issparse(D):
-            return None
-        coo = D.tocoo()
-        lags = coo.row - coo.col
-        if np.any(lags < 0):
-            return None
-        bands = []
-        for k in np.unique(lags):
-            d = np.zeros(self.M - int(k))
-            sel = lags == k
-            d[coo.col[sel]] = coo.data[sel]
-            bands.append((int(k), d))
-        return bands
+        return (LinearTerm("advection", self.scheme.D, self.scheme.d0, flow_scaled=True),)
 
     @cached_property
-    def _DT(self):
-        D = self._D
-        return None if sp.issparse(D) else np.ascontiguousarray(D.T)
+    def transport_operator(self) -> LinearTransport:
+        """:attr:`linear_terms` assembled (see :class:`LinearTransport`)."""
+        return LinearTransport(self.linear_terms, self.network.A)
+
+    def transport(self, xi2: np.ndarray, xi2_in: np.ndarray) -> np.ndarray:
+        """The flow-scaled terms without their factor ``-(F/A)``: discrete ``d xi2/dz``, shape (n2, M), g/l/m."""
+        return self.transport_operator.flow.apply(xi2, xi2_in)
+
+    def flow_derivative(self, x: np.ndarray, xi2_in) -> np.ndarray:
+        """d(rhs)/dF at state x, (n,), g/l/h per m^3/h: ``-(1/A) d xi2/dz`` on the flowing rows, 0 elsewhere."""
+        _, xi2 = self.unpack(x)
+        dF = np.zeros(self.n)
+        dF[self._layout[3] :] = self.transport_operator.flow_derivative(xi2, np.asarray(xi2_in, float)).ravel()
+        return dF
 
     # --- right-hand side ---
-    def transport(self, xi2: np.ndarray, xi2_in: np.ndarray) -> np.ndarray:
-        """Discrete ``d xi2/dz`` at the state nodes, shape (n2, M), g/l/m."""
-        bands = self._bands
-        if bands is not None:
-            grad = np.zeros(xi2.shape)
-            for k, d in bands:
-                if k == 0:
-                    grad += d * xi2
-                else:
-                    grad[:, k:] += d * xi2[:, :-k]
-        elif self._DT is not None:
-            grad = xi2 @ self._DT
-        else:
-            grad = (self._D @ xi2.T).T
-        grad += xi2_in[:, None] * self._layout[5]
-        return grad
-
     def rhs(self, t: float, x: np.ndarray, F: float, xi2_in: np.ndarray) -> np.ndarray:
         """dx/dt, g/l/h, for flow ``F`` (m^3/h) and inlet concentrations ``xi2_in`` (n2,), g/l."""
-        n1, n2, M, k, n, _, A = self._layout
+        n1, n2, M, k, n = self._layout
         xi2 = x[k:].reshape(n2, M)
         s1, s2 = self.network.source_terms(x[:k].reshape(n1, M), xi2)
         out = np.empty(n)
         out[:k] = s1.ravel()
-        d2 = self.transport(xi2, np.asarray(xi2_in, float))
-        d2 *= -(F / A)
+        d2 = self.transport_operator(xi2, np.asarray(xi2_in, float), F)
         d2 += s2
         out[k:] = d2.ravel()
         return out
@@ -158,48 +290,50 @@ class DiscreteSystem:
 
     @cached_property
     def band_widths(self) -> tuple[int, int] | None:
-        """(lower, upper) bandwidths of the Jacobian in node-major order, or None if D is not banded."""
-        if self._bands is None:
+        """(lower, upper) bandwidths of the Jacobian in node-major order, or None if the operator is dense."""
+        lags = self.transport_operator.lags
+        if lags is None:
             return None
         c = self.network.n1 + self.network.n2
-        kmax = max(k for k, _ in self._bands)
-        return max(kmax * c, c - 1), c - 1
+        return max(lags[1] * c, c - 1), max(-lags[0] * c, c - 1)
 
     def rhs_node_major(self, y: np.ndarray, F: float, xi2_in: np.ndarray) -> np.ndarray:
         """:meth:`rhs` for a node-major state ``y = x[node_order]``, returned node-major."""
-        n1, n2, M, _, _, _, A = self._layout
+        n1, n2, M, _, _ = self._layout
         Y = y.reshape(M, n1 + n2)
         xi2 = Y[:, n1:].T
         s1, s2 = self.network.source_terms(Y[:, :n1].T, xi2)
         out = np.empty((M, n1 + n2))
         out[:, :n1] = s1.T
-        d2 = self.transport(xi2, xi2_in)
-        d2 *= -(F / A)
+        d2 = self.transport_operator(xi2, xi2_in, F)
         d2 += s2
         out[:, n1:] = d2.T
         return out.ravel()
 
     @cached_property
     def _banded_index(self):
-        """Flat indices into the (ml + mu + 1, n) LAPACK band storage of the reaction and transport entries."""
-        net = self.network
-        n1, n2, M = net.n1, net.n2, self.M
+        """Flat indices into the (ml + mu + 1, n) LAPACK band storage of the reaction and linear entries.
+
+        Returns ``(shape, reac, linear)`` with ``linear`` a list of
+        ``(flow_scaled, index, values)``, one per diagonal and flowing component.
+        """
+        n1, n2, M, _, width = self._layout
         c = n1 + n2
         ml, mu = self.band_widths
-        width = self.n
         node = np.arange(M)
         reac = np.empty((c, c, M), dtype=np.intp)
         for a in range(c):
             for b in range(c):
                 row, col = node * c + a, node * c + b
                 reac[a, b] = (row - col + mu) * width + col
-        trans = []
-        for k, d in self._bands:
-            i = np.arange(k, M)
-            for comp in range(n2):
-                row, col = i * c + n1 + comp, (i - k) * c + n1 + comp
-                trans.append(((row - col + mu) * width + col, d))
-        return (ml + mu + 1, width), reac, trans
+        linear = []
+        for flow_scaled, op in self.transport_operator.groups:
+            for k, d in op.bands:
+                i = np.arange(max(k, 0), M + min(k, 0))
+                for comp in range(n2):
+                    row, col = i * c + n1 + comp, (i - k) * c + n1 + comp
+                    linear.append((flow_scaled, (row - col + mu) * width + col, d))
+        return (ml + mu + 1, width), reac, linear
 
     def jacobian_banded(self, y: np.ndarray, F: float) -> np.ndarray:
         """d(rhs)/dx in node-major order at a node-major state y, as LAPACK band storage.
@@ -207,17 +341,16 @@ class DiscreteSystem:
         ``J[i - j + mu, j] = d rhs_i / d y_j`` with ``(ml, mu) = band_widths``;
         shape (ml + mu + 1, n).
         """
-        net = self.network
-        n1, M = net.n1, self.M
-        Y = y.reshape(M, n1 + net.n2)
+        n1, n2, M, _, _ = self._layout
+        Y = y.reshape(M, n1 + n2)
         blocks = self._reaction_blocks(Y[:, :n1].T, Y[:, n1:].T)
-        shape, reac, trans = self._banded_index
+        shape, reac, linear = self._banded_index
         out = np.zeros(shape)
         flat = out.reshape(-1)
         flat[reac.ravel()] = blocks.ravel()
-        scale = -(F / net.A)
-        for idx, d in trans:
-            flat[idx] += scale * d
+        scale = self.transport_operator.scale
+        for flow_scaled, idx, d in linear:
+            flat[idx] += scale(flow_scaled, F) * d
         return out
 
     def _reaction_blocks(self, xi1, xi2):
@@ -229,45 +362,38 @@ class DiscreteSystem:
         return np.einsum("ar,rbj->abj", K, Jr)
 
     def jacobian(self, x: np.ndarray, F: float):
-        """d(rhs)/dx at x: dense ndarray for collocation, CSC sparse for finite differences."""
-        net = self.network
-        n1, n2, M = net.n1, net.n2, self.M
+        """d(rhs)/dx at x: dense ndarray for a dense operator (collocation), CSC sparse for a sparse one."""
+        n1, n2, M, _, n = self._layout
         xi1, xi2 = self.unpack(x)
         blocks = self._reaction_blocks(xi1, xi2)  # (n1+n2, n1+n2, M)
         ncomp = n1 + n2
-        if self.scheme.sparse:
-            rows, cols, vals = [], [], []
+        L = self.transport_operator.matrix(F)
+        if sp.issparse(L):
             idx = np.arange(M)
-            for a in range(ncomp):
-                for b in range(ncomp):
-                    rows.append(a * M + idx)
-                    cols.append(b * M + idx)
-                    vals.append(blocks[a, b])
-            Jreac = sp.csr_matrix(
-                (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(self.n, self.n)
-            )
-            T = sp.block_diag([sp.csr_matrix((n1 * M, n1 * M))] + [-(F / net.A) * self._D] * n2, format="csr")
+            rows = [a * M + idx for a in range(ncomp) for b in range(ncomp)]
+            cols = [b * M + idx for a in range(ncomp) for b in range(ncomp)]
+            Jreac = sp.csr_matrix((blocks.reshape(-1), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+            T = sp.block_diag([sp.csr_matrix((n1 * M, n1 * M))] + [L] * n2, format="csr")
             return (Jreac + T).tocsc()
-        J = np.zeros((self.n, self.n))
+        J = np.zeros((n, n))
         for a in range(ncomp):
             for b in range(ncomp):
                 J[a * M : (a + 1) * M, b * M : (b + 1) * M] = np.diag(blocks[a, b])
         for c in range(n2):
             s = (n1 + c) * M
-            J[s : s + M, s : s + M] -= (F / net.A) * self._D
+            J[s : s + M, s : s + M] += L
         return J
 
     @cached_property
     def jac_sparsity(self):
         """Sparsity pattern of the Jacobian (for SciPy's finite-difference Jacobian)."""
-        n1, n2, M = self.network.n1, self.network.n2, self.M
+        n1, n2, M, _, _ = self._layout
         ncomp = n1 + n2
         eye = sp.identity(M, format="csr")
-        D = self._D
-        Dp = (sp.csr_matrix(D) != 0).astype(float)
+        P = self.transport_operator.pattern
         blocks = [[eye for _ in range(ncomp)] for _ in range(ncomp)]
         for c in range(n2):
-            blocks[n1 + c][n1 + c] = ((eye + Dp) != 0).astype(float)
+            blocks[n1 + c][n1 + c] = ((eye + P) != 0).astype(float)
         return sp.bmat(blocks, format="csr")
 
     # --- evaluation along the bed ---
@@ -301,15 +427,8 @@ class DiscreteSystem:
         return out.reshape(values.shape[:-1] + (-1,))
 
     def extrapolate_inlet(self, values: np.ndarray) -> np.ndarray:
-        """Value at z = 0 of a field known only at the state nodes (fixed components)."""
-        z = self.scheme.z
-        if self.scheme.sparse:
-            # linear extrapolation from the first two grid points
-            return 2.0 * values[..., 0] - values[..., 1]
-        from fbr_core.spatial.collocation import lagrange_matrix
-
-        w = lagrange_matrix(z, np.array([0.0]))[0]
-        return values @ w
+        """Value at z = 0 of a field known only at the state nodes (fixed components): the scheme's rule 5."""
+        return self.scheme.extrapolate_inlet(values)
 
 
 def _apply_sparse_rows(L: sp.csr_matrix, V: np.ndarray) -> np.ndarray:

@@ -1,12 +1,16 @@
 """Spectrum of a discretised system linearised at its discrete steady state.
 
-For upwind finite differences every node depends only on itself and on
-upstream nodes, so in node-major order the Jacobian is block lower
-triangular and its eigenvalues are those of the (n1+n2) x (n1+n2) diagonal
-blocks: exact and O(N).  (A dense eigensolver would be wrong here, not only
-slow: the upwind transport matrix is nearly a Jordan block, and LAPACK's
-eigenvalues of it scatter by about 1 1/h for N = 30.)  For collocation (dense, a few dozen states) the
-full eigenvalue problem is solved.
+When the system's whole linear operator (every term of
+:attr:`~fbr_core.system.DiscreteSystem.linear_terms`, as
+:attr:`~fbr_core.system.LinearTransport.lower_triangular` reports it) couples
+each node only to itself and to upstream nodes, as upwind finite
+differences do, the Jacobian in node-major order is block lower triangular
+and its eigenvalues are those of the (n1+n2) x (n1+n2) diagonal blocks:
+exact and O(N).  (A dense eigensolver would be wrong here, not only slow:
+the upwind transport matrix is nearly a Jordan block, and LAPACK's
+eigenvalues of it scatter by about 1 1/h for N = 30.)  Otherwise
+(collocation: dense, a few dozen states; or a term that couples
+downstream nodes, such as dispersion) the full eigenvalue problem is solved.
 """
 
 from __future__ import annotations
@@ -55,16 +59,10 @@ class Spectrum:
         return f"{self.label}: {word} (max Re lambda = {self.max_real:.4g} 1/h)"
 
 
-def _is_lower_triangular(D) -> bool:
-    if sp.issparse(D):
-        return sp.triu(D, k=1).nnz == 0
-    return not np.any(np.triu(np.asarray(D), k=1))
-
-
 def eigenvalues_at(system: DiscreteSystem, x: np.ndarray, F: float) -> np.ndarray:
     """Eigenvalues of the Jacobian of ``system`` at state x and flow F (m^3/h)."""
     J = system.jacobian(x, F)
-    if _is_lower_triangular(system.scheme.D):
+    if system.transport_operator.lower_triangular:
         n1, n2, M = system.network.n1, system.network.n2, system.M
         c = n1 + n2
         Js = sp.csr_matrix(J) if not sp.issparse(J) else J

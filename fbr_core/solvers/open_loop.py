@@ -143,8 +143,8 @@ def simulate(system: DiscreteSystem, inputs: Inputs, x0: np.ndarray, t_end: floa
     x = x0
     stats = {"nfev": 0, "njev": 0, "nlu": 0}
     start = time.perf_counter()
-    # a few collocation nodes: the right-hand side in plain floats (fbr_core.fused), built once per run
-    make_fast = open_loop_rhs(system) if meth == "LSODA" and system.band_widths is None else None
+    # a dense system: the right-hand side in plain floats (fbr_core.solvers.kernels), built once per run
+    make_fast = open_loop_rhs(system) if meth == "LSODA" else None
     for a, b in zip(edges[:-1], edges[1:]):
         if b <= a:
             continue
@@ -192,7 +192,7 @@ def _gave_up(system, meth, a, b, message):
 def _lsoda_segment(system, inputs, x, a, b, t_eval, rtol, atol, stats, make_fast=None):
     """Integrate (a, b] by LSODA; returns the states at t_eval, shape (len(t_eval), n).
 
-    ``make_fast`` is :func:`fbr_core.fused.open_loop_rhs` of a dense system, or None.
+    ``make_fast`` is :func:`fbr_core.solvers.kernels.open_loop_rhs` of a dense system, or None.
     """
     Ff, F_const = segment_input(inputs.F, a, b)
     inlet = segment_inlet(inputs, a, b)
