@@ -1,29 +1,12 @@
-"""Plant + controller: closed-loop simulation and the linearised stability verdict.
+"""The linearised closed loop: its spectrum at an operating point.
 
-The loop reads as the three lines of any control textbook::
-
-    m = sensor.measure(x_plant, S_in)        # the controller's view of the plant
-    F = digital.clip(controller.law(m))      # the flow asked for, within [Fmin, Fmax]
-    x_plant' = plant.rhs(x_plant, F, S_in)   # the plant, any discretisation
-
-The plant (a :class:`~fbr_core.discretise.DiscreteSystem`) is not the
-controller's model: the sensor interpolates the plant's profile at the
-controller's own nodes (see :class:`~fbr_core.controllers.digital.Sensor`).
-
-* Continuous controller (Ts = 0): one ODE for the joint state
-  ``[x_plant, x_controller]``, integrated by DOP853 for a collocation plant
-  (a few dozen non-stiff states) or by BDF with the joint sparsity pattern
-  for a finite-difference plant (stiff), split at every breakpoint of the
-  inlet and the setpoint.
-* Sampled controller (Ts > 0): at each t_k = k Ts the sensor is read (with
-  noise and delay), F_k is computed, clipped and held; over [t_k, t_k+1) the
-  plant and the controller's own states are integrated together with the
-  measurements held (the controller's ODEs are thus discretised exactly for
-  held inputs, and the loop tends to the continuous one as Ts -> 0).
-
-:func:`closed_loop_spectrum` linearises plant + controller at an operating
-point: the eigenvalues of the joint Jacobian for Ts = 0, the multipliers of
-the one-period map (zero-order hold, exact matrix exponential) for Ts > 0.
+:func:`closed_loop_spectrum` linearises plant + sensor + controller (any
+controller following the contract of :mod:`fbr_core.control.base`: its law
+and its dynamics are differentiated by central finite differences) at an
+operating point: the eigenvalues of the joint Jacobian for Ts = 0, the
+multipliers of the one-period map (zero-order hold, exact matrix
+exponential) for Ts > 0.  The loop it linearises is the one
+:func:`fbr_core.solvers.closed_loop.simulate_closed_loop` integrates.
 """
 
 from __future__ import annotations
@@ -38,7 +21,7 @@ from fbr_core.analysis.operating import flow_derivative
 from fbr_core.control.sensor import Sensor
 from fbr_core.system import DiscreteSystem
 
-__all__ = ["ClosedLoopSpectrum", "closed_loop_spectrum"]
+__all__ = ["ClosedLoopSpectrum", "LinearLoop", "closed_loop_spectrum", "linearise_loop"]
 
 
 @dataclass(frozen=True)
@@ -82,9 +65,86 @@ def _fd(fun, v, h_rel=1e-6):
     return J
 
 
+@dataclass(frozen=True)
+class LinearLoop:
+    """Plant, sensor and controller linearised at an operating point (dense arrays).
+
+    With n plant states, nc controller states and nm measurements:
+
+    Attributes
+    ----------
+    A : ndarray (n, n)
+        d x_plant' / d x_plant, 1/h.
+    B : ndarray (n,)
+        d x_plant' / d F, g/l/h per m^3/h.
+    mx : ndarray (nm, n)
+        d m / d x_plant (the sensor, dimensionless).
+    F_c, F_m : ndarray (nc,), (nm,)
+        d F_law / d xc and d F_law / d m.
+    g_c, g_m, g_F : ndarray (nc, nc), (nc, nm), (nc,)
+        d xc' / d xc, d xc' / d m and d xc' / d F (the applied and the asked flow moved together).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    mx: np.ndarray
+    F_c: np.ndarray
+    F_m: np.ndarray
+    g_c: np.ndarray
+    g_m: np.ndarray
+    g_F: np.ndarray
+
+    @property
+    def sizes(self) -> tuple[int, int, int]:
+        """(n, nc, nm)."""
+        return self.A.shape[0], self.g_c.shape[0], self.mx.shape[0]
+
+
+def linearise_loop(plant: DiscreteSystem, sensor: Sensor, controller, x_op: np.ndarray, xc_op: np.ndarray,
+                   F_op: float, r: float, xin: np.ndarray) -> LinearLoop:
+    """The loop's partial derivatives at (x_op, xc_op, F_op), setpoint ``r`` (g/l), inlet ``xin`` (n2,), g/l.
+
+    The plant's by its Jacobian and :func:`flow_derivative`, the sensor's
+    by :meth:`Sensor.state_matrix`, the controller's (``law`` and
+    ``derivative``, at t = 0) by central differences.
+    """
+    A = plant.jacobian(x_op, F_op)
+    A = A.toarray() if sp.issparse(A) else np.array(A, float)
+    B = flow_derivative(plant, x_op, xin)
+    m_op = sensor.measure(x_op, xin[sensor.component])
+    xc_op = np.asarray(xc_op, float)
+    return LinearLoop(
+        A=A, B=B, mx=sensor.state_matrix(),
+        F_c=_fd(lambda v: controller.law(0.0, v, m_op, r), xc_op)[0],
+        F_m=_fd(lambda v: controller.law(0.0, xc_op, v, r), m_op)[0],
+        g_c=_fd(lambda v: controller.derivative(0.0, v, m_op, r, F_op, F_op), xc_op),
+        g_m=_fd(lambda v: controller.derivative(0.0, xc_op, v, r, F_op, F_op), m_op),
+        g_F=_fd(lambda v: controller.derivative(0.0, xc_op, m_op, r, v[0], v[0]), np.array([F_op]))[:, 0],
+    )
+
+
 def closed_loop_spectrum(plant: DiscreteSystem, sensor: Sensor, controller, x_op: np.ndarray, xc_op: np.ndarray,
                          F_op: float, r: float, xi2_in, Ts: float = 0.0, max_states: int = 4000) -> ClosedLoopSpectrum:
     """Linearised closed loop at the operating point (x_op, xc_op, F_op) with setpoint r (g/l).
+
+    Parameters
+    ----------
+    plant, sensor, controller
+        As for :func:`~fbr_core.solvers.closed_loop.simulate_closed_loop`.
+    x_op : ndarray (n,)
+        The plant's steady state, g/l.
+    xc_op : ndarray (nc,)
+        The controller's state in equilibrium there.
+    F_op : float
+        The flow there, m^3/h.
+    r : float
+        Setpoint, g/l.
+    xi2_in : array_like (n2,)
+        Inlet concentrations, g/l.
+    Ts : float
+        Sampling period, h (0: continuous).
+    max_states : int
+        Largest n + nc for the dense eigenproblem (a ValueError beyond).
 
     The flow bounds are not active at an operating point; the analyser delay
     and the noise are not part of the linear verdict.
@@ -94,39 +154,37 @@ def closed_loop_spectrum(plant: DiscreteSystem, sensor: Sensor, controller, x_op
         raise ValueError(f"the closed-loop verdict needs a dense {n + nc}-state eigenproblem; "
                          f"use a plant with fewer than {max_states} states")
     xin = np.asarray(xi2_in, float).reshape(-1)
-    comp = sensor.component
-    A = plant.jacobian(x_op, F_op)
-    A = A.toarray() if sp.issparse(A) else np.array(A, float)
-    B = flow_derivative(plant, x_op, xin)
-    mx = np.zeros((sensor.n, n))
-    sl = sensor._slice
-    mx[:, sl] = sensor.L[:, 1:] if not sensor.identity else np.eye(sensor.n)[:, 1:]
-    m_op = sensor.measure(x_op, xin[comp])
-    xc_op = np.asarray(xc_op, float)
-    nm = m_op.size
-    F_c = _fd(lambda v: controller.law(0.0, v, m_op, r), xc_op)[0]
-    F_m = _fd(lambda v: controller.law(0.0, xc_op, v, r), m_op)[0]
-    g_c = _fd(lambda v: controller.derivative(0.0, v, m_op, r, F_op, F_op), xc_op)
-    g_m = _fd(lambda v: controller.derivative(0.0, xc_op, v, r, F_op, F_op), m_op)
-    g_F = _fd(lambda v: controller.derivative(0.0, xc_op, m_op, r, v[0], v[0]), np.array([F_op]))[:, 0]
+    lin = linearise_loop(plant, sensor, controller, x_op, xc_op, F_op, r, xin)
     if Ts == 0:
-        J = np.block([[A + np.outer(B, F_m @ mx), np.outer(B, F_c)],
-                      [np.outer(g_F, F_m @ mx) + g_m @ mx, g_c + np.outer(g_F, F_c)]])
-        ev = np.linalg.eigvals(J)
-        mr = float(np.max(ev.real))
-        return ClosedLoopSpectrum(ev, None, mr, bool(mr < -1e-9), 0.0, float(F_op))
+        return _continuous_spectrum(lin, F_op)
+    return _sampled_spectrum(lin, Ts, F_op)
+
+
+def _continuous_spectrum(lin: LinearLoop, F_op: float) -> ClosedLoopSpectrum:
+    """Eigenvalues of the joint Jacobian d[x_plant', xc']/d[x_plant, xc] with F = F_law(xc, m(x_plant))."""
+    F_x = lin.F_m @ lin.mx
+    J = np.block([[lin.A + np.outer(lin.B, F_x), np.outer(lin.B, lin.F_c)],
+                  [np.outer(lin.g_F, F_x) + lin.g_m @ lin.mx, lin.g_c + np.outer(lin.g_F, lin.F_c)]])
+    ev = np.linalg.eigvals(J)
+    mr = float(np.max(ev.real))
+    return ClosedLoopSpectrum(ev, None, mr, bool(mr < -1e-9), 0.0, float(F_op))
+
+
+def _sampled_spectrum(lin: LinearLoop, Ts: float, F_op: float) -> ClosedLoopSpectrum:
+    """Multipliers of the one-period map: F and m held over [t_k, t_k + Ts), exact exponential of the hold."""
+    n, nc, nm = lin.sizes
     N = n + nc + 1 + nm
-    Mx = np.zeros((N, N))
-    Mx[:n, :n] = A
-    Mx[:n, n + nc] = B
-    Mx[n : n + nc, n : n + nc] = g_c
-    Mx[n : n + nc, n + nc] = g_F
-    Mx[n : n + nc, n + nc + 1 :] = g_m
+    Mx = np.zeros((N, N))  # d/dt of [x_plant, xc, F, m] with F and m held
+    Mx[:n, :n] = lin.A
+    Mx[:n, n + nc] = lin.B
+    Mx[n : n + nc, n : n + nc] = lin.g_c
+    Mx[n : n + nc, n + nc] = lin.g_F
+    Mx[n : n + nc, n + nc + 1 :] = lin.g_m
     Phi = sla.expm(Mx * Ts)
-    Kf = np.zeros((1 + nm, n + nc))
-    Kf[0, :n] = F_m @ mx
-    Kf[0, n:] = F_c
-    Kf[1:, :n] = mx
+    Kf = np.zeros((1 + nm, n + nc))  # [F_k, m_k] from the state at t_k
+    Kf[0, :n] = lin.F_m @ lin.mx
+    Kf[0, n:] = lin.F_c
+    Kf[1:, :n] = lin.mx
     Map = Phi[: n + nc, : n + nc] + Phi[: n + nc, n + nc :] @ Kf
     mu = np.linalg.eigvals(Map)
     with np.errstate(divide="ignore"):

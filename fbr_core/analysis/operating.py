@@ -1,29 +1,11 @@
-"""Plant + controller: closed-loop simulation and the linearised stability verdict.
+"""Operating points of the plant: the flow and steady state that give a wanted outlet, and d(rhs)/dF.
 
-The loop reads as the three lines of any control textbook::
-
-    m = sensor.measure(x_plant, S_in)        # the controller's view of the plant
-    F = digital.clip(controller.law(m))      # the flow asked for, within [Fmin, Fmax]
-    x_plant' = plant.rhs(x_plant, F, S_in)   # the plant, any discretisation
-
-The plant (a :class:`~fbr_core.discretise.DiscreteSystem`) is not the
-controller's model: the sensor interpolates the plant's profile at the
-controller's own nodes (see :class:`~fbr_core.controllers.digital.Sensor`).
-
-* Continuous controller (Ts = 0): one ODE for the joint state
-  ``[x_plant, x_controller]``, integrated by DOP853 for a collocation plant
-  (a few dozen non-stiff states) or by BDF with the joint sparsity pattern
-  for a finite-difference plant (stiff), split at every breakpoint of the
-  inlet and the setpoint.
-* Sampled controller (Ts > 0): at each t_k = k Ts the sensor is read (with
-  noise and delay), F_k is computed, clipped and held; over [t_k, t_k+1) the
-  plant and the controller's own states are integrated together with the
-  measurements held (the controller's ODEs are thus discretised exactly for
-  held inputs, and the loop tends to the continuous one as Ts -> 0).
-
-:func:`closed_loop_spectrum` linearises plant + controller at an operating
-point: the eigenvalues of the joint Jacobian for Ts = 0, the multipliers of
-the one-period map (zero-order hold, exact matrix exponential) for Ts > 0.
+:func:`operating_point` finds the flow F (m^3/h) and the discrete steady
+state at which the plant's outlet concentration equals a setpoint: Newton
+on the bordered system (steady state and F together,
+:func:`_operating_point_newton`) first, Brent's method on F as the fallback.
+:func:`flow_derivative` is the plant's sensitivity to the flow, the input
+column of every linearisation (zero dynamics, closed-loop spectrum).
 """
 
 from __future__ import annotations
@@ -37,7 +19,7 @@ from scipy.optimize import brentq
 from fbr_core.analysis.steady import discrete_steady_state
 from fbr_core.system import DiscreteSystem
 
-__all__ = ["operating_point", "flow_derivative"]
+__all__ = ["flow_derivative", "operating_point"]
 
 
 def operating_point(plant: DiscreteSystem, S_star: float, xi2_in, F_guess: float, component: int = 0,
@@ -129,7 +111,7 @@ def _operating_point_newton(plant: DiscreteSystem, S_star: float, xin: np.ndarra
 def flow_derivative(plant: DiscreteSystem, x: np.ndarray, xi2_in) -> np.ndarray:
     """d(rhs)/dF at state x, (n,), g/l/h per m^3/h: ``-(1/A) d xi2/dz`` on the flowing rows."""
     net = plant.network
-    xi1, xi2 = plant.unpack(x)
+    _, xi2 = plant.unpack(x)
     dF = np.zeros(plant.n)
     dF[net.n1 * plant.M :] = (-(1.0 / net.A) * plant.transport(xi2, np.asarray(xi2_in, float))).ravel()
     return dF

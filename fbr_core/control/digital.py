@@ -1,15 +1,11 @@
-"""The controller's view of the plant, and its digital implementation.
+"""How a controller runs: continuously or sampled, with noise, delay and actuator bounds.
 
-:class:`Sensor` reads the plant's substrate profile at the controller's own
-node positions (and at the inlet) through the plant scheme's interpolant:
-the controller of a 4-point collocation model measures S at its 4 interior
-nodes and at the outlet whatever the plant's discretisation is.
-
-:class:`Digital` describes how the controller runs: continuously (Ts = 0) or
-sampled every Ts hours with a zero-order hold on F, measurement noise
-(Gaussian, standard deviation ``noise`` g/l, seeded and reproducible), an
-analyser delay (each sample shows the plant ``delay`` hours earlier), and the
-actuator bounds Fmin <= F <= Fmax that are never violated.
+:class:`Digital` describes the digital implementation of a controller:
+continuous (Ts = 0) or sampled every Ts hours with a zero-order hold on F,
+measurement noise (Gaussian, standard deviation ``noise`` g/l, seeded and
+reproducible), an analyser delay (each sample shows the plant ``delay``
+hours earlier), and the actuator bounds Fmin <= F <= Fmax that are never
+violated.  What the controller measures is :class:`~fbr_core.control.sensor.Sensor`.
 """
 
 from __future__ import annotations
@@ -60,6 +56,7 @@ class Digital:
 
     @property
     def sampled(self) -> bool:
+        """True for a sampled controller (Ts > 0)."""
         return self.Ts > 0
 
     def clip(self, F):
@@ -67,4 +64,5 @@ class Digital:
         return np.minimum(np.maximum(F, self.Fmin), self.Fmax)
 
     def rng(self) -> np.random.Generator:
+        """A new noise generator seeded with ``seed`` (each run draws the same noise)."""
         return np.random.default_rng(self.seed)

@@ -1,15 +1,15 @@
-"""The controller's view of the plant, and its digital implementation.
+"""The controller's view of the plant: its measurements on the plant's profile.
 
 :class:`Sensor` reads the plant's substrate profile at the controller's own
 node positions (and at the inlet) through the plant scheme's interpolant:
 the controller of a 4-point collocation model measures S at its 4 interior
-nodes and at the outlet whatever the plant's discretisation is.
+nodes and at the outlet whatever the plant's discretisation is.  The sensor
+is linear in the plant state and the inlet, ``m = P @ [S_in, S(plant nodes)]``;
+:meth:`Sensor.profile_matrix` gives P and :meth:`Sensor.state_matrix`
+d m / d x_plant, for the linearised loop and the fused right-hand side.
 
-:class:`Digital` describes how the controller runs: continuously (Ts = 0) or
-sampled every Ts hours with a zero-order hold on F, measurement noise
-(Gaussian, standard deviation ``noise`` g/l, seeded and reproducible), an
-analyser delay (each sample shows the plant ``delay`` hours earlier), and the
-actuator bounds Fmin <= F <= Fmax that are never violated.
+How the controller runs (sampling, noise, delay, flow bounds) is
+:class:`~fbr_core.control.digital.Digital`.
 """
 
 from __future__ import annotations
@@ -34,7 +34,23 @@ class Sensor:
     component : int
         Which flowing component is measured (0: the substrate).
 
-    The measurement vector is ``m = [S_in, S(z_1), ..., S(z_M)]``, g/l.
+    Attributes
+    ----------
+    plant : DiscreteSystem
+    z : ndarray (M,)
+        The controller's node positions, m.
+    component : int
+    n : int
+        Size of the measurement vector ``m = [S_in, S(z_1), ..., S(z_M)]``, g/l.
+    identity : bool
+        True when the controller's nodes are the plant's (then ``m`` is the
+        inlet and the plant's own nodal values: no interpolation).
+    state_slice : slice
+        The entries of the plant state holding the measured component's
+        nodal values (g/l).
+    L : ndarray (n, 1 + plant.M)
+        The interpolation matrix (entries below 1e-14 set to 0), used when
+        ``identity`` is False; prefer :meth:`profile_matrix`.
     """
 
     def __init__(self, plant: DiscreteSystem, z, component: int = 0):
@@ -47,7 +63,7 @@ class Sensor:
         self.component = int(component)
         Mp = plant.M
         start = plant.network.n1 * Mp + self.component * Mp
-        self._slice = slice(start, start + Mp)
+        self.state_slice = slice(start, start + Mp)
         pts = np.concatenate([[0.0], z])
         same = pts.size == plant.scheme.nodes.size and np.allclose(pts, plant.scheme.nodes, rtol=0, atol=1e-12 * H)
         self.identity = bool(same)
@@ -58,14 +74,28 @@ class Sensor:
         self.n = pts.size
 
     def measure(self, x_plant: np.ndarray, s_in):
-        """m for plant state(s) ``x_plant`` (n,) or (n, nt) and inlet ``s_in`` (scalar or (nt,))."""
-        S = x_plant[self._slice]
+        """m (g/l) for plant state(s) ``x_plant`` (n,) or (n, nt) and inlet ``s_in`` (scalar or (nt,), g/l)."""
+        S = x_plant[self.state_slice]
         full = np.concatenate([np.atleast_1d(np.asarray(s_in, float))[None, ...].reshape((1,) + S.shape[1:]), S])
         if self.identity:
             return full
         return self.L @ full
 
+    def profile_matrix(self) -> np.ndarray:
+        """P, shape (n, 1 + plant.M): ``m = P @ [S_in, S at the plant's nodes]`` (a new array)."""
+        return np.eye(self.n) if self.identity else self.L.copy()
+
+    def state_matrix(self) -> np.ndarray:
+        """d m / d x_plant, shape (n, plant.n), dimensionless (a new array).
+
+        Nonzero only in the columns of :attr:`state_slice`; the inlet's
+        column of :meth:`profile_matrix` is d m / d S_in.
+        """
+        mx = np.zeros((self.n, self.plant.n))
+        mx[:, self.state_slice] = self.profile_matrix()[:, 1:]
+        return mx
+
     def state_columns(self) -> np.ndarray:
         """Indices in the plant state of the substrate nodes the measurement depends on."""
         used = np.nonzero(np.any(self.L[:, 1:] != 0, axis=0))[0]
-        return used + self._slice.start
+        return used + self.state_slice.start

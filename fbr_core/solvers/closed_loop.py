@@ -1,4 +1,4 @@
-"""Plant + controller: closed-loop simulation and the linearised stability verdict.
+"""Plant + controller: the closed-loop simulation.
 
 The loop reads as the three lines of any control textbook::
 
@@ -6,31 +6,35 @@ The loop reads as the three lines of any control textbook::
     F = digital.clip(controller.law(m))      # the flow asked for, within [Fmin, Fmax]
     x_plant' = plant.rhs(x_plant, F, S_in)   # the plant, any discretisation
 
-The plant (a :class:`~fbr_core.discretise.DiscreteSystem`) is not the
+The plant (a :class:`~fbr_core.system.DiscreteSystem`) is not the
 controller's model: the sensor interpolates the plant's profile at the
-controller's own nodes (see :class:`~fbr_core.controllers.digital.Sensor`).
+controller's own nodes (see :class:`~fbr_core.control.sensor.Sensor`).
 
 * Continuous controller (Ts = 0): one ODE for the joint state
-  ``[x_plant, x_controller]``, integrated by DOP853 for a collocation plant
-  (a few dozen non-stiff states) or by BDF with the joint sparsity pattern
-  for a finite-difference plant (stiff), split at every breakpoint of the
-  inlet and the setpoint.
+  ``[x_plant, x_controller]``, integrated by LSODA for a collocation plant
+  (a few dozen states; a segment that fails or crosses the controller's
+  guard is redone by DOP853 with the guard as a terminal event) or by BDF
+  with the joint sparsity pattern for a finite-difference plant (stiff),
+  split at every breakpoint of the inlet and the setpoint.
 * Sampled controller (Ts > 0): at each t_k = k Ts the sensor is read (with
   noise and delay), F_k is computed, clipped and held; over [t_k, t_k+1) the
   plant and the controller's own states are integrated together with the
   measurements held (the controller's ODEs are thus discretised exactly for
   held inputs, and the loop tends to the continuous one as Ts -> 0).
 
-:func:`closed_loop_spectrum` linearises plant + controller at an operating
-point: the eigenvalues of the joint Jacobian for Ts = 0, the multipliers of
-the one-period map (zero-order hold, exact matrix exponential) for Ts > 0.
+:class:`ClosedLoop` is the loop as an object with named steps (one
+integration segment, one sample, the result); :func:`simulate_closed_loop`
+builds it and runs it.  The linearised verdict of the same loop is
+:func:`fbr_core.analysis.loop_spectrum.closed_loop_spectrum`.
 """
 
 from __future__ import annotations
 
 import bisect
+import itertools
 import time
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
@@ -52,7 +56,47 @@ from fbr_core.solvers.open_loop import (
 )
 from fbr_core.system import DiscreteSystem
 
-__all__ = ["simulate_closed_loop"]
+__all__ = ["ClosedLoop", "SolverOptions", "simulate_closed_loop"]
+
+#: the failure modes of a run: raise SimulationError, or return the run up to the failure
+ON_FAILURE = ("raise", "truncate")
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """How the closed loop is integrated.
+
+    Attributes
+    ----------
+    rtol : float
+        Relative tolerance of the integrator (dimensionless).
+    atol : float
+        Absolute tolerance, in the units of the states (g/l for the
+        concentrations; the controller's states in their own units).
+    method : str
+        "auto" (LSODA through :func:`scipy.integrate.odeint` for a dense
+        plant, BDF for a sparse one), "LSODA", or a :func:`solve_ivp` method.
+    nz : int
+        Points of the fine profile grid of the result, 0 <= z <= H.
+    """
+
+    rtol: float = DEFAULT_RTOL
+    atol: float = DEFAULT_ATOL
+    method: str = "auto"
+    nz: int = 101
+
+    def method_for(self, plant: DiscreteSystem) -> str:
+        """The method that runs the loop on ``plant`` ("auto" resolved)."""
+        if self.method != "auto":
+            return self.method
+        return "BDF" if plant.scheme.sparse else "LSODA"
+
+    def ivp_method_for(self, plant: DiscreteSystem) -> str:
+        """The :func:`solve_ivp` method of the segments LSODA does not run (redone, sampled, or all)."""
+        meth = self.method_for(plant)
+        if meth != "LSODA":
+            return meth
+        return "BDF" if plant.scheme.sparse else "DOP853"
 
 
 def _breaks(funcs, t_end):
@@ -63,6 +107,7 @@ def _breaks(funcs, t_end):
 
 
 def _joint_sparsity(plant: DiscreteSystem, sensor: Sensor, nc: int):
+    """Sparsity of d[x_plant', x_c']/d[x_plant, x_c]: the plant's, plus F's reach (every flowing row)."""
     n = plant.n
     P = sp.csr_matrix(plant.jac_sparsity)
     rows_F = np.arange(plant.network.n1 * plant.M, n + nc)
@@ -72,8 +117,368 @@ def _joint_sparsity(plant: DiscreteSystem, sensor: Sensor, nc: int):
     return ((sp.block_diag([P, sp.csr_matrix((nc, nc))]) + dense) != 0).astype(float)
 
 
+class _Output:
+    """The output grid of a run and its rows of the joint state filled so far.
+
+    Parameters
+    ----------
+    t_out : ndarray (nt,)
+        Output times, h.
+    y0 : ndarray (n + nc,)
+        The joint state at t = 0 (the first row).
+    """
+
+    def __init__(self, t_out: np.ndarray, y0: np.ndarray):
+        self.t = t_out
+        self.Y = np.empty((t_out.size, y0.size))
+        self.Y[0] = y0
+        self.filled = np.zeros(t_out.size, bool)
+        self.filled[0] = True
+
+    def pending(self, a: float, b: float):
+        """Indices of the rows still to fill in (a, b] and the times to integrate to (b always last)."""
+        idx = np.nonzero((self.t > a) & (self.t <= b) & ~self.filled)[0]
+        t_eval = self.t[idx]
+        if t_eval.size == 0 or t_eval[-1] < b:
+            t_eval = np.append(t_eval, b)
+        return idx, t_eval
+
+    def store(self, idx: np.ndarray, rows: np.ndarray) -> None:
+        """Fill rows ``idx`` with ``rows`` (one per index, in order; extra rows ignored)."""
+        self.Y[idx] = rows[: idx.size]
+        self.filled[idx] = True
+
+    def prefix(self, keep: np.ndarray):
+        """(t, Y) up to the first row not in ``keep`` (at least the first row)."""
+        nf = int(np.argmin(keep)) if not keep.all() else keep.size
+        nf = max(nf, 1)
+        return self.t[:nf], self.Y[:nf]
+
+
+class _Samples:
+    """What a sampled controller saw and did at each of its K samples."""
+
+    def __init__(self, K: int, nm: int):
+        self.m = np.empty((K, nm))
+        self.F = np.empty(K)
+        self.r = np.empty(K)
+        self.last = -1
+        self.at_bound = 0
+
+    def record(self, k: int, m: np.ndarray, F: float, r: float, at_bound: bool) -> None:
+        self.m[k], self.F[k], self.r[k] = m, F, r
+        self.last = k
+        self.at_bound += int(at_bound)
+
+
+class ClosedLoop:
+    """A plant under a controller, integrated as in :func:`simulate_closed_loop`.
+
+    Parameters
+    ----------
+    plant : DiscreteSystem
+        The simulated plant.
+    sensor : Sensor
+        The controller's measurements on the plant.
+    controller : Controller
+        Follows the contract of :mod:`fbr_core.control.base`.
+    inputs : Inputs
+        The inlet concentrations (``inputs.F`` is ignored: the controller sets F).
+    setpoint : callable
+        S*(t), g/l, with optional ``breakpoints``.
+    digital : Digital, optional
+        Sampling period, noise, delay and flow bounds (default: continuous, unbounded).
+    options : SolverOptions, optional
+        Integrator, tolerances and profile grid (default: ``SolverOptions()``).
+    fused : bool
+        Continuous loop: use :func:`~fbr_core.solvers.kernels.fused_rhs` when it applies.
+
+    After :meth:`run`, ``stats`` holds the integrators' counts (``nfev``,
+    ``njev``, ``nlu``) summed over the segments.
+    """
+
+    def __init__(self, plant: DiscreteSystem, sensor: Sensor, controller, inputs: Inputs, setpoint,
+                 digital: Digital | None = None, options: SolverOptions | None = None, fused: bool = True):
+        self.plant, self.sensor, self.controller = plant, sensor, controller
+        self.inputs, self.setpoint = inputs, setpoint
+        self.digital = Digital() if digital is None else digital
+        self.options = SolverOptions() if options is None else options
+        self.fused = fused
+        self.n, self.nc = plant.n, controller.n_states
+        self.method = self.options.method_for(plant)
+        self.ivp_method = self.options.ivp_method_for(plant)
+        self.ivp_kwargs = {}
+        if self.method in ("BDF", "Radau", "LSODA") and plant.scheme.sparse:
+            self.ivp_kwargs["jac_sparsity"] = _joint_sparsity(plant, sensor, self.nc)
+        self.event = self._guard_event()
+        # the current run (set by run): initial plant state, output buffer, joint state reached, counts;
+        # a sampled run also keeps its samples, its noise generator and its dense history (for the delay)
+        self.x0: np.ndarray | None = None
+        self.out: _Output | None = None
+        self.y: np.ndarray | None = None
+        self.stats = {"nfev": 0, "njev": 0, "nlu": 0}
+        self.samples: _Samples | None = None
+        self.rng: np.random.Generator | None = None
+        self.history: tuple[list, list] = ([], [])
+
+    @property
+    def label(self) -> str:
+        return f"{self.plant.label} under {self.controller.label}"
+
+    def _measure(self, x_plant, t):
+        """The sensor's reading of plant state(s) ``x_plant`` at time(s) ``t``, without noise or delay."""
+        s_in = self.inputs.inlet_at(t)
+        if np.ndim(t):
+            s_in = s_in.reshape(np.size(t), -1)
+        return self.sensor.measure(x_plant, s_in[..., self.sensor.component])
+
+    # ---- one run -----------------------------------------------------------------------------------------
+
+    def run(self, x0: np.ndarray, t_end: float, dt_out: float, xc0: np.ndarray | None = None,
+            on_failure: str = "raise") -> SimulationResult:
+        """Integrate from plant state ``x0`` (controller state ``xc0``) to ``t_end`` h, output every ``dt_out`` h.
+
+        See :func:`simulate_closed_loop` for the arguments and the result.
+        """
+        if on_failure not in ON_FAILURE:
+            raise ValueError(f"on_failure must be 'raise' or 'truncate', got {on_failure!r}")
+        self.x0 = np.asarray(x0, float)
+        if self.x0.shape != (self.n,):
+            raise ValueError(f"x0 must have {self.n} entries for {self.plant.label}, got shape {self.x0.shape}")
+        if xc0 is None:
+            xc0 = self.controller.initial_state(self._measure(self.x0, 0.0), float(self.setpoint(0.0)))
+        xc0 = np.asarray(xc0, float)
+        if xc0.shape != (self.nc,):
+            raise ValueError(f"xc0 must have {self.nc} entries for {self.controller.label}, got shape {xc0.shape}")
+        self.out = _Output(output_times(t_end, dt_out), np.concatenate([self.x0, xc0]))
+        self.y = self.out.Y[0].copy()
+        self.stats = {"nfev": 0, "njev": 0, "nlu": 0}
+        start = time.perf_counter()
+        failure = ""
+        try:
+            if self.digital.sampled:
+                self._run_sampled(t_end)
+            else:
+                self._run_continuous(t_end)
+            t_out, Y = self.out.t, self.out.Y
+        except SimulationError as exc:
+            if on_failure == "raise":
+                raise
+            failure = str(exc)
+            t_out, Y = self.out.prefix(self._reached())
+        return self._result(t_out, Y, failure, time.perf_counter() - start)
+
+    def _reached(self) -> np.ndarray:
+        """The output rows a failed run keeps: those filled (sampled: and held by a sample already taken)."""
+        if not self.digital.sampled:
+            return self.out.filled
+        k = np.floor(self.out.t / self.digital.Ts + 1e-9).astype(int)
+        return self.out.filled & (k <= self.samples.last)
+
+    # ---- the continuous loop -----------------------------------------------------------------------------
+
+    def _run_continuous(self, t_end: float) -> None:
+        """One integration per interval between the breakpoints of the inlet and the setpoint."""
+        edges = [0.0, *_breaks([*self.inputs.inlet, self.setpoint], t_end), t_end]
+        make_fused = fused_rhs(self.plant, self.sensor, self.controller, self.digital) if self.fused else None
+        for a, b in itertools.pairwise(edges):
+            if b > a:
+                setpoint = segment_input(self.setpoint, a, b)[0]
+                if make_fused is not None:
+                    fun = make_fused([segment_input(u, a, b)[0] for u in self.inputs.inlet], setpoint)
+                else:
+                    fun = self._loop_rhs(segment_inlet(self.inputs, a, b), setpoint)
+                self.y, _ = self._integrate(fun, a, b, use_events=self.event is not None)
+
+    def _loop_rhs(self, inlet, setpoint):
+        """fun(t, y) of the continuous loop on one segment, assembled from the objects.
+
+        ``inlet`` and ``setpoint`` are the segment's inputs (:func:`segment_inlet`, :func:`segment_input`).
+        """
+        plant, sensor, controller, clip = self.plant, self.sensor, self.controller, self.digital.clip
+        n, comp = self.n, sensor.component
+
+        def fun(t, y):
+            x_plant, xc = y[:n], y[n:]
+            x_in = inlet(t)
+            m = sensor.measure(x_plant, x_in[comp])
+            r = setpoint(t)
+            F_law = controller.law(t, xc, m, r)
+            F = clip(F_law)
+            return np.concatenate([plant.rhs(t, x_plant, F, x_in), controller.derivative(t, xc, m, r, F, F_law)])
+
+        return fun
+
+    def _guard_event(self):
+        """The controller's guard as a terminal event of :func:`solve_ivp`, or None without a guard."""
+        guard = self.controller.guard
+        if guard is None:
+            return None
+        n, measure = self.n, self._measure
+
+        def event(t, y):
+            return guard(t, y[n:], measure(y[:n], t))
+
+        event.terminal = True
+        event.direction = -1
+        return event
+
+    # ---- the sampled loop --------------------------------------------------------------------------------
+
+    def _run_sampled(self, t_end: float) -> None:
+        """At each sample: measure, law, clip and hold; between events: integrate with F and m held."""
+        Ts = self.digital.Ts
+        K = int(np.ceil(t_end / Ts - 1e-9))
+        t_samp = np.arange(K) * Ts
+        edges = sorted(set(t_samp.tolist()) | set(_breaks(self.inputs.inlet, t_end)) | {float(t_end)})
+        self.samples = _Samples(K, self.sensor.n)
+        self.rng = self.digital.rng()
+        self.history = ([], [])  # start times and dense solutions of the segments, for the analyser delay
+        k, fun = -1, None
+        for a, b in itertools.pairwise(edges):
+            if k + 1 < K and abs(a - t_samp[k + 1]) <= 1e-9 * max(1.0, Ts):
+                k += 1
+                fun = self._sample(k, a)
+            if b > a:
+                self._hold(fun, a, b)
+
+    def _sample(self, k: int, a: float):
+        """Sample k at t = a h: read the sensor, apply the law and the bounds; the held loop's fun(t, y)."""
+        digital, controller, n = self.digital, self.controller, self.n
+        tau = a - digital.delay
+        x_seen = self.y[:n] if digital.delay == 0 else self._plant_at(tau)
+        m = self._measure(x_seen, max(tau, 0.0))
+        if digital.noise > 0:
+            m = np.maximum(m + self.rng.normal(0.0, digital.noise, m.shape), 0.0)
+        r = float(self.setpoint(a))
+        if controller.guard is not None:
+            controller.check(a, self.y[n:], m)
+        F_law = float(controller.law(a, self.y[n:], m, r))
+        F = float(digital.clip(F_law))
+        self.samples.record(k, m, F, r, F <= digital.Fmin or F >= digital.Fmax)
+        return self._held_rhs(m, r, F, F_law)
+
+    def _held_rhs(self, m: np.ndarray, r: float, F: float, F_law: float):
+        """fun(t, y) of plant and controller with the measurements ``m``, setpoint ``r`` and flow ``F`` held."""
+        plant, controller, inlet_at, n = self.plant, self.controller, self.inputs.inlet_at, self.n
+
+        def fun(t, y):
+            return np.concatenate([plant.rhs(t, y[:n], F, inlet_at(t)),
+                                   controller.derivative(t, y[n:], m, r, F, F_law)])
+
+        return fun
+
+    def _hold(self, fun, a: float, b: float) -> None:
+        """Integrate the held loop over [a, b], keeping the dense solution when the analyser has a delay."""
+        dense = self.digital.delay > 0
+        if dense:
+            self.history[0].append(a)
+        self.y, sol = self._integrate(fun, a, b, dense=dense)
+        if dense:
+            self.history[1].append(sol.sol)
+
+    def _plant_at(self, tau: float) -> np.ndarray:
+        """The plant state at time ``tau`` h already integrated (the initial state before t = 0)."""
+        if tau <= 0.0:
+            return self.x0
+        starts, sols = self.history
+        j = bisect.bisect_right(starts, tau) - 1
+        return sols[j](tau)[: self.n]
+
+    # ---- one segment -------------------------------------------------------------------------------------
+
+    def _integrate(self, fun, a: float, b: float, dense: bool = False, use_events: bool = False):
+        """Integrate ``fun`` over [a, b] from ``self.y``, filling the output rows; (y(b), solution or None)."""
+        if self.method == "LSODA" and not self.digital.sampled:
+            yb = self._integrate_lsoda(fun, a, b, use_events)
+            if yb is not None:
+                return yb, None
+        return self._integrate_ivp(fun, a, b, dense, use_events)
+
+    def _integrate_lsoda(self, fun, a: float, b: float, use_events: bool):
+        """LSODA's step loop in compiled code; None when the segment must be redone by :meth:`_integrate_ivp`.
+
+        It is redone when LSODA fails, when a row is not finite, or (``use_events``)
+        when an output row violates the controller's guard.
+        """
+        opts = self.options
+        idx, t_eval = self.out.pending(a, b)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ODEintWarning)
+            with np.errstate(all="ignore"):
+                rows, info = odeint(fun, self.y, np.concatenate(([a], t_eval)), rtol=opts.rtol, atol=opts.atol,
+                                    tcrit=[b], full_output=True, tfirst=True, mxstep=50000)
+        rows = rows[1:]
+        if info["message"] != "Integration successful." or not np.all(np.isfinite(rows)):
+            return None
+        if use_events and self._guard_crossed(t_eval, rows):
+            return None
+        self._count(int(info["nfe"][-1]), int(info["nje"][-1]), int(info["nje"][-1]))
+        self.out.store(idx, rows)
+        return rows[-1]
+
+    def _guard_crossed(self, t: np.ndarray, rows: np.ndarray) -> bool:
+        """Whether the controller's guard is <= 0 at any of the joint states ``rows`` (nt, n + nc) at times ``t``."""
+        n = self.n
+        return bool(np.any(self.controller.guard(t, rows[:, n:].T, self._measure(rows[:, :n].T, t)) <= 0))
+
+    def _integrate_ivp(self, fun, a: float, b: float, dense: bool, use_events: bool):
+        """:func:`solve_ivp` over [a, b]; raises :class:`SimulationError` where the loop fails."""
+        opts, n = self.options, self.n
+        idx, t_eval = self.out.pending(a, b)
+        sol = solve_ivp(fun, (a, b), self.y, method=self.ivp_method, t_eval=t_eval, rtol=opts.rtol, atol=opts.atol,
+                        dense_output=dense, events=self.event if use_events else None, **self.ivp_kwargs)
+        self._count(sol.nfev, sol.njev, sol.nlu)
+        self.out.store(idx[: sol.y.shape[1]], sol.y.T)
+        if sol.status == 1:  # the guard's event: the controller raises its own error
+            te, ye = float(sol.t_events[0][0]), sol.y_events[0][0]
+            self.controller.check(te, ye[n:], self._measure(ye[:n], te))
+        if sol.status != 0 or sol.y.shape[1] != t_eval.size:
+            raise SimulationError(
+                f"{self.label}: the integrator ({self.ivp_method}) gave up between t = {a:g} h "
+                f"and {b:g} h: {sol.message}; the loop may be unstable: change the controller's tuning")
+        yb = sol.y[:, -1]
+        if not np.all(np.isfinite(yb)):
+            raise SimulationError(f"{self.label}: the closed loop became non-finite before t = {b:g} h")
+        return yb, sol
+
+    def _count(self, nfev: int, njev: int, nlu: int) -> None:
+        self.stats["nfev"] += nfev
+        self.stats["njev"] += njev
+        self.stats["nlu"] += nlu
+
+    # ---- the result --------------------------------------------------------------------------------------
+
+    def _controls(self, t_out: np.ndarray, Y: np.ndarray):
+        """(m, r, F, samples, samples at a bound) at the output times: recomputed (Ts = 0) or held (Ts > 0)."""
+        digital = self.digital
+        if digital.sampled:
+            held = self.samples
+            idx = np.clip(np.floor(t_out / digital.Ts + 1e-9).astype(int), 0, held.F.size - 1)
+            return held.m[idx].T, held.r[idx], held.F[idx], held.F.size, held.at_bound
+        M = self._measure(Y[:, : self.n].T, t_out)
+        R = np.asarray(self.setpoint(t_out), float) * np.ones(t_out.size)
+        F = digital.clip(self.controller.law(t_out, Y[:, self.n :].T, M, R))
+        return M, R, F, 0, int(np.sum((F <= digital.Fmin) | (F >= digital.Fmax)))
+
+    def _result(self, t_out: np.ndarray, Y: np.ndarray, failure: str, wall: float) -> SimulationResult:
+        """The run as a :class:`SimulationResult` (see :func:`simulate_closed_loop`)."""
+        opts, Xc = self.options, Y[:, self.n :]
+        M, R, F_out, n_samples, n_bound = self._controls(t_out, Y)
+        sig = {"S_star": R}
+        for key, val in self.controller.signals(Xc.T, M, R).items():
+            sig[key] = np.asarray(val, float) * np.ones(t_out.size)
+        info = {"wall_time": wall, "method": self.method, "rtol": opts.rtol, "atol": opts.atol, "Ts": self.digital.Ts,
+                "samples": n_samples, "samples_at_bound": n_bound, "failure": failure, **self.stats}
+        res = build_result(self.plant, self.inputs, t_out, Y[:, : self.n], nz=opts.nz, F_values=F_out, extra=sig,
+                           info=info)
+        res.label = self.label + (f", Ts={self.digital.Ts:g} h" if self.digital.sampled else "")
+        res.info["controller_states"] = Xc
+        return res
+
+
 def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inputs: Inputs, setpoint,
-                         x0: np.ndarray, t_end: float, dt_out: float, digital: Digital = Digital(), *,
+                         x0: np.ndarray, t_end: float, dt_out: float, digital: Digital = Digital(), *,  # noqa: B008 (frozen)
                          rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, method: str = "auto",
                          nz: int = 101, xc0: np.ndarray | None = None, on_failure: str = "raise",
                          fused: bool = True) -> SimulationResult:
@@ -85,8 +490,8 @@ def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inpu
         The simulated plant.
     sensor : Sensor
         The controller's measurements on the plant (its node positions).
-    controller : object
-        A controller following the contract of :mod:`fbr_core.controllers`.
+    controller : Controller
+        A controller following the contract of :mod:`fbr_core.control.base`.
     inputs : Inputs
         The inlet concentrations (``inputs.F`` is ignored: the controller sets F).
     setpoint : callable
@@ -98,7 +503,7 @@ def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inpu
     digital : Digital
         Sampling period, noise, delay and flow bounds.
     rtol, atol : float
-        Integrator tolerances.
+        Integrator tolerances (see :class:`SolverOptions`).
     method : str
         "auto" (LSODA through :func:`scipy.integrate.odeint` for a dense plant,
         BDF for a sparse one), "LSODA", or a solve_ivp method.  LSODA runs the
@@ -117,10 +522,10 @@ def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inpu
         up to the last output time reached with the message in ``info["failure"]``.
     fused : bool
         Continuous loop: evaluate plant, sensor and controller by the fused
-        right-hand side of :mod:`fbr_core.fused` when it applies (a
-        collocation plant, the digester's kinetics, the linearizing law or
-        the PI); False assembles every call from the objects (the reference
-        the fused path is tested against).
+        right-hand side of :mod:`fbr_core.solvers.kernels` when it applies (a
+        collocation plant, the digester's kinetics, a controller with a
+        scalar kernel); False assembles every call from the objects (the
+        reference the fused path is tested against).
 
     Returns
     -------
@@ -129,214 +534,6 @@ def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inpu
         ``S_star`` and the controller's signals; ``info`` the solver
         statistics, the sample count and the number of samples at a bound.
     """
-    if on_failure not in ("raise", "truncate"):
-        raise ValueError(f"on_failure must be 'raise' or 'truncate', got {on_failure!r}")
-    n, nc = plant.n, controller.n_states
-    comp = sensor.component
-    failure = ""
-    x0 = np.asarray(x0, float)
-    if x0.shape != (n,):
-        raise ValueError(f"x0 must have {n} entries for {plant.label}, got shape {x0.shape}")
-    t_out = output_times(t_end, dt_out)
-    meth = method if method != "auto" else ("BDF" if plant.scheme.sparse else "LSODA")
-    ivp_meth = ("BDF" if plant.scheme.sparse else "DOP853") if meth == "LSODA" else meth
-    clip = digital.clip
-    m0 = sensor.measure(x0, inputs.inlet_at(0.0)[comp])
-    r0 = float(setpoint(0.0))
-    xc = controller.initial_state(m0, r0) if xc0 is None else np.asarray(xc0, float)
-    kwargs = {}
-    if meth in ("BDF", "Radau", "LSODA") and plant.scheme.sparse:
-        kwargs["jac_sparsity"] = _joint_sparsity(plant, sensor, nc)
-    stats = {"nfev": 0, "njev": 0, "nlu": 0}
-    Y = np.empty((t_out.size, n + nc))
-    Y[0] = np.concatenate([x0, xc])
-    filled = np.zeros(t_out.size, bool)
-    filled[0] = True
-    y = Y[0].copy()
-    start = time.perf_counter()
-
-    guard = getattr(controller, "guard", None)
-    events = None
-    if guard is not None:
-        def event(t, yy):
-            xp = yy[:n]
-            return guard(t, yy[n:], sensor.measure(xp, inputs.inlet_at(t)[comp]))
-
-        event.terminal = True
-        event.direction = -1
-        events = event
-
-    def integrate_lsoda(fun, a, b, use_events):
-        # the step loop in compiled code; None when the segment must be redone by solve_ivp
-        sel = np.nonzero((t_out > a) & (t_out <= b) & ~filled)[0]
-        t_eval = t_out[sel]
-        if t_eval.size == 0 or t_eval[-1] < b:
-            t_eval = np.append(t_eval, b)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ODEintWarning)
-            with np.errstate(all="ignore"):
-                out, info = odeint(fun, y, np.concatenate(([a], t_eval)), rtol=rtol, atol=atol, tcrit=[b],
-                                   full_output=True, tfirst=True, mxstep=50000)
-        out = out[1:]
-        if info["message"] != "Integration successful." or not np.all(np.isfinite(out)):
-            return None
-        if use_events:
-            sin = inputs.inlet_at(t_eval).reshape(t_eval.size, -1)[:, comp]
-            if np.any(guard(t_eval, out[:, n:].T, sensor.measure(out[:, :n].T, sin)) <= 0):
-                return None
-        stats["nfev"] += int(info["nfe"][-1])
-        stats["njev"] += int(info["nje"][-1])
-        stats["nlu"] += int(info["nje"][-1])
-        Y[sel] = out[: sel.size]
-        filled[sel] = True
-        return out[-1]
-
-    def integrate(fun, a, b, dense=False, use_events=False):
-        if meth == "LSODA" and not digital.sampled:
-            yb = integrate_lsoda(fun, a, b, use_events)
-            if yb is not None:
-                return yb, None
-        sel = (t_out > a) & (t_out <= b) & ~filled
-        t_eval = t_out[sel]
-        if t_eval.size == 0 or t_eval[-1] < b:
-            t_eval = np.append(t_eval, b)
-        sol = solve_ivp(fun, (a, b), y, method=ivp_meth, t_eval=t_eval, rtol=rtol, atol=atol,
-                        dense_output=dense, events=events if use_events else None, **kwargs)
-        stats["nfev"] += sol.nfev
-        stats["njev"] += sol.njev
-        stats["nlu"] += sol.nlu
-        idx = np.nonzero(sel)[0][: sol.y.shape[1]]
-        Y[idx] = sol.y[:, : idx.size].T
-        filled[idx] = True
-        if sol.status == 1:
-            te = float(sol.t_events[0][0])
-            ye = sol.y_events[0][0]
-            controller.check(te, ye[n:], sensor.measure(ye[:n], inputs.inlet_at(te)[comp]))
-        if sol.status != 0 or sol.y.shape[1] != t_eval.size:
-            raise SimulationError(
-                f"{plant.label} under {controller.label}: the integrator ({ivp_meth}) gave up between t = {a:g} h "
-                f"and {b:g} h: {sol.message}; the loop may be unstable: change the controller's tuning")
-        yb = sol.y[:, -1]
-        if not np.all(np.isfinite(yb)):
-            raise SimulationError(f"{plant.label} under {controller.label}: the closed loop became non-finite "
-                                  f"before t = {b:g} h")
-        return yb, sol
-
-    if not digital.sampled:
-        edges = [0.0, *_breaks([*inputs.inlet, setpoint], t_end), t_end]
-
-        seg = {}  # the inlet and the setpoint on the current segment (affine between breakpoints)
-
-        def loop_fun(t, yy):
-            xp, xcc = yy[:n], yy[n:]
-            xin = seg["inlet"](t)
-            m = sensor.measure(xp, xin[comp])
-            r = seg["setpoint"](t)
-            Fl = controller.law(t, xcc, m, r)
-            F = clip(Fl)
-            return np.concatenate([plant.rhs(t, xp, F, xin), controller.derivative(t, xcc, m, r, F, Fl)])
-
-        # the same numbers in one pass of plain floats when plant, sensor and controller allow it
-        make_fused = fused_rhs(plant, sensor, controller, digital) if fused else None
-        try:
-            for a, b in zip(edges[:-1], edges[1:]):
-                if b > a:
-                    seg["setpoint"] = segment_input(setpoint, a, b)[0]
-                    if make_fused is not None:
-                        fun = make_fused([segment_input(u, a, b)[0] for u in inputs.inlet], seg["setpoint"])
-                    else:
-                        seg["inlet"], fun = segment_inlet(inputs, a, b), loop_fun
-                    y, _ = integrate(fun, a, b, use_events=events is not None)
-        except SimulationError as exc:
-            if on_failure == "raise":
-                raise
-            failure = str(exc)
-            t_out, Y = _truncate(t_out, Y, filled)
-        Xp, Xc = Y[:, :n], Y[:, n:]
-        sin_out = inputs.inlet_at(t_out).reshape(t_out.size, -1)[:, comp]
-        M = sensor.measure(Xp.T, sin_out)
-        R = np.asarray(setpoint(t_out), float) * np.ones(t_out.size)
-        F_out = clip(controller.law(t_out, Xc.T, M, R))
-        n_samples, n_bound = 0, int(np.sum((F_out <= digital.Fmin) | (F_out >= digital.Fmax)))
-    else:
-        Ts = digital.Ts
-        K = int(np.ceil(t_end / Ts - 1e-9))
-        t_samp = np.arange(K) * Ts
-        edges = sorted(set(t_samp.tolist()) | set(_breaks(inputs.inlet, t_end)) | {float(t_end)})
-        rng = digital.rng()
-        history_a: list = []
-        history_sol: list = []
-        held_m = np.empty((K, sensor.n))
-        held_F = np.empty(K)
-        held_r = np.empty(K)
-        n_bound = 0
-        k = -1
-        need_dense = digital.delay > 0
-        done = [-1]
-
-        def plant_at(tau):
-            if tau <= 0.0:
-                return x0
-            j = bisect.bisect_right(history_a, tau) - 1
-            return history_sol[j](tau)[:n]
-
-        def _sampled_loop():
-            nonlocal y, k, n_bound, fun
-            for a, b in zip(edges[:-1], edges[1:]):
-                if k + 1 < K and abs(a - t_samp[k + 1]) <= 1e-9 * max(1.0, Ts):
-                    k += 1
-                    tau = a - digital.delay
-                    xm = y[:n] if digital.delay == 0 else plant_at(tau)
-                    m = sensor.measure(xm, inputs.inlet_at(max(tau, 0.0))[comp])
-                    if digital.noise > 0:
-                        m = np.maximum(m + rng.normal(0.0, digital.noise, m.shape), 0.0)
-                    r = float(setpoint(a))
-                    if guard is not None:
-                        controller.check(a, y[n:], m)
-                    Fl = float(controller.law(a, y[n:], m, r))
-                    F = float(clip(Fl))
-                    held_m[k], held_F[k], held_r[k] = m, F, r
-                    done[0] = k
-                    n_bound += int(F <= digital.Fmin or F >= digital.Fmax)
-
-                    def fun(t, yy, m=m, r=r, F=F, Fl=Fl):
-                        return np.concatenate([plant.rhs(t, yy[:n], F, inputs.inlet_at(t)),
-                                               controller.derivative(t, yy[n:], m, r, F, Fl)])
-
-                if b > a:
-                    if need_dense:
-                        history_a.append(a)
-                    y, sol = integrate(fun, a, b, dense=need_dense)
-                    if need_dense:
-                        history_sol.append(sol.sol)
-        try:
-            _sampled_loop()
-        except SimulationError as exc:
-            if on_failure == "raise":
-                raise
-            failure = str(exc)
-            keep = filled & (np.floor(t_out / Ts + 1e-9).astype(int) <= done[0])
-            t_out, Y = _truncate(t_out, Y, keep)
-        idx = np.clip(np.floor(t_out / Ts + 1e-9).astype(int), 0, K - 1)
-        Xc = Y[:, n:]
-        M = held_m[idx].T
-        R = held_r[idx]
-        F_out = held_F[idx]
-        n_samples = K
-    wall = time.perf_counter() - start
-    sig = {"S_star": R}
-    for key, val in controller.signals(Xc.T, M, R).items():
-        sig[key] = np.asarray(val, float) * np.ones(t_out.size)
-    res = build_result(plant, inputs, t_out, Y[:, :n], nz=nz, F_values=F_out, extra=sig,
-                       info={"wall_time": wall, "method": meth, "rtol": rtol, "atol": atol, "Ts": digital.Ts,
-                             "samples": n_samples, "samples_at_bound": n_bound, "failure": failure, **stats})
-    res.label = f"{plant.label} under {controller.label}" + (f", Ts={digital.Ts:g} h" if digital.sampled else "")
-    res.info["controller_states"] = Xc
-    return res
-
-
-def _truncate(t_out, Y, keep):
-    """The longest prefix of the output grid whose rows are all in ``keep``."""
-    nf = int(np.argmin(keep)) if not keep.all() else keep.size
-    nf = max(nf, 1)
-    return t_out[:nf], Y[:nf]
+    loop = ClosedLoop(plant, sensor, controller, inputs, setpoint, digital,
+                      SolverOptions(rtol=rtol, atol=atol, method=method, nz=nz), fused=fused)
+    return loop.run(x0, t_end, dt_out, xc0=xc0, on_failure=on_failure)
