@@ -109,9 +109,6 @@ def _operating_point_newton(plant: DiscreteSystem, S_star: float, xin: np.ndarra
 
 
 def flow_derivative(plant: DiscreteSystem, x: np.ndarray, xi2_in) -> np.ndarray:
-    """d(rhs)/dF at state x, (n,), g/l/h per m^3/h: ``-(1/A) d xi2/dz`` on the flowing rows."""
-    net = plant.network
-    _, xi2 = plant.unpack(x)
-    dF = np.zeros(plant.n)
-    dF[net.n1 * plant.M :] = (-(1.0 / net.A) * plant.transport(xi2, np.asarray(xi2_in, float))).ravel()
-    return dF
+    """d(rhs)/dF at state x, (n,), g/l/h per m^3/h: ``-(1/A)`` times the flow-scaled terms on the flowing rows
+    (:meth:`~fbr_core.system.DiscreteSystem.flow_derivative`)."""
+    return plant.flow_derivative(x, xi2_in)
