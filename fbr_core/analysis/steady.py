@@ -19,6 +19,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from fbr_core.cancel import checkpoint
 from fbr_core.errors import SteadyStateError
 from fbr_core.model.profile import exact_steady_state, living_fixed_root
 from fbr_core.system import DiscreteSystem
@@ -61,6 +62,7 @@ def discrete_steady_state(system: DiscreteSystem, F: float, xi2_in, x0: np.ndarr
     scale = 1.0 + np.abs(x)
     f = system.rhs(0.0, x, F, xin)
     for it in range(maxiter):
+        checkpoint()
         J = system.jacobian(x, F)
         try:
             if sp.issparse(J):

@@ -19,6 +19,7 @@ import time
 
 import numpy as np
 
+from fbr_core.cancel import checkpoint
 from fbr_core.errors import SimulationError
 from fbr_core.inputs import Constant, Inputs
 from fbr_core.model.network import ReactionNetwork
@@ -92,6 +93,8 @@ def characteristics_simulate(network: ReactionNetwork, inputs: Inputs, xi1_0: np
     xi2[:, 0] = feed[0]
     prev = (xi1, xi2)  # no step writes into the arrays of the step before: they stay the state at t
     for n in range(n_steps):
+        if n % 64 == 0:
+            checkpoint()
         xi1, xi2 = _react(network, xi1, xi2, 0.5 * dt)
         xi2[:, 1:] = xi2[:, :-1]
         t_new = (n + 1) * dt

@@ -45,6 +45,7 @@ from fbr_core.control.sensor import Sensor
 from fbr_core.errors import SimulationError
 from fbr_core.inputs import Inputs
 from fbr_core.results import SimulationResult
+from fbr_core.cancel import checkpoint
 from fbr_core.solvers.kernels import fused_rhs
 from fbr_core.solvers.open_loop import (
     DEFAULT_ATOL,
@@ -299,6 +300,7 @@ class ClosedLoop:
         n, comp = self.n, sensor.component
 
         def fun(t, y):
+            checkpoint()  # these calls cost tens of microseconds: the plant is large
             x_plant, xc = y[:n], y[n:]
             x_in = inlet(t)
             m = sensor.measure(x_plant, x_in[comp])
@@ -363,6 +365,7 @@ class ClosedLoop:
         plant, controller, inlet_at, n = self.plant, self.controller, self.inputs.inlet_at, self.n
 
         def fun(t, y):
+            checkpoint()
             return np.concatenate([plant.rhs(t, y[:n], F, inlet_at(t)),
                                    controller.derivative(t, y[n:], m, r, F, F_law)])
 
@@ -389,6 +392,7 @@ class ClosedLoop:
 
     def _integrate(self, fun, a: float, b: float, dense: bool = False, use_events: bool = False):
         """Integrate ``fun`` over [a, b] from ``self.y``, filling the output rows; (y(b), solution or None)."""
+        checkpoint()
         if self.method == "LSODA" and not self.digital.sampled:
             yb = self._integrate_lsoda(fun, a, b, use_events)
             if yb is not None:

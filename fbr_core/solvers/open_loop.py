@@ -35,6 +35,7 @@ import warnings
 import numpy as np
 from scipy.integrate import ODEintWarning, odeint, solve_ivp
 
+from fbr_core.cancel import checkpoint
 from fbr_core.errors import SimulationError
 from fbr_core.inputs import Constant, Inputs, PiecewiseLinear
 from fbr_core.results import SimulationResult
@@ -148,6 +149,7 @@ def simulate(system: DiscreteSystem, inputs: Inputs, x0: np.ndarray, t_end: floa
     for a, b in zip(edges[:-1], edges[1:]):
         if b <= a:
             continue
+        checkpoint()
         stop = max(done, int(np.searchsorted(t_out, b, side="right")))
         t_eval = t_out[done:stop]
         if t_eval.size == 0 or t_eval[-1] < b:
@@ -211,6 +213,7 @@ def _lsoda_segment(system, inputs, x, a, b, t_eval, rtol, atol, stats, make_fast
         fun = make_fast(Ff, [segment_input(u, a, b)[0] for u in inputs.inlet])
 
         def dfun(t, y):
+            checkpoint()
             return jac(y, Ff(t))
     elif F_const:
         F0 = Ff(a)
@@ -219,12 +222,14 @@ def _lsoda_segment(system, inputs, x, a, b, t_eval, rtol, atol, stats, make_fast
             return rhs(y, F0, inlet(t))
 
         def dfun(t, y):
+            checkpoint()  # the Jacobian is evaluated every few steps: a withdrawn run stops within a few steps
             return jac(y, F0)
     else:
         def fun(t, y):
             return rhs(y, Ff(t), inlet(t))
 
         def dfun(t, y):
+            checkpoint()
             return jac(y, Ff(t))
 
     tt = np.concatenate(([a], t_eval))
@@ -251,6 +256,7 @@ def _solve_ivp_segment(system, inputs, x, a, b, t_eval, meth, rtol, atol, stats)
     Fseg, inseg = inputs.F, inputs
 
     def fun(t, y):
+        checkpoint()
         return system.rhs(t, y, float(Fseg(t)), inseg.inlet_at(t))
 
     kwargs = {}
