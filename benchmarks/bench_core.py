@@ -62,6 +62,17 @@ TARGETS_MS = {"upwind1_N500 run": 150.0, "fig5 run": 10.0, "dashboard lam move":
               "dashboard model move (kd), closed-loop view": 50.0}
 
 
+def _load(new: str, old: str, *names):
+    """``names`` from module ``new`` (the layout of fbr_core since issue 10) or, on an older checkout, ``old``."""
+    import importlib
+
+    try:
+        mod = importlib.import_module(new)
+    except ImportError:
+        mod = importlib.import_module(old)
+    return [getattr(mod, n) for n in names]
+
+
 def _time(fn, repeats: int) -> dict:
     fn()
     times = []
@@ -76,17 +87,18 @@ def _time(fn, repeats: int) -> dict:
 def _clear_caches():
     """fbr_core's cache-emptying function, or a no-op for a checkout without caches."""
     try:
-        from fbr_core.experiment.verdicts import clear_caches
-    except ImportError:
+        (clear_caches,) = _load("fbr_core.experiment.keys", "fbr_core.control", "clear_caches")
+    except (ImportError, AttributeError):
         return lambda: None
     return clear_caches
 
 
 def _open_loop_cases(repeats: int) -> dict:
-    from fbr_core.experiment.build import initial_state, inputs_of, system_of
-    from fbr_core.experiment.runner import run
-    from fbr_core.experiment.scenarios import scenario_settings
-    from fbr_core.solvers.open_loop import simulate
+    initial_state, inputs_of, system_of = _load("fbr_core.experiment.build", "fbr_core.run", "initial_state",
+                                                "inputs_of", "system_of")
+    (run,) = _load("fbr_core.experiment.runner", "fbr_core.run", "run")
+    (scenario_settings,) = _load("fbr_core.experiment.scenarios", "fbr_core.scenarios", "scenario_settings")
+    (simulate,) = _load("fbr_core.solvers.open_loop", "fbr_core.simulate", "simulate")
 
     out = {}
     for name, scen in (("colloc_p4", "fig3"), ("upwind1_N500", "fig4")):
@@ -100,8 +112,9 @@ def _open_loop_cases(repeats: int) -> dict:
 
 
 def _fig5(repeats: int) -> dict:
-    from fbr_core.experiment.runner import run
-    from fbr_core.experiment.scenarios import SCENARIOS, scenario_settings
+    (run,) = _load("fbr_core.experiment.runner", "fbr_core.run", "run")
+    SCENARIOS, scenario_settings = _load("fbr_core.experiment.scenarios", "fbr_core.scenarios", "SCENARIOS",
+                                         "scenario_settings")
 
     if "fig5" not in SCENARIOS:
         return {}
@@ -224,7 +237,7 @@ def main(argv=None) -> int:
     print(f"# fbr_core from {os.path.dirname(fbr_core.__file__)}, {args.repeats} repeats after one warm-up")
     print(f"# load average (1, 5, 15 min) before {' '.join(f'{x:.2f}' for x in load['before'])}, after "
           f"{' '.join(f'{x:.2f}' for x in load['after'])}; OPENBLAS_NUM_THREADS={load['OPENBLAS_NUM_THREADS'] or 'unset'}")
-    print(f"| case | target (ms) | median (ms) | min - max (ms) |")
+    print("| case | target (ms) | median (ms) | min - max (ms) |")
     print("| --- | ---: | ---: | ---: |")
     for key, r in results.items():
         target = TARGETS_MS.get(key)

@@ -14,9 +14,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from fbr_core.control.base import CONTROLLERS, ControllerBase, ControllerSpec
-from fbr_core.fields import FieldSpec
-from fbr_core.spatial.base import SCHEMES, SchemeSpec
+from fbr_core import CONTROLLERS, SCHEMES, ControllerBase, ControllerSpec, FieldSpec, SchemeSpec
 
 
 class ToyUpwind:
