@@ -8,7 +8,7 @@
 
 xi1 (n1 fixed components) stays in the bed, xi2 (n2 flowing components)
 moves with the superficial velocity F/A.  A network knows nothing of grids:
-discretisations (:mod:`fbr_core.discretise`) turn it into ODEs.
+discretisations (:mod:`fbr_core.system`) turn it into ODEs.
 
 The kinetics contract: ``rates(xi1, xi2)`` takes arrays of shape (n1, M)
 and (n2, M) (M points along the bed) and returns the m rates, shape (m, M),

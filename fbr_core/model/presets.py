@@ -1,20 +1,11 @@
-"""The fixed-bed reaction network and the distributed model (paper §2, eqs 1-3).
+"""The model presets: the paper's digester and a two-step network, registered as ``model=digester|two_step``.
 
-::
-
-    d xi1/dt = K1 phi(xi1, xi2)
-    d xi2/dt = -(F/A) d xi2/dz + K2 phi(xi1, xi2),   0 < z <= H
-    xi2(t, 0) = xi2_in(t)
-
-xi1 (n1 fixed components) stays in the bed, xi2 (n2 flowing components)
-moves with the superficial velocity F/A.  A network knows nothing of grids:
-discretisations (:mod:`fbr_core.discretise`) turn it into ODEs.
-
-The kinetics contract: ``rates(xi1, xi2)`` takes arrays of shape (n1, M)
-and (n2, M) (M points along the bed) and returns the m rates, shape (m, M),
-in g/l/h.  An optional ``rates_jacobian(xi1, xi2)`` returns
-``(dphi/dxi1, dphi/dxi2)`` of shapes (m, n1, M) and (m, n2, M); without it a
-central-difference Jacobian is used.
+Each preset is a frozen dataclass of its parameters (units in its
+docstring) that builds its :class:`~fbr_core.model.network.ReactionNetwork`
+and follows the preset contract of :mod:`fbr_core.model.base` (steady
+profile, inlet, the death rate and the truth signals the adaptive law is
+compared with).  :data:`~fbr_core.model.base.MODELS` lists them with their
+settings fields.
 """
 
 from __future__ import annotations
@@ -32,6 +23,15 @@ from fbr_core.model.network import ReactionNetwork
 from fbr_core.model.profile import exact_steady_state
 
 __all__ = ["Digester", "TwoStepDigester", "PRESETS"]
+
+
+def _contois_truth(X_out, S_out, k1: float, mumax: float, Kc: float) -> dict:
+    """``Z = S + k1 X`` and ``rho = mu / S`` (Contois, l/(g h)) at the outlet, NaN where S = 0."""
+    X_out, S_out = np.asarray(X_out, float), np.asarray(S_out, float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rho = np.where(S_out > 0, kinetics.contois(S_out, X_out, mumax, Kc) / np.where(S_out > 0, S_out, 1.0),
+                       np.nan)
+    return {"Z_true": S_out + k1 * X_out, "rho_true": rho}
 
 
 @dataclass(frozen=True)
@@ -164,11 +164,7 @@ class Digester:
 
     def outlet_truth(self, X_out, S_out) -> dict:
         """``Z_true = S_out + k1 X_out`` and ``rho_true = mu_out / S_out`` (l/(g h)) of the plant."""
-        X_out, S_out = np.asarray(X_out, float), np.asarray(S_out, float)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            rho = np.where(S_out > 0, kinetics.contois(S_out, X_out, self.mumax, self.Kc)
-                           / np.where(S_out > 0, S_out, 1.0), np.nan)
-        return {"Z_true": S_out + self.k1 * X_out, "rho_true": rho}
+        return _contois_truth(X_out, S_out, self.k1, self.mumax, self.Kc)
 
 
 @dataclass(frozen=True)
@@ -248,11 +244,7 @@ class TwoStepDigester:
 
     def outlet_truth(self, X_out, S_out) -> dict:
         """``Z_true = S1_out + k1 X1_out`` and ``rho_true = mu1_out / S1_out`` (l/(g h))."""
-        X_out, S_out = np.asarray(X_out, float), np.asarray(S_out, float)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            rho = np.where(S_out > 0, kinetics.contois(S_out, X_out, self.mu1max, self.Kc1)
-                           / np.where(S_out > 0, S_out, 1.0), np.nan)
-        return {"Z_true": S_out + self.k1 * X_out, "rho_true": rho}
+        return _contois_truth(X_out, S_out, self.k1, self.mu1max, self.Kc1)
 
 
 PRESETS = {
