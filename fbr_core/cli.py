@@ -20,7 +20,7 @@ from fbr_core.control.base import CONTROLLERS
 from fbr_core.errors import InputError, SimulationError, SteadyStateError
 from fbr_core.experiment.runner import run, spectrum_of
 from fbr_core.experiment.scenarios import SCENARIOS, scenario_settings
-from fbr_core.experiment.settings import FIELDS, GROUP_ORDER, Settings, parse_assignment, settings_from_json
+from fbr_core.experiment.settings import FIELDS, GROUP_ORDER, Settings, parse_assignment, settings_from_json, spec_of
 from fbr_core.experiment.verdicts import assess
 from fbr_core.model.base import MODELS
 from fbr_core.spatial.base import SCHEMES
@@ -76,7 +76,9 @@ def _read_settings_file(path: str) -> str:
 
 
 def _cmd_collocation(args):
-    c = Collocation(p=args.p, alpha=args.alpha, beta=args.beta, H=args.height)
+    from_field = {key: spec_of(key).coerce(value) for key, value in
+                  (("p", args.p), ("alpha", args.alpha), ("beta", args.beta), ("H", args.height))}
+    c = Collocation(**from_field)
     if args.json:
         print(json.dumps({"p": c.p, "alpha": c.alpha, "beta": c.beta, "H": c.H,
                           "nodes": c.nodes.tolist(), "B": c.B.tolist()}))
@@ -332,9 +334,10 @@ def main(argv=None) -> int:
     except (SimulationError, SteadyStateError, np.linalg.LinAlgError, FloatingPointError, OverflowError) as exc:
         print(f"fbr: numerical failure: {_one_line(exc)}", file=sys.stderr)
         return EXIT_NUMERICAL
-    except ValueError as exc:
-        print(f"fbr: {_one_line(exc)}", file=sys.stderr)
-        return EXIT_INPUT
+    except ValueError as exc:  # raised inside a computation (SciPy, NumPy): the settings were valid
+        print(f"fbr: numerical failure: the computation failed ({_one_line(exc)}); the settings are valid but "
+              "this case could not be computed: change the model or the discretisation", file=sys.stderr)
+        return EXIT_NUMERICAL
     except BrokenPipeError:
         return EXIT_OK
     except KeyboardInterrupt:

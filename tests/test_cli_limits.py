@@ -87,3 +87,16 @@ def test_the_collocation_hint_never_recommends_the_exponents_in_use():
     spec = SCHEMES["collocation"]
     assert "e.g. alpha=0, beta=0" in spec.hint_for({"p": 9, "alpha": 1.0, "beta": 1.0}, None)
     assert "p <= 7" in spec.hint_for({"p": 9, "alpha": 0.0, "beta": 4.0}, 7)
+
+
+def test_a_valid_setting_whose_computation_fails_is_exit_3_with_a_reason():
+    # issue 15: a steady-state solve failing inside SciPy was reported as bad input (exit 2) naming no key
+    code, _, err = _cli("simulate", "--set", "k1=2", "--set", "kd=0.125", "--set", "mumax=1.125", "--set", "Kc=0.125",
+                        "--set", "F0=5e-4", "--set", "Sin0=1", "--set", "Sin1=0", "--set", "method=collocation",
+                        "--set", "p=1", "--set", "alpha=0", "--set", "beta=0", "--out", "-")
+    assert code == 3 and "steady state" in err and len(err.splitlines()) == 1
+
+
+def test_a_reference_solver_has_no_spectrum_named_as_bad_input():
+    code, _, err = _cli("spectrum", "--set", "method=characteristics")
+    assert code == 2 and err.startswith("fbr: method=")

@@ -64,6 +64,11 @@ def discrete_steady_state(system: DiscreteSystem, F: float, xi2_in, x0: np.ndarr
     for it in range(maxiter):
         checkpoint()
         J = system.jacobian(x, F)
+        if not (np.all(np.isfinite(f)) and np.all(np.isfinite(J.data if sp.issparse(J) else J))):
+            where = "at its start" if it == 0 else f"after {it} steps"
+            raise SteadyStateError(f"{system.label}: Newton's iteration for the discrete steady state is not finite "
+                                   f"{where} (no discrete steady state near the start on this discretisation: "
+                                   "change the model or refine the discretisation)")
         try:
             if sp.issparse(J):
                 dx = spla.spsolve(J.tocsc(), f)

@@ -18,6 +18,7 @@ import numpy as np
 from fbr_core.analysis.steady import discrete_steady_state
 from fbr_core.control.base import CONTROLLERS, ControlContext
 from fbr_core.control.digital import Digital
+from fbr_core.errors import InputError
 from fbr_core.experiment.settings import PLANT_PREFIX, Settings
 from fbr_core.inputs import Constant, Inputs, Ramp, Step
 from fbr_core.model.base import MODELS
@@ -127,7 +128,7 @@ def controller_of(s: Settings, model: DiscreteSystem):
     """The controller the settings describe, built on the controller's ``model``."""
     spec = CONTROLLERS[s.controller]
     if not spec.closed_loop:
-        raise ValueError(f"controller={s.controller!r} has no closed loop; choose one of "
+        raise InputError("controller", s.controller, "a closed-loop controller: one of "
                          + ", ".join(CONTROLLERS.names(lambda c: c.closed_loop)))
     return spec.build(control_context(s, model))
 

@@ -13,7 +13,7 @@ from fbr_core.analysis.stability import STABILITY_MARGIN, Spectrum, spectrum
 from fbr_core.analysis.steady import discrete_steady_state
 from fbr_core.control.base import CONTROLLERS
 from fbr_core.control.sensor import Sensor
-from fbr_core.errors import SimulationError, UnstableDiscretisation
+from fbr_core.errors import InputError, SimulationError, UnstableDiscretisation
 from fbr_core.experiment.budget import CLI_BUDGET, Budget, check_budget
 from fbr_core.experiment.build import (
     controller_of,
@@ -109,7 +109,7 @@ def spectrum_of(s: Settings) -> Spectrum:
     read-only; :func:`clear_spectrum_cache` empties the cache.
     """
     if not SCHEMES[s.method].ode:
-        raise ValueError(f"method={s.method} is a reference solver, not an ODE system: it has no spectrum; choose "
+        raise InputError("method", s.method, "a method-of-lines scheme (a reference solver has no spectrum): "
                          + ", ".join(SCHEMES.names(lambda x: x.ode)))
     return _spectrum_cached(s)
 

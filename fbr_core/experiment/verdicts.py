@@ -111,7 +111,7 @@ def closed_loop_verdict_of(s: Settings) -> ClosedLoopSpectrum:
     """
     spec = CONTROLLERS[s.controller]
     if spec.linearised is None:
-        raise ValueError(f"controller={s.controller} has no closed-loop verdict; choose one of "
+        raise InputError("controller", s.controller, "a controller with a closed-loop verdict: one of "
                          + ", ".join(CONTROLLERS.names(lambda c: c.linearised is not None)))
     model = system_of(s)
     plant = model if s.plant == "same" else plant_of(s)
