@@ -107,15 +107,44 @@ def _breaks(funcs, t_end):
     return sorted(b for b in pts if 0.0 < b < t_end)
 
 
-def _joint_sparsity(plant: DiscreteSystem, sensor: Sensor, nc: int):
-    """Sparsity of d[x_plant', x_c']/d[x_plant, x_c]: the plant's, plus F's reach (every flowing row)."""
+def _joint_sparsity(plant: DiscreteSystem, nc: int, law_columns: np.ndarray | None):
+    """Sparsity of d[x_plant', x_c']/d[x_plant, x_c]: the plant's, the controller's own block, and F's reach.
+
+    ``law_columns`` are the plant-state columns the control law reads: F
+    depends on them and acts on every flowing row and on the controller.
+    None for a sampled loop, whose F and measurements are held between
+    samples (no coupling through F at all).
+    """
     n = plant.n
     P = sp.csr_matrix(plant.jac_sparsity)
+    blocks = sp.block_diag([P, sp.csr_matrix(np.ones((nc, nc)))], format="csr")
+    if law_columns is None:
+        return (blocks != 0).astype(float)
     rows_F = np.arange(plant.network.n1 * plant.M, n + nc)
-    cols = np.concatenate([sensor.state_columns(), np.arange(n, n + nc)])
+    cols = np.concatenate([np.asarray(law_columns, int), np.arange(n, n + nc)])
     R, C = np.meshgrid(rows_F, cols, indexing="ij")
-    dense = sp.csr_matrix((np.ones(R.size), (R.ravel(), C.ravel())), shape=(n + nc, n + nc))
-    return ((sp.block_diag([P, sp.csr_matrix((nc, nc))]) + dense) != 0).astype(float)
+    coupled = sp.csr_matrix((np.ones(R.size), (R.ravel(), C.ravel())), shape=(n + nc, n + nc))
+    return ((blocks + coupled) != 0).astype(float)
+
+
+def _law_columns(sensor: Sensor, controller, xc0: np.ndarray, m0: np.ndarray, r0: float) -> np.ndarray:
+    """The plant-state columns the law reads: through the sensor, the measurements its value depends on.
+
+    Exact from the controller's scalar kernel (its functionals) when it has
+    one, else probed by perturbing each measurement at the start.
+    """
+    kernel = controller.scalar_kernel(sensor.n)
+    if kernel is not None:
+        used = np.any(np.asarray(kernel.weights) != 0, axis=0)
+    else:
+        F0 = float(controller.law(0.0, xc0, m0, r0))
+        used = np.zeros(sensor.n, bool)
+        for i in range(sensor.n):
+            m = np.array(m0, float)
+            m[i] += 1e-6 * max(1.0, abs(m[i]))
+            used[i] = float(controller.law(0.0, xc0, m, r0)) != F0
+    reach = sensor.state_matrix()[used]
+    return np.nonzero(np.any(reach != 0, axis=0))[0]
 
 
 class _Output:
@@ -209,8 +238,6 @@ class ClosedLoop:
         self.method = self.options.method_for(plant)
         self.ivp_method = self.options.ivp_method_for(plant)
         self.ivp_kwargs = {}
-        if self.method in ("BDF", "Radau", "LSODA") and plant.scheme.sparse:
-            self.ivp_kwargs["jac_sparsity"] = _joint_sparsity(plant, sensor, self.nc)
         self.event = self._guard_event()
         # the current run (set by run): initial plant state, output buffer, joint state reached, counts;
         # a sampled run also keeps its samples, its noise generator and its dense history (for the delay)
@@ -251,6 +278,10 @@ class ClosedLoop:
         xc0 = np.asarray(xc0, float)
         if xc0.shape != (self.nc,):
             raise ValueError(f"xc0 must have {self.nc} entries for {self.controller.label}, got shape {xc0.shape}")
+        if self.method in ("BDF", "Radau", "LSODA") and self.plant.scheme.sparse:
+            cols = None if self.digital.sampled else _law_columns(
+                self.sensor, self.controller, xc0, self._measure(self.x0, 0.0), float(self.setpoint(0.0)))
+            self.ivp_kwargs["jac_sparsity"] = _joint_sparsity(self.plant, self.nc, cols)
         self.out = _Output(output_times(t_end, dt_out), np.concatenate([self.x0, xc0]))
         self.y = self.out.Y[0].copy()
         self.stats = {"nfev": 0, "njev": 0, "nlu": 0}
