@@ -43,6 +43,7 @@ from fbr_core.spatial.base import SCHEMES, SchemeSpec, SpatialScheme, make_schem
 from fbr_core.spatial.collocation import Collocation, differentiation_matrix, jacobi_roots, lagrange_matrix
 from fbr_core.spatial.finite_differences import FiniteDifferences
 from fbr_core.studies.evaluate import MEASURES, Measure, Study, evaluate, evaluate_many
+from fbr_core.studies.sweep import sweep
 from fbr_core.system import DiscreteSystem
 
 __all__ = [
@@ -61,6 +62,6 @@ __all__ = [
     "CONTROLLERS", "ControllerSpec", "Controller", "ControllerBase", "ControlContext",
     "MODELS", "ModelSpec", "ModelPreset",
     # studies
-    "MEASURES", "Measure", "Study", "evaluate", "evaluate_many",
+    "MEASURES", "Measure", "Study", "evaluate", "evaluate_many", "sweep",
 ]
 __version__ = "0.1.0"

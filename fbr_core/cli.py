@@ -27,6 +27,18 @@ from fbr_core.spatial.base import SCHEMES
 from fbr_core.spatial.collocation import Collocation
 from fbr_core.studies import bench as wp
 from fbr_core.studies.reproduce import reproduce
+from fbr_core.studies.sweep import (
+    DEFAULT_MEASURES,
+    OUT_FORMATS,
+    cell_measures,
+    parse_spec,
+    points_of,
+    read_rows,
+    sweep,
+    sweep_measures,
+    write_plot,
+    write_rows,
+)
 
 __all__ = ["main", "SPECTRUM_MAX_STATES"]
 
@@ -244,6 +256,114 @@ def _cmd_reproduce(args):
     print(os.path.join(args.out, "summary.md"))
 
 
+def _vary_axes(args) -> list:
+    """The axes of the ``--vary KEY=SPEC`` arguments (InputError for a bad one)."""
+    axes = []
+    for item in args.vary or []:
+        key, sep, spec = item.partition("=")
+        if not sep or not key.strip():
+            raise InputError("--vary", item, "KEY=SPEC, e.g. --vary lam=0.5:5:10 or --vary p=3,4,5")
+        axes.append(parse_spec(key.strip(), spec.strip(), sampled=args.samples is not None))
+    if not axes:
+        raise InputError("--vary", "", "at least one KEY=SPEC")
+    return axes
+
+
+def _check_sweep_args(args) -> None:
+    """Refuse, before computing, a bad --out, --samples, --workers, --plot, --timeout, or --workers and --scheduler."""
+    out = args.out
+    if os.path.splitext(out)[1].lower() not in OUT_FORMATS:
+        raise InputError("--out", out, "a path ending in " + ", ".join(OUT_FORMATS))
+    if os.path.exists(out) and not os.path.isfile(out):
+        raise InputError("--out", out, "a regular file (this is a directory or a device)")
+    folder = os.path.dirname(os.path.abspath(out))
+    if not os.path.isdir(folder) or not os.access(folder, os.W_OK):
+        raise InputError("--out", out, "a file in an existing, writable directory")
+    if args.samples is not None and not 1 <= args.samples <= 1_000_000:
+        raise InputError("--samples", args.samples, "an integer from 1 to 1000000")
+    if args.workers is not None and not 1 <= args.workers <= 4096:
+        raise InputError("--workers", args.workers, "an integer from 1 to 4096")
+    if args.plot is not None and (not args.plot.lower().endswith(".html")
+                                  or not os.access(os.path.dirname(os.path.abspath(args.plot)) or ".", os.W_OK)):
+        raise InputError("--plot", args.plot, "a path ending in .html in an existing, writable directory")
+    if not 0 < args.timeout <= 600:
+        raise InputError("--timeout", args.timeout, "a number of seconds > 0 and <= 600")
+    if args.workers is not None and args.scheduler is not None:
+        raise InputError("--workers", args.workers, "absent with --scheduler (the cluster's workers are used)")
+
+
+def _sweep_progress(args, total: int):
+    """(progress, checkpoint, close): the stderr bar and the throttled writes of the rows done so far."""
+    from tqdm import tqdm  # only the sweep's bar needs it
+
+    bar = tqdm(total=total, file=sys.stderr, disable=args.quiet, unit="pt", desc="fbr sweep", dynamic_ncols=True)
+    failures = [0]
+    last = [0.0]
+
+    def progress(rows):
+        failures[0] += sum(r["status"] != "ok" for r in rows)
+        bar.set_postfix(failed=failures[0], refresh=False)
+        bar.update(len(rows))
+
+    def checkpoint(table):
+        if time.monotonic() - last[0] >= 0.5:
+            write_rows(table, args.out)
+            last[0] = time.monotonic()
+
+    return progress, checkpoint, bar.close
+
+
+def _cmd_sweep(args):
+    s = _settings(args)
+    axes = _vary_axes(args)
+    measures = sweep_measures(args.measures if args.measures is not None else DEFAULT_MEASURES)
+    _check_sweep_args(args)
+    plotted = args.plot_measure or measures[0]
+    if plotted not in measures:
+        raise InputError("--plot-measure", plotted, "one of the sweep's measures: " + ", ".join(measures))
+    done = read_rows(args.out) if args.resume else None
+    total = len(points_of(axes, args.samples, args.seed))
+    progress, checkpoint, close = _sweep_progress(args, total)
+    try:
+        table = sweep(s, axes, measures, samples=args.samples, seed=args.seed, workers=args.workers,
+                      scheduler=args.scheduler, done=done, progress=progress, checkpoint=checkpoint,
+                      timeout=args.timeout)
+    finally:
+        close()
+    write_rows(table, args.out)
+    if args.plot is not None:
+        write_plot(table, [a.key for a in axes], plotted, args.plot, base=s, sampled=args.samples is not None)
+    if not args.quiet:
+        counts = table["status"].value_counts().to_dict()
+        print(f"fbr sweep: {len(table)} points ({', '.join(f'{n} {k}' for k, n in counts.items())}; "
+              f"{table.attrs['computed']} computed) -> {args.out}", file=sys.stderr)
+
+
+def _add_sweep_parser(sub, keys: dict) -> None:
+    """The ``fbr sweep`` subcommand."""
+    sw = sub.add_parser("sweep", help="measures of a grid or a sample of settings, on local cores or a Dask cluster",
+                        **keys)
+    _add_settings_arguments(sw, "the base experiment")
+    sw.add_argument("--vary", action="append", metavar="KEY=SPEC",
+                    help="a varied key (repeatable: full grid): a:b:n, a:b:n:log or v1,v2,...; with --samples a:b "
+                    "or a:b:log")
+    sw.add_argument("--samples", type=int, help="draw N seeded points (uniform, log-uniform with :log) instead")
+    sw.add_argument("--seed", type=int, default=0, help="seed of --samples (default 0)")
+    sw.add_argument("--measures", metavar="M1,M2,...",
+                    help=f"measures (default {','.join(DEFAULT_MEASURES)}): "
+                    + ", ".join(cell_measures()))
+    sw.add_argument("--workers", type=int, help="local processes (default: every core)")
+    sw.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="a running dask scheduler instead")
+    sw.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the scheduler (default 5)")
+    sw.add_argument("--resume", action="store_true", help="compute only the points missing from --out")
+    sw.add_argument("--out", required=True, help="output file: .csv, .json or .parquet")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw.add_argument("--plot", metavar="FILE.html", help="write a chart (heat map for two keys, lines for one, "
+                    "histogram for --samples; Bokeh, opens offline)")
+    sw.add_argument("--plot-measure", metavar="M", help="the measure drawn by --plot (default: the first)")
+    sw.set_defaults(func=_cmd_sweep)
+
+
 def _keys_help() -> str:
     """The settings keys of ``--set``, by group, then each model preset's own, from the field table and MODELS."""
     preset_keys = {k for spec in MODELS.values() for k in spec.keys}
@@ -308,6 +428,7 @@ def _parser() -> argparse.ArgumentParser:
                     help="grid of the faithful upwind2 plant the closed loops are also run on")
     rp.add_argument("--verbose", action="store_true", help="print progress on stderr")
     rp.set_defaults(func=_cmd_reproduce)
+    _add_sweep_parser(sub, keys)
     return p
 
 
