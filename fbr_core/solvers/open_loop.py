@@ -219,6 +219,8 @@ def _lsoda_segment(system, inputs, x, a, b, t_eval, rtol, atol, stats, make_fast
         F0 = Ff(a)
 
         def fun(t, y):
+            if perm is not None:
+                checkpoint()  # a large banded system: each call costs tens of microseconds or more
             return rhs(y, F0, inlet(t))
 
         def dfun(t, y):
@@ -226,6 +228,8 @@ def _lsoda_segment(system, inputs, x, a, b, t_eval, rtol, atol, stats, make_fast
             return jac(y, F0)
     else:
         def fun(t, y):
+            if perm is not None:
+                checkpoint()
             return rhs(y, Ff(t), inlet(t))
 
         def dfun(t, y):
