@@ -217,8 +217,8 @@ def test_plots_heat_map_line_and_histogram(fig5, tmp_path):
 
 def _dask() -> list[str]:
     exe = shutil.which("dask", path=os.path.dirname(sys.executable))
-    if exe is None:
-        pytest.skip("dask is not installed")
+    # dask[distributed] is a dependency of fbr: its command must be there (a skip here would prove nothing)
+    assert exe is not None, "the dask command is missing from the environment; reinstall fbr"
     return [exe]
 
 
