@@ -1,34 +1,50 @@
 """The dashboard view: widgets and figures built once per session, then only updated.
 
 Every control change validates the settings (:class:`app.state.DashboardState`)
-and hands the work to this session's own worker thread; the stages come
-back to the page one by one through ``doc.add_next_tick_callback`` (the
-Bokeh document lock), so the page never freezes and a newer change makes
-older work stop at its next stage.  Sliders report ``value_throttled``
-(the value when a drag ends, or each key press).
+and hands the work to this session's own worker threads (daemons: a
+stopping server never waits for them); the stages come back to the page
+one by one through ``doc.add_next_tick_callback`` (the Bokeh document
+lock), so the page never freezes.  Each change runs under its own
+:class:`~fbr_core.cancel.CancelToken`: a newer change, a closed page or a
+destroyed session cancels the older work (a child process computing it is
+killed at once, fbr_core's checkpoints stop the work in a thread), and a
+cancelled stage is never shown.  Sliders report ``value_throttled`` (the
+value when a drag ends, or each key press).
+
+User text (values from the URL or the widgets, echoed in messages) is
+shown as text: every message goes through ``html.escape`` into an HTML
+pane, never into Markdown.
 """
 
 from __future__ import annotations
 
+import atexit
 import collections
 import html
 import io
 import math
+import queue
 import threading
+import time
 import traceback
-from concurrent.futures import ThreadPoolExecutor
+import weakref
 from functools import partial
 
 import numpy as np
 import panel as pn
 import param
 from panel.io.document import hold
+from panel.io.location import Location
 from panel.io.state import set_curdoc
+from tornado import httputil
 
+from fbr_core.cancel import CancelToken, cancel_all, checkpoint
+from fbr_core.errors import Cancelled
 from fbr_core.experiment.build import preset_of, state_count, steady_profile_of
 from fbr_core.experiment.scenarios import SCENARIOS
 from fbr_core.studies.compare import FD_SCHEMES, REFERENCE_N
 
+from . import state as app_state
 from . import verdicts
 from .plots import Plots, time_index
 from .state import (
@@ -44,24 +60,127 @@ from .state import (
     compute_verdicts,
     model_field_keys,
     query_to_values,
+    run_seconds,
+    working,
 )
 
-__all__ = ["Dashboard", "create_app"]
+__all__ = ["Dashboard", "configure_server", "create_app"]
 
 _CSS = """
-.fbr-message .alert { margin: 0; }
 .fbr-table table { border-collapse: collapse; font-size: 13px; }
 .fbr-table th, .fbr-table td { border-bottom: 1px solid #ddd; padding: 3px 8px; text-align: right; }
 .fbr-table th:first-child, .fbr-table td:first-child { text-align: left; }
+"""
+
+#: the message boxes (an HTML pane of escaped text, styled as Panel's Alert)
+_ALERT_CSS = """
+.fbr-alert { padding: 10px 14px; border-radius: 4px; border: 1px solid; font-size: 14px; overflow-wrap: anywhere; }
+.fbr-alert-danger { color: #58151c; background: #f8d7da; border-color: #f1aeb5; }
+.fbr-alert-warning { color: #664d03; background: #fff3cd; border-color: #ffe69c; }
+.fbr-alert-info { color: #055160; background: #cff4fc; border-color: #9eeaf9; }
 """
 
 
 #: the busy indicator appears only when the main run takes longer than this
 _BUSY_AFTER_MS = 150
 
-#: a first run on at most this many ODE states (fbr_core.experiment.build.state_count) is computed with the page,
-#: a larger one after it has loaded (the paper's collocation runs have 10; 200 is N = 100 cells of the digester)
+#: a first run on at most this many ODE states (fbr_core.experiment.build.state_count) and predicted to take at most
+#: _SYNC_SECONDS (app.state.predicted_seconds) is computed with the page, any other after it has loaded (the paper's
+#: collocation runs have 10 states and take 0.02-0.5 s; 200 states is N = 100 cells of the digester)
 _SYNC_STATES = 200
+_SYNC_SECONDS = 0.5
+
+#: a page without a connection for this long (after it had loaded) is gone: its work is withdrawn
+_GONE_AFTER_MS = 1000
+
+#: query arguments tornado parses (its default, 1000, answers a longer link with a bare HTTP 400 before any of
+#: this code runs); the request line itself stays bounded by tornado's header size (64 kB)
+MAX_URL_ARGUMENTS = 20000
+
+
+_configured: list = []
+
+
+def configure_server() -> None:
+    """Server-wide settings, once (``panel serve --setup app/main.py``; idempotent): tornado's query-argument limit
+    (:data:`MAX_URL_ARGUMENTS`), the fork server of the child computations (:func:`app.state.start_children`), and
+    every session's work cancelled when the interpreter exits (the workers are daemon threads; the children are
+    daemonic processes, which multiprocessing terminates at exit)."""
+    if hasattr(httputil, "set_parse_body_config"):  # tornado >= 6.5.5
+        httputil.set_parse_body_config(httputil.ParseBodyConfig(
+            urlencoded=httputil.ParseUrlEncodedConfig(max_arguments=MAX_URL_ARGUMENTS)))
+    app_state.start_children()
+    if not _configured:
+        _configured.append(True)
+        atexit.register(cancel_all, "the server is stopping")
+
+
+class QuietLocation(Location):
+    """Panel's Location, without parsing the query on every change of ``search``.
+
+    Panel parses it to sync parameters with the URL (which this dashboard
+    does not do); its parser turns digit strings into ints and raises on a
+    5000-digit value, which blanked the page.  The dashboard reads the query
+    from the request (:func:`create_app`) and writes ``search`` itself.
+    """
+
+    def _update_synced(self, event=None) -> None:
+        return
+
+
+class _Watch:
+    """One daemon thread that withdraws the work of every page gone (closed without its session being destroyed yet:
+    Bokeh destroys an unused session 15-30 s later), so that fbr_core's checkpoints stop it within a step."""
+
+    def __init__(self, interval: float = 0.25):
+        self.interval = interval
+        self._dashboards: weakref.WeakSet = weakref.WeakSet()
+        self._lock = threading.Lock()
+        self._thread = None
+
+    def add(self, dashboard) -> None:
+        with self._lock:
+            self._dashboards.add(dashboard)
+            if self._thread is None:
+                self._thread = threading.Thread(target=self._loop, name="fbr-watch", daemon=True)
+                self._thread.start()
+
+    def _loop(self) -> None:
+        while True:
+            time.sleep(self.interval)
+            with self._lock:
+                dashboards = list(self._dashboards)
+            for d in dashboards:
+                if not d._wanted():
+                    d._withdraw("the page was closed")
+                    with self._lock:
+                        self._dashboards.discard(d)
+
+
+_WATCH = _Watch()
+
+
+class _Worker:
+    """One daemon thread running the calls submitted to it, in order (a stopping server does not wait for it)."""
+
+    def __init__(self, name: str):
+        self._calls: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
+        self._thread.start()
+
+    def submit(self, fn, *args) -> None:
+        self._calls.put((fn, args))
+
+    def stop(self) -> None:
+        self._calls.put(None)
+
+    def _loop(self) -> None:
+        while True:
+            call = self._calls.get()
+            if call is None:
+                return
+            fn, args = call
+            fn(*args)  # every submitted function catches its own failures
 
 
 class _FloatSlider(pn.widgets.FloatSlider):
@@ -87,20 +206,18 @@ class Dashboard(pn.viewable.Viewer):
 
     state = param.ClassSelector(class_=DashboardState)
 
-    def __init__(self, query: dict | None = None, **params):
-        scenario, overrides, others = query_to_values(query or {})
-        state = DashboardState(scenario=scenario if scenario in SCENARIOS else None, overrides=overrides)
-        if others.get("fd_scheme") in FD_SCHEMES:
-            state.fd_scheme = others["fd_scheme"]
+    def __init__(self, query: dict | None = None, location: Location | None = None, **params):
+        state = DashboardState()
+        state.apply_url(*query_to_values(query or {}))  # a refused link leaves the scenario's settings and says why
         super().__init__(state=state, **params)
         self._doc = pn.state.curdoc
-        self._location = pn.state.location if self._doc is not None else None
+        self.location = location if self._live() else None
         self._gen = 0
         self._applied = 0  # generation whose main run is on the page
         self._lock = threading.Lock()
-        # one worker for the run the user waits for, one for the slower stages behind it
-        self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fbr-main")
-        self._background = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fbr-background")
+        self._token = None  # the CancelToken of the newest generation
+        self._loaded = self._closed = False
+        self._workers = {}  # "main": the run the user waits for; "background": the stages behind it (made on use)
         self._syncing = False
         self._t_view = None  # time (h) shown by the profiles view
         self.plots = Plots()
@@ -109,25 +226,68 @@ class Dashboard(pn.viewable.Viewer):
         self._layout = self._build_layout()
         self._queue = collections.deque()
         if self._live():
-            # the first run is part of the page (no empty plots); the slower stages follow once it has loaded
-            pn.state.on_session_destroyed(self._shutdown)
-            s, fd = self.state.settings, self.state.fd_scheme
-            if state_count(s) <= _SYNC_STATES:
-                self._gen = 1
-                main = compute_main(s)
-                self._apply_main(1, main)
-                self._update_url()
-                pn.state.onload(lambda: self._executor.submit(self._work, 1, s, fd, main))
-            else:  # a heavy first run: the page comes up at once and shows the progress
-                self._busy(True, f"simulating {s.controller} loop, {s.method} ...")
-                pn.state.onload(self.schedule)
+            self._start_session()
         else:
             self.schedule()
 
+    def _start_session(self):
+        """The first run is part of the page when cheap (no empty plots); else the page comes up at once."""
+        pn.state.on_session_destroyed(self._shutdown)
+        _WATCH.add(self)
+        pn.state.onload(self._on_load)
+        s, fd = self.state.settings, self.state.fd_scheme
+        seconds = run_seconds(s)  # None: refused by the budget, which compute_main says at once
+        if state_count(s) <= _SYNC_STATES and (seconds is None or seconds <= _SYNC_SECONDS):
+            self._gen = 1
+            self._token = token = CancelToken()
+            main = compute_main(s)
+            self._apply_main(1, main)
+            pn.state.onload(lambda: self._submit("main", self._work, 1, token, s, fd, main))
+        else:  # a heavy first run: the worker computes it once the page has loaded, the page shows the progress
+            self._busy(True, self._busy_text(s))
+            pn.state.onload(self.schedule)
+
+    def _on_load(self):
+        """The page is up: from now on a lost connection means it was closed; the address bar shows the settings
+        (a change the browser sees: the query of a refused link is replaced)."""
+        self._loaded = True
+        self._update_url()
+
     def _shutdown(self, session_context):
-        self._gen += 1  # whatever still runs is stale from now on
-        for ex in (self._executor, self._background):
-            ex.shutdown(wait=False, cancel_futures=True)
+        """The session is destroyed: withdraw its work (a child computing it is killed) and stop its workers."""
+        self._closed = True
+        self._withdraw("the session closed")
+        with self._lock:
+            workers, self._workers = list(self._workers.values()), None
+        for worker in workers:
+            worker.stop()
+
+    def _submit(self, which: str, fn, *args) -> None:
+        """Hand ``fn(*args)`` to this session's ``which`` worker (started on first use; none once destroyed)."""
+        with self._lock:
+            if self._workers is None:
+                return
+            worker = self._workers.get(which)
+            if worker is None:
+                worker = self._workers[which] = _Worker(f"fbr-{which}")
+        worker.submit(fn, *args)
+
+    def _withdraw(self, reason: str) -> None:
+        """Cancel the newest generation's work; whatever still runs is stale from now on."""
+        with self._lock:
+            self._gen += 1
+            if self._token is not None:
+                self._token.cancel(reason)
+
+    def _wanted(self) -> bool:
+        """False once the session is gone: destroyed, or its page closed (no connection for _GONE_AFTER_MS)."""
+        if self._closed:
+            return False
+        context = self._doc.session_context if self._doc is not None else None
+        session = context.session if context is not None else None
+        if not self._loaded or session is None or session.connection_count > 0:
+            return True
+        return session.milliseconds_since_last_unsubscribe < _GONE_AFTER_MS
 
     # ------------------------------------------------------------ widgets
     def _display_value(self, key, value):
@@ -221,16 +381,20 @@ class Dashboard(pn.viewable.Viewer):
         return io.StringIO(self.state.run_csv())
 
     def _json_file(self):
+        """The settings of the run the CSV holds (the last good run after a refused change)."""
         self.download_json.filename = f"fbr_{self.state.scenario}_settings.json"
         return io.StringIO(self.state.settings_json() + "\n")
 
     # ------------------------------------------------------------ views
     def _build_views(self):
         P = self.plots
-        self.message = pn.pane.Alert("", alert_type="danger", visible=False, css_classes=["fbr-message"],
-                                     sizing_mode="stretch_width")
-        self.warning = pn.pane.Alert("", alert_type="warning", visible=False, css_classes=["fbr-warning"],
-                                     sizing_mode="stretch_width")
+        # HTML panes of escaped text: a message echoes user input, which must never be read as Markdown or HTML
+        self.message = pn.pane.HTML("", visible=False, css_classes=["fbr-message"], sizing_mode="stretch_width",
+                                    stylesheets=[_ALERT_CSS])
+        self.warning = pn.pane.HTML("", visible=False, css_classes=["fbr-warning"], sizing_mode="stretch_width",
+                                    stylesheets=[_ALERT_CSS])
+        self.downloads_note = pn.pane.HTML("", visible=False, css_classes=["fbr-downloads-note"],
+                                           sizing_mode="stretch_width", stylesheets=[_ALERT_CSS])
         self.spinner = pn.indicators.LoadingSpinner(value=False, size=22, name="", css_classes=["fbr-busy"])
         self.status = pn.pane.Str("", css_classes=["fbr-status"], sizing_mode="stretch_width")
         self.cl_verdicts = pn.pane.HTML("", css_classes=["fbr-verdicts-closed-loop"], sizing_mode="stretch_width")
@@ -276,7 +440,7 @@ class Dashboard(pn.viewable.Viewer):
         sidebar = pn.Column(
             pn.pane.Markdown("### fbr: fixed-bed bioreactor\nDochain, Babary & Tali-Maamar (1992)"),
             self.preset, self.fd_select, pn.Row(self.download_csv, self.download_json, sizing_mode="stretch_width"),
-            *self.cards, width=360, scroll=True, height_policy="max", css_classes=["fbr-sidebar"])
+            self.downloads_note, *self.cards, width=360, scroll=True, height_policy="max", css_classes=["fbr-sidebar"])
         main = pn.Column(pn.Row(self.spinner, self.status, sizing_mode="stretch_width"), self.message, self.warning,
                          self.tabs, sizing_mode="stretch_width")
         return pn.Row(sidebar, main, sizing_mode="stretch_both", stylesheets=[_CSS])
@@ -348,27 +512,34 @@ class Dashboard(pn.viewable.Viewer):
 
     # ------------------------------------------------------------ work
     def schedule(self):
-        """Start the computation of the current settings (a newer call makes older work stop)."""
+        """Start the computation of the current settings; the older generation's work is cancelled."""
         with self._lock:
             self._gen += 1
             gen = self._gen
+            if self._token is not None:
+                self._token.cancel("a newer setting")
+            self._token = token = CancelToken()
         s, fd = self.state.settings, self.state.fd_scheme
         self._update_url()
-        text = f"simulating {s.controller} loop, {s.method} ..."
+        text = self._busy_text(s)
         if self._live():
             # a text change re-lays the page out in the browser (100-300 ms): only say "busy" when it is
             self._doc.add_timeout_callback(partial(self._busy_if_running, gen, text), _BUSY_AFTER_MS)
+            self._submit("main", self._work, gen, token, s, fd)
         else:
             self._busy(True, text)
-        if not self._live():
-            self._work(gen, s, fd)
-        else:
-            self._executor.submit(self._work, gen, s, fd)
+            self._work(gen, token, s, fd)
+
+    @staticmethod
+    def _busy_text(s) -> str:
+        seconds = run_seconds(s)
+        about = f" (about {seconds:.0f} s)" if seconds is not None and seconds >= 2 else ""
+        return f"simulating {s.controller} loop, {s.method}{about} ..."
 
     def _update_url(self):
         """The valid settings in the address bar (even when their run fails: the link shows the message)."""
-        if self._location is not None:
-            self._location.search = self.state.query()
+        if self.location is not None:
+            self.location.search = self.state.query()
 
     def _stale(self, gen) -> bool:
         return gen != self._gen
@@ -391,56 +562,68 @@ class Dashboard(pn.viewable.Viewer):
                 fn, args = self._queue.popleft()
                 fn(*args)
 
-    def _work(self, gen, s, fd, main=None):
+    def _work(self, gen, token, s, fd, main=None):
         """Stage 1 (on the main worker), then hand stages 2 and 3 to the background worker."""
         try:
-            if self._stale(gen):
-                return
-            if main is None:
-                main = compute_main(s)
-                self._to_ui(self._apply_main, gen, main)
+            with working(token, self._wanted):
+                if self._stale(gen):
+                    return
+                if main is None:
+                    main = compute_main(s)
+                    checkpoint()  # a withdrawn run is never shown
+                    self._to_ui(self._apply_main, gen, main)
             if self._stale(gen):
                 return
             # started from the event loop, after the main run's patch has gone out, so that it does not
             # compete with that patch for the interpreter
-            self._to_ui(self._start_background, gen, s, fd, main.result)
+            self._to_ui(self._start_background, gen, token, s, fd, main.result)
+        except Cancelled:
+            return
         except Exception as exc:  # the session must keep working whatever happens in a stage
             self._crashed(gen, exc)
 
-    def _start_background(self, gen, s, fd, main_result):
+    def _start_background(self, gen, token, s, fd, main_result):
         if self._stale(gen):
             return
         if self._live():
             self._doc.add_timeout_callback(
-                lambda: self._background.submit(self._work_rest, gen, s, fd, main_result), 30)
+                lambda: self._submit("background", self._work_rest, gen, token, s, fd, main_result), 30)
         else:
-            self._work_rest(gen, s, fd, main_result)
+            self._work_rest(gen, token, s, fd, main_result)
 
-    def _work_rest(self, gen, s, fd, main_result):
-        """Stages 2 (skipped when the main run failed) and 3; a newer change stops them at a stage boundary."""
+    def _work_rest(self, gen, token, s, fd, main_result):
+        """Stages 2 (skipped when the main run failed) and 3; a newer change cancels them."""
         try:
-            if self._stale(gen):
-                return
-            if main_result is not None:
-                self._stage_two(gen, s, main_result)
-            else:  # the run was refused: the comparison view still gets this model's zero dynamics
-                self._to_ui(self._apply_zero_dynamics, gen, compute_verdicts(s))
-            if self._stale(gen):
-                return
-            self._to_ui(self._busy_for, gen, f"collocation vs {fd} vs reference (characteristics N={REFERENCE_N}) ...")
-            cmp_ = compute_comparison(s, fd)
-            self._to_ui(self._apply_comparison, gen, cmp_)
-            self._to_ui(self._finish, gen)
+            with working(token, self._wanted):
+                if self._stale(gen):
+                    return
+                if main_result is not None:
+                    self._stage_two(gen, s, main_result)
+                else:  # the run was refused: the comparison view still gets this model's zero dynamics
+                    checks = compute_verdicts(s)
+                    self._to_ui(self._apply_zero_dynamics, gen, checks)
+                if self._stale(gen):
+                    return
+                self._to_ui(self._busy_for, gen,
+                            f"collocation vs {fd} vs reference (characteristics N={REFERENCE_N}) ...")
+                cmp_ = compute_comparison(s, fd)
+                checkpoint()
+                self._to_ui(self._apply_comparison, gen, cmp_)
+                self._to_ui(self._finish, gen)
+        except Cancelled:
+            return
         except Exception as exc:
             self._crashed(gen, exc)
 
     def _stage_two(self, gen, s, main_result):
         self._to_ui(self._busy_for, gen, "simulating the other controllers and the verdicts ...")
         companions = compute_companions(s)
+        checkpoint()
         if self._stale(gen):
             return
         checks = compute_verdicts(s)
         perf = compute_performance(s, {s.controller: main_result, **companions})
+        checkpoint()
         self._to_ui(self._apply_companions, gen, companions, checks, perf)
 
     def _crashed(self, gen, exc):
@@ -472,11 +655,14 @@ class Dashboard(pn.viewable.Viewer):
 
     def _show_message(self):
         msg = self.state.message
-        self.message.object = html.escape(msg)
+        self.message.object = _alert(msg, "danger")
         self.message.visible = bool(msg)
         warn = " ".join(self.state.warnings) if not msg else ""
-        self.warning.object = html.escape(warn)
+        self.warning.object = _alert(warn, "warning")
         self.warning.visible = bool(warn)
+        note = self.state.downloads_note() if msg else ""  # only beside a refusal (a note on every change flickers)
+        self.downloads_note.object = _alert(note, "info")
+        self.downloads_note.visible = bool(note)
 
     def _apply_main(self, gen, out):
         if self._stale(gen):
@@ -527,7 +713,22 @@ class Dashboard(pn.viewable.Viewer):
         self.cmp_table.object = verdicts.comparison_html(cmp_)
 
 
-def create_app() -> pn.viewable.Viewable:
-    """Build one session's dashboard from the URL's query arguments (called by ``app/main.py``)."""
-    args = dict(pn.state.session_args) if pn.state.curdoc is not None else {}
-    return Dashboard(query=args)
+def _alert(text: str, kind: str) -> str:
+    """``text`` as the escaped content of a message box (empty text: nothing)."""
+    if not text:
+        return ""
+    return f'<div class="fbr-alert fbr-alert-{kind}" role="alert">{html.escape(text)}</div>'
+
+
+def create_app() -> Dashboard:
+    """Build one session's dashboard from the URL's query arguments (called by ``app/main.py``).
+
+    The query comes from the request (tornado's arguments), and the
+    session's Location is a :class:`QuietLocation`: pass ``app.location``
+    to ``servable`` so that Panel uses it.
+    """
+    doc = pn.state.curdoc
+    context = doc.session_context if doc is not None else None
+    args = dict(pn.state.session_args) if doc is not None else {}
+    location = QuietLocation.from_request(context.request) if context is not None else None
+    return Dashboard(query=args, location=location)

@@ -1,4 +1,10 @@
-"""Entry point of ``panel serve app``: one independent dashboard per browser session."""
+"""Entry point of ``panel serve app``: one independent dashboard per browser session.
+
+Also the server's ``--setup`` script (``panel serve app --setup app/main.py``, as scripts/serve.sh runs it):
+run once before the first request, outside any session, it only applies the server-wide settings
+(:func:`app.layout.configure_server`), which every session applies again (idempotent) for a server started
+without it.
+"""
 
 import pathlib
 import sys
@@ -9,8 +15,11 @@ _ROOT = str(pathlib.Path(__file__).resolve().parent.parent)
 if _ROOT not in sys.path:  # `panel serve app` puts app/ itself on the path, not the repository root
     sys.path.insert(0, _ROOT)
 
-from app.layout import create_app  # noqa: E402
+from app.layout import configure_server, create_app  # noqa: E402
 
-pn.extension(notifications=False)
+configure_server()
 
-create_app().servable(title="fbr dashboard")
+if pn.state.curdoc is not None and pn.state.curdoc.session_context is not None:
+    pn.extension(notifications=False)
+    dashboard = create_app()
+    dashboard.servable(title="fbr dashboard", location=dashboard.location or True)

@@ -17,29 +17,56 @@ main run first and the slower companions later:
 
 Each stage is a pure function of the settings; :class:`DashboardState`
 accepts their outcomes.
+
+Every run is budgeted before it starts (:func:`check_dashboard_budget`:
+fbr_core's counts against :data:`DASHBOARD_BUDGET`, and the seconds of
+:func:`predicted_seconds` against :data:`DASHBOARD_SECONDS`), refused with
+an :class:`~fbr_core.errors.InputError` naming the key that drives the
+cost.  A computation predicted to take more than :data:`THREAD_SECONDS`
+runs in a child process (:func:`in_child`: low priority, bounded in CPU
+time and memory, killed when the work is withdrawn), so that it never holds
+the server's interpreter; a cheaper one runs in the caller's thread.  The
+caller withdraws work by cancelling the token it runs under
+(:func:`working`, :mod:`fbr_core.cancel`): a cancelled computation raises
+:class:`~fbr_core.errors.Cancelled` and its result is never cached.
 """
 
 from __future__ import annotations
 
 import collections
+import multiprocessing
+import os
+import resource
+import signal
 import threading
 import time
 import urllib.parse
 from collections.abc import Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
+from functools import partial
 
 import numpy as np
 import param
 
 from fbr_core.analysis.performance import performance
 from fbr_core.analysis.stability import Spectrum
+from fbr_core.cancel import CancelToken, cancellable, checkpoint
 from fbr_core.control.base import CONTROLLERS
-from fbr_core.errors import InputError, SimulationError, SteadyStateError, UnstableDiscretisation
+from fbr_core.errors import (
+    Cancelled,
+    ControlLawError,
+    InputError,
+    SimulationError,
+    SteadyStateError,
+    UnstableDiscretisation,
+)
 from fbr_core.experiment import build, keys
 from fbr_core.experiment import verdicts as core_verdicts
+from fbr_core.experiment.budget import Budget, check_budget, estimate
 from fbr_core.experiment.runner import run, run_closed_loop, spectrum_of
 from fbr_core.experiment.scenarios import SCENARIOS
-from fbr_core.experiment.settings import FIELDS, GROUP_ORDER, Settings
+from fbr_core.experiment.settings import FIELDS, GROUP_ORDER, PLANT_PREFIX, Settings
 from fbr_core.model.base import MODELS
 from fbr_core.results import SimulationResult, compacted
 from fbr_core.spatial.base import SCHEMES as SCHEME_REGISTRY
@@ -53,10 +80,12 @@ from fbr_core.studies.compare import (
     scheme_error,
 )
 
-__all__ = ["CONTROLS", "GROUPS", "SPECS", "DashboardState", "MainOutcome", "compute_companions", "compute_comparison",
-           "compute_main", "compute_performance", "compute_verdicts", "controllers", "default_scenario",
-           "describe_failure", "groups", "model_field_keys", "query_to_values", "run_key", "settings_to_query",
-           "state_count"]
+__all__ = ["CONTROLS", "DASHBOARD_BUDGET", "DASHBOARD_SECONDS", "GROUPS", "SPECS", "DashboardState", "MainOutcome",
+           "OverBudget", "budgeted", "check_dashboard_budget", "compute_companions", "compute_comparison",
+           "compute_main", "compute_performance", "compute_verdicts", "computed", "controllers", "cost_key",
+           "default_scenario", "describe_failure", "groups", "in_child", "model_field_keys", "predicted_seconds",
+           "query_to_values", "run_key", "run_seconds", "settings_to_query", "start_children", "state_count",
+           "withdrawn", "working"]
 
 #: the one state count (ODE states a run integrates): :func:`fbr_core.experiment.build.state_count`
 state_count = build.state_count
@@ -204,10 +233,16 @@ def query_to_values(query: dict) -> tuple[str | None, dict, dict]:
 
 # ---------------------------------------------------------------- stages
 
+def _short(text: str, most: int = 80) -> str:
+    return text if len(text) <= most else text[: most // 2] + "..."
+
+
 def describe_failure(exc: BaseException) -> str:
     """One message for a failed run: what happened and what to change."""
+    if isinstance(exc, OverBudget):
+        return f"Too heavy for the dashboard, not simulated: {exc}. Change {_short(str(exc.key))}."
     if isinstance(exc, InputError):
-        return f"Bad setting: {exc}. Change {exc.key}."
+        return f"Bad setting: {exc}. Change {_short(str(exc.key))}."
     if isinstance(exc, UnstableDiscretisation):
         return f"Unstable discretisation, not simulated: {exc}."
     if isinstance(exc, SteadyStateError):
@@ -294,6 +329,400 @@ def thinning_note(s: Settings) -> str:
             "a finer output grid.")
 
 
+# ---------------------------------------------------------------- budget
+
+#: fbr_core's counts (:mod:`fbr_core.experiment.budget`) a dashboard run may reach, tighter than its CLI_BUDGET:
+#: 160 MB of values before a run is compacted (a main run's output grid is widened to MAX_STORED_VALUES, the
+#: comparison's reference keeps the common grid); the sampled work and the reference's cell-steps of about
+#: DASHBOARD_SECONDS of computing (:func:`predicted_seconds`)
+DASHBOARD_BUDGET = Budget(stored=2e7, sample_work=2e6, reference_work=6e8)
+
+#: seconds of computing a dashboard run may be predicted to take (:func:`predicted_seconds`); more is refused
+DASHBOARD_SECONDS = 25.0
+
+#: a computation predicted to take more seconds than this runs in a child process (:func:`in_child`)
+THREAD_SECONDS = 0.5
+
+#: CPU seconds and bytes of memory (beyond its start) a child may use; past them it is stopped and the run refused
+CHILD_CPU_SECONDS = 30
+CHILD_MEMORY_BYTES = 2 * 2**30
+
+#: children computing at once, server-wide (one per core); more wait for a slot, so that many heavy links at once
+#: take at most this many times CHILD_MEMORY_BYTES
+MAX_CHILDREN = max(1, min(2, os.cpu_count() or 1))
+
+
+def _model_states(s: Settings) -> int:
+    """ODE states of the controller's model (the plant's when the loop runs on its own model)."""
+    return state_count(s) if s.plant == "same" else state_count(replace(s, plant="same"))
+
+
+def predicted_seconds(s: Settings) -> float:
+    """Seconds of computing a run of ``s`` is expected to take on one core of this machine.
+
+    A cost model of the counts of :func:`fbr_core.experiment.budget.estimate`,
+    fitted to measured runs (2-core machine, one core per run; the
+    measurements are in tests/test_app_limits.py's docstring):
+
+    * the characteristics reference: 0.6 s + 40 ns per cell-step;
+    * a sampled loop, per sample: 1 ms, 5 ms more on a plant other than the
+      model, 13 us per plant state and 0.12 us per squared model state;
+    * a continuous loop, per hour: 7 us per plant state and 20 ns per squared model state;
+    * an open loop by the method of lines, per hour: 1 us per state and 25 ps per squared state.
+    """
+    e = estimate(s)
+    if not SCHEME_REGISTRY[s.method].ode:
+        return 0.6 + 4e-8 * e.reference_work
+    n = e.states
+    if not CONTROLLERS[s.controller].closed_loop:
+        return s.t_end * (1e-6 * n + 2.5e-11 * n * n)
+    m = _model_states(s)
+    if e.samples:
+        return e.samples * (1e-3 + (5e-3 if s.plant != "same" else 0.0) + 1.3e-5 * n + 1.2e-7 * m * m)
+    return s.t_end * (7e-6 * n + 2e-8 * m * m)
+
+
+def cost_key(s: Settings) -> str:
+    """The setting that drives the cost of a run of ``s``.
+
+    ``Ts`` for a sampled loop whose samples themselves cost most, ``A`` for
+    a reference on a bed narrower than 1e-3 m^2 (its time step is dz A / F0),
+    else the grid of the system the run integrates (``N``, ``plant_N``,
+    ``p``: the scheme's integer field), else ``t_end``.
+    """
+    e = estimate(s)
+    if e.reference_work and s.A < 1e-3:
+        return "A"
+    if e.samples and e.samples * 1e-3 >= 0.5 * predicted_seconds(s):
+        return "Ts"
+    spec, _ = build.simulated_system_spec(s)
+    grid = next((f.key for f in spec.fields if f.kind == "int"), None)
+    if grid is None:
+        return "t_end"
+    on_plant = CONTROLLERS[s.controller].closed_loop and s.plant != "same"
+    return PLANT_PREFIX + grid if on_plant else grid
+
+
+class OverBudget(InputError):
+    """A run the dashboard does not start (or stopped): too heavy for it, not a bad value (fbr simulate runs it)."""
+
+
+def _lighter(key: str) -> str:
+    """What to change to make a run lighter."""
+    return "raise Ts or shorten t_end" if key == "Ts" else f"lower {key} or shorten t_end"
+
+
+class _Refusals:
+    """Runs refused after they were started (a child stopped at its limits): refused at once next time."""
+
+    def __init__(self, max_items: int = 256):
+        self._data: collections.OrderedDict = collections.OrderedDict()
+        self._lock = threading.Lock()
+        self.max_items = max_items
+
+    def add(self, key: Settings, error: InputError) -> None:
+        with self._lock:
+            self._data[key] = (error.key, error.value, error.allowed)
+            while len(self._data) > self.max_items:
+                self._data.popitem(last=False)
+
+    def check(self, key: Settings) -> None:
+        with self._lock:
+            found = self._data.get(key)
+        if found is not None:
+            raise OverBudget(*found)
+
+
+#: the runs a child could not finish within CHILD_CPU_SECONDS or CHILD_MEMORY_BYTES
+REFUSED = _Refusals()
+
+
+def check_dashboard_budget(s: Settings) -> float:
+    """The predicted seconds of a run of ``s`` (a run key); :class:`OverBudget` naming the key when it is too heavy.
+
+    :func:`predicted_seconds` against :data:`DASHBOARD_SECONDS` first (the
+    message names the key that drives the cost, :func:`cost_key`), then
+    fbr_core's counts against :data:`DASHBOARD_BUDGET` (its messages name
+    dt_out, Ts, A or N), then the runs a child already failed to finish.
+    """
+    seconds = predicted_seconds(s)
+    if seconds > DASHBOARD_SECONDS:
+        key = cost_key(s)
+        raise OverBudget(key, getattr(s, key), f"makes this run take about {seconds:.3g} s of computing, more than "
+                         f"the dashboard's {DASHBOARD_SECONDS:g} s: {_lighter(key)} (fbr simulate runs it)")
+    try:
+        check_budget(s, DASHBOARD_BUDGET)
+    except InputError as exc:
+        raise OverBudget(exc.key, exc.value, exc.allowed) from None
+    REFUSED.check(s)
+    return seconds
+
+
+def run_seconds(s: Settings) -> float | None:
+    """Predicted seconds of the run of ``s`` in the dashboard (its run key); None when the budget refuses it."""
+    try:
+        return check_dashboard_budget(run_key(s))
+    except InputError:
+        return None
+
+
+def _over_limit(key: Settings, what: str) -> OverBudget:
+    k = cost_key(key)
+    limit = f"{CHILD_CPU_SECONDS} s of computing" if what == "cpu" else f"{CHILD_MEMORY_BYTES / 2**30:g} GB of memory"
+    return OverBudget(k, getattr(key, k), f"makes this run need more than {limit}, the dashboard's limit: "
+                      f"{_lighter(k)} (fbr simulate runs it)")
+
+
+class OverLimit(Exception):
+    """A child computation stopped at its CPU-time (``what = "cpu"``) or memory (``"memory"``) limit."""
+
+    def __init__(self, what: str):
+        super().__init__(what)
+        self.what = what
+
+
+def budgeted(key: Settings, fn, *args):
+    """``fn(*args)``, the computation of the run ``key``, within the dashboard's budget.
+
+    Refused up front by :func:`check_dashboard_budget`; run here or in a
+    child by :func:`computed`; a child stopped at its limits makes the
+    run refused (and remembered in :data:`REFUSED`).
+    """
+    seconds = check_dashboard_budget(key)
+    try:
+        return computed(seconds, fn, *args)
+    except OverLimit as exc:
+        error = _over_limit(key, exc.what)
+        REFUSED.add(key, error)
+        raise error from None
+
+
+# ---------------------------------------------------------------- work off the event loop
+
+#: run predicted-heavy computations in child processes; FBR_DASHBOARD_CHILDREN=0 keeps them in the threads
+CHILDREN = os.environ.get("FBR_DASHBOARD_CHILDREN", "1") != "0"
+
+_job = threading.local()  # (token, wanted) of the work this thread does (:func:`working`)
+
+
+def _parts() -> tuple:
+    return tuple(FIELDS.keys()), SCHEME_REGISTRY.names(), CONTROLLERS.names(), MODELS.names()
+
+
+_PARTS = _parts()  # the parts a child process knows (it imports what this process had imported)
+_context: list = []
+_broken: list = []  # not empty once a child could not be started
+_start_lock = threading.Lock()
+_slots = threading.BoundedSemaphore(MAX_CHILDREN)
+
+
+@contextmanager
+def working(token: CancelToken | None, wanted=None):
+    """Run the block as withdrawable work.
+
+    fbr_core's :func:`~fbr_core.cancel.checkpoint` calls in this thread
+    raise :class:`Cancelled` once ``token`` is cancelled; a child started
+    by :func:`in_child` is killed as soon as ``token`` is cancelled or
+    ``wanted()`` (if given) returns False.
+    """
+    previous = getattr(_job, "current", None)
+    _job.current = (token, wanted)
+    try:
+        with cancellable(token):
+            yield token
+    finally:
+        _job.current = previous
+
+
+def withdrawn() -> bool:
+    """True when the work of this thread was withdrawn (its token cancelled, or no longer wanted)."""
+    token, wanted = getattr(_job, "current", None) or (None, None)
+    if token is not None and token.cancelled:
+        return True
+    if wanted is not None and not wanted():
+        if token is not None:
+            token.cancel("the session is gone")
+        return True
+    return False
+
+
+def computed(seconds: float, fn, *args):
+    """``fn(*args)``: in this thread when predicted to take at most THREAD_SECONDS, else in a child process."""
+    if seconds <= THREAD_SECONDS or not children_available():
+        return fn(*args)
+    try:
+        return in_child(fn, *args)
+    except ChildUnavailable:
+        _broken.append(True)  # computed here from now on: slower for the other sessions, but computed
+        return fn(*args)
+
+
+def children_available() -> bool:
+    """True when child processes may compute: switched on, they could be started so far, and no part was registered
+    since this module was imported (a child knows only the parts its imports register)."""
+    return CHILDREN and not _broken and _parts() == _PARTS
+
+
+class ChildUnavailable(RuntimeError):
+    """No child process could be started (the fork server failed)."""
+
+
+def _mp_context():
+    if not _context:
+        ctx = multiprocessing.get_context("forkserver")
+        # each child forks from a server that imported fbr_core, this module and the main script once (else every
+        # child would run the main script again: the `panel` command imports all of Panel, seconds per child)
+        ctx.set_forkserver_preload(["__main__", __name__])
+        _context.append(ctx)
+    return _context[0]
+
+
+def start_children() -> None:
+    """Start the fork server the children come from (else the first heavy run waits for its imports)."""
+    if children_available():
+        from multiprocessing import forkserver
+
+        _mp_context()
+        forkserver.ensure_running()
+
+
+def in_child(fn, *args):
+    """``fn(*args)`` in a child process, at low priority and within CHILD_CPU_SECONDS and CHILD_MEMORY_BYTES.
+
+    Its exceptions are raised here (InputError, SimulationError, ...);
+    :class:`OverLimit` when it was stopped at a limit; :class:`Cancelled`
+    (after killing it) when this thread's work is withdrawn (:func:`working`).
+    The child exits by itself when this process dies.  At most
+    :data:`MAX_CHILDREN` compute at once; the others wait for a slot.
+    """
+    while not _slots.acquire(timeout=0.05):
+        if withdrawn():
+            raise Cancelled("withdrawn")
+    try:
+        return _in_child(fn, args)
+    finally:
+        _slots.release()
+
+
+def _in_child(fn, args):
+    ctx = _mp_context()
+    result_r, result_w = ctx.Pipe(duplex=False)
+    alive_r, alive_w = ctx.Pipe(duplex=False)
+    args = tuple(_picklable(a) for a in args)
+    limits = (CHILD_CPU_SECONDS, CHILD_MEMORY_BYTES)
+    proc = ctx.Process(target=_child_main, args=(result_w, alive_r, fn, args, limits), daemon=True, name="fbr-child")
+    try:
+        with _start_lock:
+            proc.start()
+    except (OSError, EOFError, RuntimeError) as exc:
+        for conn in (result_r, result_w, alive_r, alive_w):
+            conn.close()
+        raise ChildUnavailable(str(exc)) from exc
+    result_w.close()
+    alive_r.close()
+    done = False
+    try:
+        value = _wait_for(proc, result_r)
+        done = True
+        return value
+    finally:
+        proc.join(timeout=1.0 if done else 0.0)
+        if proc.is_alive():
+            proc.kill()
+            proc.join()
+        result_r.close()
+        alive_w.close()
+
+
+def _wait_for(proc, conn):
+    while True:
+        if withdrawn():
+            proc.kill()
+            raise Cancelled("withdrawn")
+        if conn.poll(0.05):
+            try:
+                status, payload = conn.recv()
+            except EOFError:
+                break
+            if status == "ok":
+                return payload
+            raise _rebuilt(status, payload)
+        if not proc.is_alive() and not conn.poll():
+            break
+    proc.join()
+    if proc.exitcode in (-signal.SIGXCPU, -signal.SIGKILL):  # RLIMIT_CPU: SIGXCPU at the soft limit, KILL at the hard
+        raise OverLimit("cpu")
+    raise SimulationError(f"the computation stopped unexpectedly (exit code {proc.exitcode})")
+
+
+#: exceptions a child passes back by class (any other arrives as a SimulationError naming its type)
+_PORTABLE = (SimulationError, UnstableDiscretisation, ControlLawError, SteadyStateError, np.linalg.LinAlgError,
+             ValueError, ArithmeticError, Cancelled)
+
+
+def _given(value):
+    return value
+
+
+def _picklable(obj):
+    """``obj`` with every result's profile callable (a closure) replaced by its computed profiles."""
+    if isinstance(obj, SimulationResult):
+        return replace(obj, profiles=partial(_given, (obj.fixed_profile, obj.flowing_profile)))
+    if isinstance(obj, SchemeError) and obj.result is not None:
+        return replace(obj, result=_picklable(obj.result))
+    return obj
+
+
+def _portable(exc: BaseException) -> tuple:
+    if isinstance(exc, InputError):
+        return ("input", (exc.key, exc.value, exc.allowed))
+    if isinstance(exc, MemoryError):
+        return ("limit", "memory")
+    if type(exc) in _PORTABLE:
+        return ("error", (type(exc), str(exc)))
+    return ("error", (SimulationError, f"{type(exc).__name__}: {exc}"))
+
+
+def _rebuilt(status: str, payload) -> BaseException:
+    if status == "input":
+        return InputError(*payload)
+    if status == "limit":
+        return OverLimit(payload)
+    cls, text = payload
+    return cls(text)
+
+
+def _child_main(conn, alive, fn, args, limits) -> None:
+    """The body of a child: a watch on the parent, low priority, ``limits`` = (CPU seconds, bytes of memory beyond
+    its start), ``fn(*args)``, the outcome sent back."""
+    threading.Thread(target=_exit_with_parent, args=(alive,), daemon=True).start()
+    _broken.append(True)  # a child computes everything itself
+    os.nice(19)  # the lowest priority: the event loop, the browser and the cheap work of other sessions come first
+    cpu, memory = limits
+    resource.setrlimit(resource.RLIMIT_CPU, (cpu, cpu + 5))
+    with open("/proc/self/statm") as fh:
+        size = int(fh.read().split()[0]) * resource.getpagesize()
+    resource.setrlimit(resource.RLIMIT_AS, (size + memory, size + memory))
+    try:
+        outcome = ("ok", _picklable(fn(*args)))
+    except BaseException as exc:  # noqa: BLE001  (every failure goes back to the parent, which decides)
+        outcome = _portable(exc)
+    try:
+        conn.send(outcome)
+    except MemoryError:
+        conn.send(("limit", "memory"))
+    except Exception as exc:  # noqa: BLE001  (a result that cannot be sent)
+        conn.send(_portable(exc))
+
+
+def _exit_with_parent(alive) -> None:
+    try:
+        alive.recv()
+    except (EOFError, OSError):
+        pass
+    os._exit(3)
+
+
 def _nbytes(obj) -> int:
     """Bytes of the arrays a result (or a comparison of results) holds."""
     if isinstance(obj, SimulationResult):
@@ -362,9 +791,13 @@ def _run_uncached(key: Settings) -> SimulationResult:
 
 
 def cached_run(s: Settings) -> SimulationResult:
-    """``run(s)`` through the cache keyed by :func:`run_key` (pure: sessions share results, never state)."""
+    """``run(s)`` through the cache keyed by :func:`run_key` (pure: sessions share results, never state).
+
+    A run beyond the dashboard's budget raises :class:`InputError` (:func:`budgeted`); a heavy one is
+    computed in a child process.
+    """
     key = run_key(s)
-    return RUNS.get(key, lambda: _run_uncached(key))
+    return RUNS.get(key, lambda: budgeted(key, _run_uncached, key))
 
 
 def compute_main(s: Settings) -> MainOutcome:
@@ -405,6 +838,8 @@ def compute_companions(s: Settings, max_states: int = COMPANION_MAX_STATES) -> d
         try:
             sc = replace(s, controller=c)  # refused (InputError) where a closed loop cannot run, e.g. characteristics
             n = state_count(sc)
+        except Cancelled:
+            raise
         except _FAILURES as exc:
             out[c] = describe_failure(exc)
             continue
@@ -447,13 +882,22 @@ def compute_verdicts(s: Settings, max_states: int = VERDICT_MAX_STATES) -> dict:
     verdict)) at the operating point after the Sin disturbance and the
     setpoint change.
     """
+    n = max(state_count(s), _model_states(s))
+    seconds = 2.5e-9 * n**3 if n <= max_states else 0.0  # dense eigenproblems of the model's size
     try:
-        v = core_verdicts.assess(s, max_states=max_states, describe=describe_failure)
+        v = computed(seconds, _assessed, s, max_states)
+    except Cancelled:
+        raise
     except _FAILURES as exc:
         v = core_verdicts.Verdicts(zero_dynamics=describe_failure(exc))
+    checkpoint()  # assess turns the failures of a verdict into messages, a withdrawal included
     zd = v.zero_dynamics
     return {"zero_dynamics": zd, "zero_dynamics_eigenvalues": None if isinstance(zd, str) else zd.eigenvalues,
             "closed_loop": dict(v.closed_loop), "closed_loop_after": dict(v.closed_loop_after)}
+
+
+def _assessed(s: Settings, max_states: int):
+    return core_verdicts.assess(s, max_states=max_states, describe=describe_failure)
 
 
 def compute_performance(s: Settings, runs: dict) -> dict:
@@ -472,6 +916,8 @@ def compute_performance(s: Settings, runs: dict) -> dict:
             continue
         try:
             out[c] = (performance(r, t_from=0.0), core_verdicts.performance_of(replace(s, controller=c), r))
+        except Cancelled:
+            raise
         except _FAILURES as exc:
             out[c] = describe_failure(exc)
     return out
@@ -493,16 +939,26 @@ def comparison_keys(s: Settings, fd_scheme: str) -> tuple[Settings, Settings, Se
     return tuple(replace(k, dt_out=dt) for k in (colloc, fd, ref))
 
 
+def _reference_uncached(ref_key: Settings) -> SimulationResult:
+    return compacted(run(ref_key))
+
+
 def _reference_of(ref_key: Settings) -> SimulationResult:
-    return REFERENCES.get(ref_key, lambda: compacted(run(ref_key)))
+    return REFERENCES.get(ref_key, lambda: budgeted(ref_key, _reference_uncached, ref_key))
+
+
+def _measured(key: Settings, reference: SimulationResult) -> SchemeError:
+    err = scheme_error(key, reference)
+    return err if err.result is None else replace(err, result=compacted(err.result))
 
 
 def _scheme_of(key: Settings, ref_key: Settings) -> SchemeError:
-    def measure():
-        err = scheme_error(key, _reference_of(ref_key))
-        return err if err.result is None else replace(err, result=compacted(err.result))
-
-    return SCHEMES.get(key, measure)
+    """One row of the comparison (cached); a row beyond the budget is reported in it, not cached."""
+    try:
+        return SCHEMES.get(key, lambda: budgeted(key, _measured, key, _reference_of(ref_key)))
+    except OverBudget as exc:
+        label = f"{key.method} " + ", ".join(f"{k}={v}" for k, v in SCHEME_REGISTRY[key.method].params(key).items())
+        return SchemeError(label, None, np.nan, np.nan, np.nan, np.nan, None, f"{exc}")
 
 
 def compute_comparison(s: Settings, fd_scheme: str) -> Comparison | str:
@@ -549,6 +1005,7 @@ class DashboardState(param.Parameterized):
     companions = param.Dict(default={}, doc="controller -> result (or message) for the same settings")
     comparison = param.ClassSelector(class_=Comparison, doc="collocation vs FD vs reference")
     message = param.String(default="", doc="what went wrong and what to change; empty when all is well")
+    refused = param.String(default="", doc="what of the link was refused (kept until the next change)")
     warnings = param.List(default=[], doc="warnings about the last good run (F on a bound, ...)")
     comparison_message = param.String(default="")
     input_message = param.String(default="", doc="what is wrong with values (empty when they are valid)")
@@ -560,8 +1017,38 @@ class DashboardState(param.Parameterized):
         self.apply_scenario(scenario or self.scenario, overrides or {})
 
     # ---- changes
+    def apply_url(self, scenario: str | None, overrides: dict, others: dict) -> Settings:
+        """Take a link's settings (:func:`query_to_values`), all or none; returns the settings shown.
+
+        Anything the command line would refuse (an unknown scenario or key,
+        a bad value or choice, a bad ``fd_scheme``) is refused with the same
+        InputError text, and so is a run too heavy for the dashboard
+        (:func:`check_dashboard_budget`); the page then shows the link's
+        scenario (the current one if it names none it knows) without its
+        overrides, and the message stays until the next change.
+        """
+        name = scenario if scenario in SCENARIOS else self.scenario
+        base = SCENARIOS[name].settings()
+        fd = others.get("fd_scheme", self.fd_scheme)
+        extra = {k: v for k, v in others.items() if k != "fd_scheme"}
+        try:
+            if scenario is not None and scenario not in SCENARIOS:
+                raise InputError("scenario", scenario, "one of " + ", ".join(SCENARIOS))
+            if fd not in FD_SCHEMES:
+                raise InputError("fd_scheme", fd, "one of " + ", ".join(FD_SCHEMES))
+            s = Settings.from_mapping({**extra, **overrides}, base)  # unknown keys first, as the CLI's --set
+            check_dashboard_budget(run_key(s))
+        except InputError as exc:
+            s, fd = base, self.fd_scheme
+            self.refused = f"{describe_failure(exc)} The link was not applied: this is scenario {name}."
+        self.scenario, self.fd_scheme = name, fd
+        self.values, self.settings, self.input_message = s.to_dict(), s, ""
+        self.message = self.refused
+        return s
+
     def apply_scenario(self, name: str, overrides: dict | None = None) -> Settings | None:
         """Set every value from scenario ``name`` (then ``overrides``); returns the settings or None if invalid."""
+        self.refused = ""
         if name not in SCENARIOS:
             self.message = describe_failure(InputError("scenario", name, "one of " + ", ".join(SCENARIOS)))
             name = self.scenario
@@ -574,6 +1061,7 @@ class DashboardState(param.Parameterized):
 
     def set_values(self, **changes) -> Settings | None:
         """Change raw values; returns the new valid settings, or None (and a message) if they are invalid."""
+        self.refused = ""
         unknown = [k for k in changes if not available(k)]
         if unknown:
             self.message = describe_failure(InputError(unknown[0], changes[unknown[0]], "a settings key"))
@@ -599,9 +1087,10 @@ class DashboardState(param.Parameterized):
     def accept_main(self, out: MainOutcome) -> bool:
         """Take a stage-1 outcome; a failure keeps the last good run. Returns True if the run is new."""
         if out.error:
-            self.message = out.error + (" The plots show the last good run." if self.result is not None else "")
+            kept = " The plots and both downloads (CSV and JSON settings) show the last good run."
+            self.message = out.error + (kept if self.result is not None else "")
             return False
-        self.message = self.input_message or out.failure
+        self.message = self.input_message or self.refused or out.failure
         self.warnings = list(out.warnings)
         self.spectrum = out.spectrum
         self.result_settings = out.settings
@@ -638,9 +1127,31 @@ class DashboardState(param.Parameterized):
         """CSV of the last good run (``SimulationResult.to_csv``)."""
         return self.result.to_csv() if self.result is not None else ""
 
+    def shown_settings(self) -> Settings:
+        """The settings of the run on the page (``result_settings`` at the output interval the run used), or of the
+        current settings while no run has come back."""
+        if self.result_settings is None:
+            return self.settings
+        s = self.result_settings
+        return replace(s, dt_out=output_interval(s))
+
     def settings_json(self) -> str:
-        """JSON of the current valid settings, accepted back by ``fbr simulate`` (``Settings.to_json``)."""
-        return self.settings.to_json()
+        """JSON of the settings of the run the CSV holds (:meth:`shown_settings`), accepted back by ``fbr simulate``.
+
+        After a refused change both downloads keep describing the last good run.
+        """
+        return self.shown_settings().to_json()
+
+    def downloads_note(self) -> str:
+        """Empty when the downloads hold the controls' settings; else which run they describe."""
+        if self.result_settings is None or self.settings is None:
+            return ""
+        shown, now = self.result_settings, self.settings
+        differ = [k for k in SPECS if getattr(shown, k) != getattr(now, k)]
+        if not differ:
+            return ""
+        pairs = ", ".join(f"{k}={getattr(shown, k)}" for k in differ[:6]) + (", ..." if len(differ) > 6 else "")
+        return f"Both downloads describe the run shown ({pairs}), not the controls' settings."
 
     def query(self) -> str:
         """URL query that reproduces the view (scenario + the keys that differ from it)."""

@@ -10,4 +10,6 @@ export MALLOC_ARENA_MAX=${MALLOC_ARENA_MAX:-2}
 # The sessions' arrays are small: OpenBLAS's worker threads only compete with the Python threads for the
 # two cores (benchmarks/results/speed_after.md: same speed when quiet, up to 3x slower under load).
 export OPENBLAS_NUM_THREADS=${OPENBLAS_NUM_THREADS:-1}
-exec .venv/bin/panel serve app --address 127.0.0.1 --port 5006 --allow-websocket-origin 127.0.0.1:5006 --allow-websocket-origin localhost:5006 "$@"
+# --setup app/main.py applies the server-wide settings before the first request (tornado's limit on query
+# arguments, the fork server of the child processes that compute heavy runs: app/layout.configure_server).
+exec .venv/bin/panel serve app --setup app/main.py --address 127.0.0.1 --port 5006 --allow-websocket-origin 127.0.0.1:5006 --allow-websocket-origin localhost:5006 "$@"

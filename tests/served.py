@@ -26,8 +26,9 @@ def served_app(stdout=subprocess.PIPE, env=None, timeout=60.0):
     """
     port = free_port()
     panel = ROOT / ".venv" / "bin" / "panel"
-    cmd = [str(panel) if panel.exists() else "panel", "serve", "app", "--address", "127.0.0.1", "--port", str(port),
-           "--allow-websocket-origin", f"127.0.0.1:{port}"]
+    # --setup: the server-wide settings before the first request, as scripts/serve.sh starts it (app/main.py)
+    cmd = [str(panel) if panel.exists() else "panel", "serve", "app", "--setup", "app/main.py", "--address",
+           "127.0.0.1", "--port", str(port), "--allow-websocket-origin", f"127.0.0.1:{port}"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=stdout, stderr=subprocess.STDOUT, text=True,
                             start_new_session=True, env=env)
     base = f"http://127.0.0.1:{port}"
@@ -46,9 +47,22 @@ def served_app(stdout=subprocess.PIPE, env=None, timeout=60.0):
             time.sleep(0.3)
         yield {"base": base, "port": port, "proc": proc}
     finally:
+        stop(proc)
+
+
+def stop(proc, timeout: float = 10.0) -> None:
+    """SIGTERM to the server's process group (the server, its fork server and children), SIGKILL after ``timeout``;
+    a group already gone (a test stopped the server itself) is fine."""
+    try:
         os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+    except ProcessLookupError:
+        pass
+    try:
+        proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    try:  # a child the server left behind
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass

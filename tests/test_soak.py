@@ -3,7 +3,7 @@
 The server runs on loopback only; the changes are key presses on the
 sliders' handles (arrows, page up/down, and now and then Home/End: the
 sliders' extremes), spread round-robin over the sessions.  Bounded in count
-(``CHANGES``) and in time (``TIME_LIMIT``).  Afterwards:
+(``CHANGES``) and in time (``TIME_LIMIT``, a hang guard).  Afterwards:
 
 * the server still answers and a new session still renders;
 * every session still shows exactly the values that its own key presses
@@ -34,7 +34,10 @@ ROOT = Path(__file__).resolve().parent.parent
 SESSIONS = 5
 CHANGES = 500
 WARMUP = 150  # presses before the memory baseline: the bounded result caches fill in about 120 (rss_trace)
-TIME_LIMIT = 600.0  # s, the whole soak
+# s, the whole soak: a guard against a hang, not a speed test.  Each press waits for a page whose main thread is
+# busy for about a second after the previous one (issue 14); five pages on two cores took 1.4 s per change on the
+# CI machine (610 s for 426 changes), about 0.7 s on an idle one.
+TIME_LIMIT = 1500.0
 MEMORY_LIMIT_MB = 100.0
 KEYS = ["ArrowRight", "ArrowLeft", "ArrowRight", "ArrowLeft", "PageUp", "PageDown", "Home", "End"]
 KEY_WEIGHTS = [5, 5, 5, 5, 2, 2, 1, 1]
