@@ -970,8 +970,8 @@ def compute_comparison(s: Settings, fd_scheme: str) -> Comparison | str:
     """
     if fd_scheme not in FD_SCHEMES:
         return describe_failure(InputError("fd_scheme", fd_scheme, "one of " + ", ".join(FD_SCHEMES)))
-    colloc_key, fd_key, ref_key = comparison_keys(s, fd_scheme)
     try:
+        colloc_key, fd_key, ref_key = comparison_keys(s, fd_scheme)  # refused for Dax > 0 (no reference yet)
         return Comparison(reference=_reference_of(ref_key), collocation=_scheme_of(colloc_key, ref_key),
                           fd=_scheme_of(fd_key, ref_key))
     except (InputError, SimulationError, SteadyStateError, np.linalg.LinAlgError, ValueError) as exc:

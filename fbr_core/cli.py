@@ -24,7 +24,7 @@ from fbr_core.experiment.settings import FIELDS, GROUP_ORDER, Settings, parse_as
 from fbr_core.experiment.verdicts import assess
 from fbr_core.model.base import MODELS
 from fbr_core.spatial.base import SCHEMES
-from fbr_core.spatial.collocation import Collocation
+from fbr_core.spatial.collocation import Collocation, ElementCollocation
 from fbr_core.studies import bench as wp
 from fbr_core.studies.reproduce import reproduce
 from fbr_core.studies.sweep import (
@@ -89,7 +89,13 @@ def _read_settings_file(path: str) -> str:
 
 def _cmd_collocation(args):
     from_field = {key: spec_of(key).coerce(value) for key, value in
-                  (("p", args.p), ("alpha", args.alpha), ("beta", args.beta), ("H", args.height))}
+                  (("p", args.p), ("alpha", args.alpha), ("beta", args.beta), ("H", args.height),
+                   ("elements", args.elements))}
+    SCHEMES["collocation"].rules(from_field)
+    if from_field["elements"] > 1:
+        _print_elements(ElementCollocation(**from_field), args.json)
+        return
+    del from_field["elements"]
     c = Collocation(**from_field)
     if args.json:
         print(json.dumps({"p": c.p, "alpha": c.alpha, "beta": c.beta, "H": c.H,
@@ -99,6 +105,23 @@ def _cmd_collocation(args):
     print("# nodes z_0 .. z_{p+1} (m)")
     print(" ".join(f"{z:.5f}" for z in c.nodes))
     print("# b_ij (1/m): rows i = 1..p+1, columns j = 0..p+1")
+    for row in c.B:
+        print(" ".join(f"{b:11.5f}" for b in row))
+
+
+def _print_elements(c, as_json: bool):
+    """``fbr collocation --elements E`` (E > 1): the nodes, each element's span and nodes, its b_ij."""
+    if as_json:
+        print(json.dumps({"p": c.p, "alpha": c.alpha, "beta": c.beta, "H": c.H, "elements": c.elements,
+                          "nodes": c.nodes.tolist(), "element_nodes": c.element_nodes.tolist(), "B": c.B.tolist()}))
+        return
+    print(f"# {c.label}, H = {c.H:g} m, element length h = {c.h:g} m")
+    print("# nodes z_0 .. z_M (m): the inlet, then each element's p interior nodes and its right end")
+    print(" ".join(f"{z:.5f}" for z in c.nodes))
+    print("# element e: its nodes (m), the left end first (the upstream element's right end)")
+    for e, zs in enumerate(c.element_nodes, start=1):
+        print(f"{e:4d} " + " ".join(f"{z:.5f}" for z in zs))
+    print("# b_ij of every element (1/m): rows i = 1..p+1, columns j = 0..p+1 (j = 0: the element's inlet)")
     for row in c.B:
         print(" ".join(f"{b:11.5f}" for b in row))
 
@@ -398,6 +421,7 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--alpha", type=float, default=0.0, help="Jacobi alpha (> -1)")
     c.add_argument("--beta", type=float, default=4.0, help="Jacobi beta (> -1)")
     c.add_argument("--height", type=float, default=1.0, help="bed height H, m (> 0)")
+    c.add_argument("--elements", default="1", help="finite elements E (>= 1; 1: the global collocation)")
     c.add_argument("--json", action="store_true", help="JSON with keys nodes and B")
     c.set_defaults(func=_cmd_collocation)
 

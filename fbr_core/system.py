@@ -26,7 +26,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from fbr_core.model.network import ReactionNetwork
-from fbr_core.spatial.base import SpatialScheme
+from fbr_core.spatial.base import SpatialScheme, dispersion_operator
 
 __all__ = ["DiscreteSystem", "LinearTerm", "LinearTransport"]
 
@@ -117,7 +117,7 @@ class LinearTransport:
     """The linear part of every flowing component's balance: ``-(F/A) (Df xi2 + df xi2_in) + (Dc xi2 + dc xi2_in)``.
 
     ``Df``, ``df`` sum the flow-scaled :class:`LinearTerm` s (advection),
-    ``Dc``, ``dc`` the others (absent today).  The same operator acts on
+    ``Dc``, ``dc`` the others (axial dispersion when ``network.Dax > 0``, else absent).  The same operator acts on
     each flowing component.
 
     Parameters
@@ -248,9 +248,18 @@ class DiscreteSystem:
         Today the advection ``-(F/A) d xi2/dz`` with the scheme's ``D``,
         ``d0``.  An F-independent term (axial dispersion ``Dax (D2 xi2 +
         d20 xi2_in)``) is one more ``LinearTerm(..., flow_scaled=False)``
-        here; :attr:`transport_operator` carries it to every path.
+        here; :attr:`transport_operator` carries it to every path.  With
+        ``network.Dax > 0`` it is there: the scheme's dispersion operator
+        (:func:`~fbr_core.spatial.base.dispersion_operator`, Danckwerts
+        conditions, F-independent; the inlet's flow-coupled part stays in the
+        advection's ``d0``).
         """
-        return (LinearTerm("advection", self.scheme.D, self.scheme.d0, flow_scaled=True),)
+        advection = LinearTerm("advection", self.scheme.D, self.scheme.d0, flow_scaled=True)
+        Dax = self.network.Dax
+        if Dax == 0:
+            return (advection,)
+        D2, d20 = dispersion_operator(self.scheme)
+        return advection, LinearTerm("dispersion", Dax * D2, Dax * np.asarray(d20, float), flow_scaled=False)
 
     @cached_property
     def transport_operator(self) -> LinearTransport:

@@ -13,21 +13,24 @@ here without a change; the keys each builder reads are listed by
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from fbr_core.analysis.steady import discrete_steady_state
 from fbr_core.control.base import CONTROLLERS, ControlContext
 from fbr_core.control.digital import Digital
-from fbr_core.errors import InputError
-from fbr_core.experiment.settings import PLANT_PREFIX, Settings
+from fbr_core.errors import InputError, SteadyStateError
+from fbr_core.experiment.settings import PLANT_PREFIX, Settings, plant_dispersion
 from fbr_core.inputs import Constant, Inputs, Ramp, Step
 from fbr_core.model.base import MODELS
+from fbr_core.model.profile import dispersive_steady_state
 from fbr_core.spatial.base import SCHEMES
 from fbr_core.system import DiscreteSystem
 
 __all__ = ["preset_of", "digester_of", "network_of", "scheme_of", "system_of", "plant_of", "grid_of", "inlet_of",
-           "inputs_of", "inlet_at_rest", "steady_profile_of", "initial_state", "setpoint_of", "controller_of",
-           "digital_of", "state_count", "simulated_system_spec"]
+           "inputs_of", "inlet_at_rest", "steady_profile_of", "initial_state", "newton_start", "setpoint_of",
+           "controller_of", "digital_of", "state_count", "simulated_system_spec"]
 
 
 def preset_of(s: Settings):
@@ -41,8 +44,13 @@ digester_of = preset_of
 
 
 def network_of(s: Settings):
-    """The :class:`~fbr_core.model.network.ReactionNetwork` of the settings' model preset."""
-    return preset_of(s).network()
+    """The :class:`~fbr_core.model.network.ReactionNetwork` of the settings' model preset, with the bed's ``Dax``."""
+    return _dispersive(preset_of(s).network(), s.Dax)
+
+
+def _dispersive(network, Dax: float):
+    """``network`` with axial dispersion Dax (m^2/h); the network itself for Dax = 0."""
+    return network if Dax == 0 else dataclasses.replace(network, Dax=Dax)
 
 
 def scheme_of(s: Settings, method: str | None = None, prefix: str = "", **params):
@@ -69,7 +77,8 @@ def plant_of(s: Settings) -> DiscreteSystem:
     """The plant's discretisation (``plant = same``: the controller's model)."""
     if s.plant == "same":
         return system_of(s)
-    return DiscreteSystem(network_of(s), scheme_of(s, s.plant, prefix=PLANT_PREFIX))
+    network = _dispersive(preset_of(s).network(), plant_dispersion(s))
+    return DiscreteSystem(network, scheme_of(s, s.plant, prefix=PLANT_PREFIX))
 
 
 def grid_of(s: Settings):
@@ -97,18 +106,36 @@ def inlet_at_rest(s: Settings, Sin: float | None = None) -> np.ndarray:
     return np.array([float(u(0.0)) for u in Inputs(F=s.F0, inlet=inlet).inlet])
 
 
-def steady_profile_of(s: Settings, z, F: float | None = None, Sin: float | None = None):
-    """The model's steady profile ``(xi1, xi2)`` at positions z (m), at F (default F0) and the rest inlet."""
-    return preset_of(s).steady_profile(np.asarray(z, float), s.F0 if F is None else F, inlet_at_rest(s, Sin))
+def steady_profile_of(s: Settings, z, F: float | None = None, Sin: float | None = None, Dax: float | None = None):
+    """The model's steady profile ``(xi1, xi2)`` at positions z (m), at F (default F0) and the rest inlet.
+
+    With dispersion (``Dax``, m^2/h, default the settings' own) the two-point boundary-value problem of
+    the dispersive bed (:func:`~fbr_core.model.profile.dispersive_steady_state`), else the preset's own profile.
+    """
+    F, Dax = s.F0 if F is None else F, s.Dax if Dax is None else Dax
+    if Dax > 0:
+        network = _dispersive(preset_of(s).network(), Dax)
+        return dispersive_steady_state(network, F, inlet_at_rest(s, Sin), np.asarray(z, float))
+    return preset_of(s).steady_profile(np.asarray(z, float), F, inlet_at_rest(s, Sin))
 
 
 def initial_state(s: Settings, system: DiscreteSystem) -> np.ndarray:
     """Steady state at F0 and Sin0: exact profile at the nodes, or the discrete one (``init``)."""
-    xi1, xi2 = steady_profile_of(s, system.scheme.z)
-    x = system.pack(xi1, xi2)
     if s.init == "discrete":
-        x = discrete_steady_state(system, s.F0, inlet_at_rest(s), x0=x)
-    return x
+        return discrete_steady_state(system, s.F0, inlet_at_rest(s), x0=newton_start(s, system))
+    return system.pack(*steady_profile_of(s, system.scheme.z, Dax=system.network.Dax))
+
+
+def newton_start(s: Settings, system: DiscreteSystem) -> np.ndarray:
+    """A start for Newton on the steady state of ``system`` at F0 and Sin0: its exact profile at the nodes.
+
+    The plug-flow profile when the dispersive one cannot be found (Pe above
+    about 1e5, where the two differ by about 1/Pe).
+    """
+    try:
+        return system.pack(*steady_profile_of(s, system.scheme.z, Dax=system.network.Dax))
+    except SteadyStateError:
+        return system.pack(*steady_profile_of(s, system.scheme.z, Dax=0.0))
 
 
 def setpoint_of(s: Settings, S_out0: float):

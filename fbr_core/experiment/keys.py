@@ -30,8 +30,8 @@ LOOP_KEYS = tuple(f.key for f in LOOP_FIELDS)
 
 
 def model_keys(s) -> tuple[str, ...]:
-    """The settings the model preset reads: ``model``, the bed, and the preset's own fields."""
-    return ("model", "A", "H", *MODELS[s.model].keys)
+    """The settings the model preset reads: ``model``, the bed (A, H, Dax) and the preset's own fields."""
+    return ("model", "A", "H", "Dax", *MODELS[s.model].keys)
 
 
 def scheme_keys(s) -> tuple[str, ...]:
@@ -40,10 +40,10 @@ def scheme_keys(s) -> tuple[str, ...]:
 
 
 def plant_keys(s) -> tuple[str, ...]:
-    """The settings the plant reads: ``plant`` and, unless it is the model itself, its ``plant_`` fields."""
+    """The settings the plant reads: ``plant`` and, unless it is the model itself, its ``plant_`` fields and Dax."""
     if s.plant == "same":
         return ("plant",)
-    return ("plant", *(PLANT_PREFIX + k for k in SCHEMES[s.plant].keys))
+    return ("plant", *(PLANT_PREFIX + k for k in SCHEMES[s.plant].keys), "plant_Dax", "Dax")
 
 
 def controller_keys(s) -> tuple[str, ...]:

@@ -23,6 +23,7 @@ from fbr_core.experiment.build import (
     inlet_at_rest,
     inputs_of,
     network_of,
+    newton_start,
     plant_of,
     preset_of,
     setpoint_of,
@@ -130,7 +131,7 @@ def clear_spectrum_cache() -> None:
 def _spectrum_at_F0(s: Settings, system: DiscreteSystem) -> Spectrum:
     # Newton from the model's steady profile (the generic guess would integrate it in z once more)
     xin = inlet_at_rest(s)
-    x_ss = discrete_steady_state(system, s.F0, xin, x0=system.pack(*steady_profile_of(s, system.scheme.z)))
+    x_ss = discrete_steady_state(system, s.F0, xin, x0=newton_start(s, system))
     return spectrum(system, s.F0, xin, x=x_ss)
 
 

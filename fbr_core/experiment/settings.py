@@ -28,7 +28,7 @@ from fbr_core.control.base import CONTROLLERS
 from fbr_core.errors import InputError
 from fbr_core.fields import FieldSpec, choice, integer, number, optional_number
 from fbr_core.model.base import MODELS
-from fbr_core.spatial.base import SCHEMES
+from fbr_core.spatial.base import SCHEMES, dispersion_operator
 
 __all__ = ["InputError", "Settings", "FIELDS", "FieldSpec", "spec_of", "parse_assignment", "settings_from_json",
            "PLANT_PREFIX", "GROUP_ORDER", "INPUT_FIELDS", "LOOP_FIELDS", "MAX_SAMPLES"]
@@ -43,7 +43,12 @@ GROUP_ORDER = ("Discretisation", "Controller", "PI regulator", "Digital implemen
 _BED = (
     number("A", 0.02, "m^2", "cross-section of the bed", 1e-6, 100, group="Model"),
     number("H", 1.0, "m", "height of the bed", 1e-3, 100, group="Model"),
+    number("Dax", 0.0, "m^2/h", "axial dispersion coefficient of the flowing components (0: plug flow, as in the "
+           "paper; needs a scheme with a dispersion operator)", 0, 10, group="Model", ui=(0.0, 0.5, 0.001)),
 )
+#: the plant's twin of the bed's Dax (the plant is the real bed; the controller's model may neglect dispersion)
+_PLANT_DAX = optional_number("plant_Dax", None, "m^2/h", "plant: axial dispersion coefficient (auto: Dax)", 0, 10,
+                             group="Plant", ui=(0.0, 0.5, 0.001))
 _INIT = choice("init", "discrete", ("exact", "discrete"),
                "initial state: the exact steady profile at the nodes, or the scheme's own discrete steady state",
                group="Discretisation")
@@ -126,6 +131,7 @@ def _compose() -> tuple[FieldSpec, ...]:
     _merge(out, [choice("plant", "same", ("same",) + SCHEMES.names(lambda s: s.ode),
                         "discretisation simulating the plant (same: the controller's model)", group="Plant")])
     _merge(out, _scheme_fields(plant=True))
+    _merge(out, [_PLANT_DAX])
     return tuple(out.values())
 
 
@@ -274,6 +280,8 @@ def _check_rules(s: Settings) -> None:
     model = MODELS[s.model]
     if model.rules is not None:
         model.rules(model.params(s))
+    _check_scheme_rules(s)
+    _check_dispersion(s)
     if s.Sin_t1 < s.Sin_t0:
         raise InputError("Sin_t1", s.Sin_t1, f"must be >= Sin_t0 = {s.Sin_t0:g} h")
     if s.dt_out > s.t_end:
@@ -284,6 +292,37 @@ def _check_rules(s: Settings) -> None:
         raise InputError("Fmin", s.Fmin, f"must be >= 0 and < Fmax = {s.Fmax:g} m^3/h")
     if CONTROLLERS[s.controller].closed_loop:
         _check_closed_loop(s)
+
+
+def _check_scheme_rules(s: Settings) -> None:
+    """The rules across the fields of ``method`` and of ``plant`` (on its ``plant_`` twins)."""
+    for name, prefix in ((s.method, ""), (s.plant, PLANT_PREFIX)):
+        spec = SCHEMES.get(name)
+        if spec is not None and spec.rules is not None and (spec.ode or not prefix):
+            spec.rules(spec.params(s, prefix), prefix)
+
+
+def plant_dispersion(s: Settings) -> float:
+    """The plant's axial dispersion, m^2/h: ``plant_Dax``, or the model's ``Dax`` when it is auto."""
+    return s.Dax if s.plant_Dax is None else s.plant_Dax
+
+
+def _check_dispersion(s: Settings) -> None:
+    """Dax > 0 needs a scheme with a dispersion operator (rule 9 of the scheme contract), the plant's too."""
+    if s.Dax > 0 and not SCHEMES[s.method].ode:
+        raise InputError("method", s.method, f"a method-of-lines scheme for Dax = {s.Dax:g} m^2/h > 0: the "
+                         f"{s.method} reference transports by exact shifts, without dispersion; as the reference "
+                         "for Dax > 0 use method=upwind2 on a fine grid (e.g. N=2000)")
+    pairs = [(s.method, "")] if s.Dax > 0 else []
+    if CONTROLLERS[s.controller].closed_loop and s.plant != "same" and plant_dispersion(s) > 0:
+        pairs.append((s.plant, PLANT_PREFIX))
+    for name, prefix in pairs:
+        spec = SCHEMES[name]
+        try:
+            dispersion_operator(spec.build(spec.params(s, prefix), s.H))
+        except InputError as exc:
+            key = ("plant" if exc.key == "method" else prefix + exc.key) if prefix else exc.key
+            raise InputError(key, getattr(s, key), exc.allowed) from None
 
 
 #: most controller samples a sampled loop may take (t_end / Ts)

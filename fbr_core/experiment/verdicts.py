@@ -29,9 +29,9 @@ from fbr_core.errors import InputError, SimulationError, SteadyStateError
 from fbr_core.experiment.build import (
     control_context,
     inlet_at_rest,
+    newton_start,
     plant_of,
     state_count,
-    steady_profile_of,
     system_of,
 )
 from fbr_core.experiment.keys import keyed_cache, model_keys, plant_keys, scheme_keys
@@ -58,7 +58,7 @@ def operating_point_of(s: Settings, system: DiscreteSystem):
     steady state at F0 (then F* = F0).
     """
     # Newton from the model's steady profile at F0 (the generic start integrates it in z once more)
-    x0 = system.pack(*steady_profile_of(s, system.scheme.z))
+    x0 = newton_start(s, system)
     xin = inlet_at_rest(s)
     target = s.S_star1 if s.S_star1 is not None else s.S_star0
     if target is None:

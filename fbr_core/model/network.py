@@ -70,6 +70,10 @@ class ReactionNetwork:
         arithmetic cheaper than NumPy calls.
     name : str
         Short label.
+    Dax : float
+        Axial dispersion coefficient of every flowing component, m^2/h (0: plug
+        flow, the paper's model; > 0 adds ``Dax d^2 xi2/dz^2`` with Danckwerts
+        conditions, :mod:`fbr_core.model.dispersion`).
     """
 
     fixed: tuple
@@ -85,6 +89,7 @@ class ReactionNetwork:
     sources: Callable | None = None
     float_sources: Callable | None = None
     name: str = "network"
+    Dax: float = 0.0
 
     def __post_init__(self):
         K1 = np.atleast_2d(np.asarray(self.K1, dtype=float))
@@ -105,6 +110,8 @@ class ReactionNetwork:
             v = getattr(self, key)
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"{key} must be a finite number > 0, got {v!r}")
+        if not (np.isfinite(self.Dax) and self.Dax >= 0):
+            raise ValueError(f"Dax must be a finite number >= 0 m^2/h, got {self.Dax!r}")
 
     @property
     def n1(self) -> int:

@@ -10,7 +10,11 @@ Each step is a Strang splitting::
 The local reaction ODEs ``d xi/dt = [K1; K2] phi`` are advanced by one
 classical RK4 step per half step, vectorised over the grid.  The scheme is
 second order in dz (the tests measure it).  It needs a constant flow rate:
-with v dt = dz fixed, a varying F would need a varying dt.
+with v dt = dz fixed, a varying F would need a varying dt.  It is plug flow
+only: a network with axial dispersion (``Dax > 0``) is refused, and the
+settings refuse ``method=characteristics`` with ``Dax > 0`` (the reference
+for a dispersive bed is upwind2 on a fine grid, second order, see
+:meth:`~fbr_core.spatial.finite_differences.FiniteDifferences.dispersion`).
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ import time
 import numpy as np
 
 from fbr_core.cancel import checkpoint
-from fbr_core.errors import SimulationError
+from fbr_core.errors import InputError, SimulationError
 from fbr_core.inputs import Constant, Inputs
 from fbr_core.model.network import ReactionNetwork
 from fbr_core.solvers.open_loop import build_result, output_times
@@ -66,6 +70,9 @@ def characteristics_simulate(network: ReactionNetwork, inputs: Inputs, xi1_0: np
         States at z_1..z_N, label "characteristics N=...".  Output times
         that fall between steps are interpolated linearly (second order).
     """
+    if network.Dax > 0:
+        raise InputError("Dax", network.Dax, "0 for the characteristics reference (it shifts plug flow exactly, "
+                         "without dispersion); for Dax > 0 use method=upwind2 on a fine grid (e.g. N=2000)")
     if not isinstance(inputs.F, Constant):
         raise ValueError("the characteristics solver needs a constant flow rate F; use a method-of-lines scheme for a varying F")
     F = float(inputs.F.value)

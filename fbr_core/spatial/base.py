@@ -24,6 +24,14 @@ The contract, rule by rule:
 7. ``sparse`` (bool): True when ``D`` is sparse (finite differences);
    ``name`` (the registry name) and ``label`` (e.g. "upwind1 N=200").
 8. ``H`` (float): the bed height the scheme spans, m.
+9. Optional, for axial dispersion (``Dax > 0``): ``dispersion()`` ->
+   ``(D2, d20)``, shaped like ``D`` and ``d0``, 1/m^2, F-independent, such that
+   ``-(F/A) (D xi + d0 xi_in) + Dax (D2 xi + d20 xi_in)`` approximates
+   ``Dax xi'' - (F/A) xi'`` at the state nodes for every smooth xi obeying the
+   Danckwerts conditions ``(F/A) (xi(0+) - xi_in) = Dax xi'(0+)`` and
+   ``xi'(H) = 0``, at every F.  The inlet's F-coupled part stays in the
+   advection (``d0 xi_in``), so F enters only through ``-(F/A)``.  A scheme
+   without it is refused for ``Dax > 0`` (:func:`dispersion_operator`).
 """
 
 from __future__ import annotations
@@ -33,10 +41,12 @@ from typing import Any, Callable, Mapping, Protocol, runtime_checkable
 
 import numpy as np
 
+from fbr_core.errors import InputError
 from fbr_core.fields import FieldSpec
 from fbr_core.registry import Registry
 
-__all__ = ["SpatialScheme", "SchemeSpec", "SCHEMES", "make_scheme", "gradient_weights", "METHODS"]
+__all__ = ["SpatialScheme", "SchemeSpec", "SCHEMES", "make_scheme", "gradient_weights", "METHODS",
+           "dispersion_operator", "dispersive_methods"]
 
 
 @runtime_checkable
@@ -101,6 +111,10 @@ class SchemeSpec:
         Parameter sets of this scheme in the work-precision study (``fbr bench``).
     work_precision_quick : tuple of dict
         The subset of ``fbr bench --quick``.
+    rules : callable or None
+        ``rules(params, prefix)`` raises :class:`~fbr_core.errors.InputError`
+        (naming ``prefix + key``) for field values that are each in range but
+        not together (collocation: at most ``MAX_NODES`` nodes E (p + 1)).
     """
 
     name: str
@@ -116,6 +130,7 @@ class SchemeSpec:
     hint: str | Callable = "use another scheme or grid"
     work_precision: tuple = ()
     work_precision_quick: tuple = ()
+    rules: Callable[[Mapping, str], None] | None = None
 
     @property
     def keys(self) -> tuple[str, ...]:
@@ -174,3 +189,21 @@ def gradient_weights(scheme) -> np.ndarray:
     D = scheme.D
     row = np.asarray(D[-1].toarray()).ravel() if hasattr(D, "toarray") else np.asarray(D)[-1]
     return np.concatenate([[float(scheme.d0[-1])], row])
+
+
+def dispersive_methods() -> tuple[str, ...]:
+    """The registered method-of-lines schemes that give the dispersion operator (rule 9)."""
+    def gives(spec):
+        built = spec.build({f.key: f.default for f in spec.fields}, 1.0)
+        return callable(getattr(built, "dispersion", None))
+
+    return SCHEMES.names(lambda spec: spec.ode and gives(spec))
+
+
+def dispersion_operator(scheme):
+    """``(D2, d20)`` of rule 9 (1/m^2), or :class:`InputError` naming ``method`` and the schemes that have it."""
+    make = getattr(scheme, "dispersion", None)
+    if not callable(make):
+        raise InputError("method", scheme.name, "one of " + ", ".join(dispersive_methods())
+                         + " for axial dispersion Dax > 0 (this scheme has no dispersion operator)")
+    return make()

@@ -1,4 +1,4 @@
-"""Orthogonal collocation on Jacobi nodes (paper §3, eqs 6-9).
+"""Orthogonal collocation on Jacobi nodes (paper §3, eqs 6-9), global or on finite elements (SPEC §11).
 
 The interior nodes are the roots of the Jacobi polynomial P_p^(alpha, beta)
 orthogonal on [0, 1] for the weight ``z**beta * (1 - z)**alpha`` (paper §5);
@@ -7,6 +7,10 @@ the bed height H.  The Lagrange differentiation matrix is built from
 barycentric weights (Berrut & Trefethen 2004), which is stable for any node
 set, with the diagonal taken as minus the off-diagonal row sum so that the
 derivative of a constant is exactly zero.
+
+With ``elements = E > 1`` (:class:`ElementCollocation`) the bed is cut into
+E equal elements, each an instance of that global scheme on its own length,
+chained by continuity: each element's inlet is the upstream element's outlet.
 """
 
 from __future__ import annotations
@@ -16,8 +20,10 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.special import roots_jacobi
 
+from fbr_core.errors import InputError
 from fbr_core.fields import integer, number
 from fbr_core.spatial.base import SCHEMES, SchemeSpec
 
@@ -28,6 +34,9 @@ __all__ = [
     "differentiation_matrix",
     "lagrange_matrix",
     "Collocation",
+    "ElementCollocation",
+    "collocation_scheme",
+    "element_gain",
 ]
 
 
@@ -226,6 +235,229 @@ class Collocation:
         return np.asarray(values, float) @ self._inlet_weights
 
 
+@dataclass(frozen=True)
+class ElementCollocation:
+    """Orthogonal collocation on E equal finite elements of the bed (SPEC §11).
+
+    Each element [z_e, z_{e+1}] of length h = H / E carries the p interior
+    Jacobi(alpha, beta) nodes of :class:`Collocation` mapped onto it plus its
+    two ends, and the element's own differentiation matrix (the global one
+    on [0, h]).  Without dispersion the balance is first-order hyperbolic:
+    the value is continuous and each element's inlet is the outlet of the
+    element upstream, so the state nodes are the p interior nodes of every
+    element followed by its right end, M = E (p + 1) per component, and
+    ``D`` is block lower bidiagonal.  E = 1 is :class:`Collocation`, to the bit.
+
+    Parameters
+    ----------
+    p : int
+        Interior collocation points per element (>= 1).
+    alpha, beta : float
+        Jacobi exponents (> -1) of every element's nodes.
+    H : float
+        Bed height, m.
+    elements : int
+        Number of elements E (>= 1).
+    """
+
+    p: int = 4
+    alpha: float = 0.0
+    beta: float = 4.0
+    H: float = 1.0
+    elements: int = 1
+    name: str = field(default="collocation", init=False)
+
+    def __post_init__(self):
+        E = self.elements
+        if isinstance(E, bool) or int(E) != E or E < 1:
+            raise ValueError(f"elements must be an integer >= 1, got {E!r}")
+        object.__setattr__(self, "elements", int(E))
+        object.__setattr__(self, "p", self.element.p)
+
+    @cached_property
+    def element(self) -> Collocation:
+        """One element: global collocation on [0, h], h = H / E (checks p, alpha, beta, H)."""
+        if not (np.isfinite(self.H) and self.H > 0):
+            raise ValueError(f"H must be a finite number > 0 m, got {self.H!r}")
+        return Collocation(p=self.p, alpha=self.alpha, beta=self.beta, H=self.H / self.elements)
+
+    @property
+    def h(self) -> float:
+        """Element length, m."""
+        return self.element.H
+
+    @cached_property
+    def edges(self) -> np.ndarray:
+        """The E + 1 element ends z_0 = 0 .. z_E = H, m."""
+        return np.linspace(0.0, self.H, self.elements + 1)
+
+    @property
+    def B(self) -> np.ndarray:
+        """Every element's b_ij (the same for all): rows i = 1..p+1, columns j = 0..p+1 (j = 0 its inlet), 1/m."""
+        return self.element.B
+
+    @cached_property
+    def nodes(self) -> np.ndarray:
+        """The inlet, then each element's p interior nodes and right end: E (p + 1) + 1 positions, m."""
+        inner = self.element.unit_nodes[1:-1]
+        parts = [[0.0]]
+        for e in range(self.elements):
+            parts += [self.edges[e] + inner * self.h, [self.edges[e + 1]]]
+        return np.concatenate(parts)
+
+    @cached_property
+    def element_nodes(self) -> np.ndarray:
+        """(E, p + 2): element e's nodes, its left end first, m (rows of :attr:`nodes` overlapping by one)."""
+        k = self.p + 1
+        return self.nodes[np.arange(self.elements)[:, None] * k + np.arange(k + 1)[None, :]]
+
+    @cached_property
+    def _full(self) -> np.ndarray:
+        """M x (M + 1) derivative on :attr:`nodes` (column 0 the inlet), block by element, 1/m."""
+        k, M = self.p + 1, self.elements * (self.p + 1)
+        full = np.zeros((M, M + 1))
+        for e in range(self.elements):
+            full[e * k:(e + 1) * k, e * k:(e + 1) * k + 1] = self.element.B
+        return full
+
+    # --- the spatial-scheme contract (fbr_core.spatial.base.SpatialScheme) ---
+    @property
+    def z(self) -> np.ndarray:
+        """State nodes: each element's interior nodes and right end, m; the last is the outlet H."""
+        return self.nodes[1:]
+
+    @cached_property
+    def D(self):
+        """d/dz on the state nodes, block lower bidiagonal, 1/m: CSR when :attr:`sparse`, else dense."""
+        D = self._full[:, 1:]
+        return sp.csr_matrix(D) if self.sparse else D
+
+    @property
+    def d0(self) -> np.ndarray:
+        """Inlet column: the first element's b_i0, zero below, 1/m."""
+        return self._full[:, 0]
+
+    @property
+    def sparse(self) -> bool:
+        """True beyond :data:`DENSE_NODES` state nodes: D is then banded and stored sparse."""
+        return self.elements * (self.p + 1) > DENSE_NODES
+
+    @property
+    def label(self) -> str:
+        tail = f", E={self.elements}" if self.elements > 1 else ""
+        return f"collocation p={self.p}, alpha={self.alpha:g}, beta={self.beta:g}{tail}"
+
+    def element_of(self, z_eval: np.ndarray) -> np.ndarray:
+        """Index of the element each position (m) lies in; an end shared by two belongs to the downstream one."""
+        e = np.searchsorted(self.edges, np.atleast_1d(np.asarray(z_eval, float)), side="right") - 1
+        return np.clip(e, 0, self.elements - 1)
+
+    def interpolation_matrix(self, z_eval: np.ndarray) -> np.ndarray:
+        """Piecewise Lagrange interpolant: element by element on its p + 2 nodes, shape (nz, M + 1).
+
+        Beyond [0, H] the first or last element's polynomial is extended.
+        """
+        ze = np.atleast_1d(np.asarray(z_eval, dtype=float))
+        owner = self.element_of(ze)
+        L = np.zeros((ze.size, self.nodes.size))
+        k = self.p + 1
+        for e in np.unique(owner):
+            rows = np.nonzero(owner == e)[0]
+            L[rows[:, None], e * k + np.arange(k + 1)[None, :]] = lagrange_matrix(self.element_nodes[e], ze[rows])
+        return L
+
+    @cached_property
+    def quadrature_weights(self) -> np.ndarray:
+        """Sum over the elements of each element's interpolatory weights on its p + 2 nodes, m.
+
+        The weights integrate the piecewise interpolant exactly, hence every
+        polynomial of degree p + 1 on each element (degree 2p + 1 when the
+        interior nodes are Gauss-Lobatto, alpha = beta = 1).
+        """
+        k = self.p + 1
+        w = np.zeros(self.nodes.size)
+        for e in range(self.elements):
+            w[e * k:e * k + k + 1] += self.element.quadrature_weights
+        return w
+
+    @cached_property
+    def _inlet_weights(self) -> np.ndarray:
+        return lagrange_matrix(self.z[:self.p + 1], np.array([0.0]))[0]
+
+    @property
+    def element_gain(self) -> float:
+        """Largest factor by which one element amplifies a travelling wave: :func:`element_gain` (dimensionless)."""
+        return element_gain(self.p, self.alpha, self.beta)
+
+    @property
+    def chain_gain(self) -> float:
+        """``element_gain ** E``: the worst amplification of a wave crossing the bed (exact transport: 1)."""
+        return self.element_gain ** self.elements
+
+    def extrapolate_inlet(self, values: np.ndarray) -> np.ndarray:
+        """Value at z = 0 of the first element's polynomial through its p + 1 state nodes' ``values`` (..., M)."""
+        return np.asarray(values, float)[..., :self.p + 1] @ self._inlet_weights
+
+
+@functools.lru_cache(maxsize=256)
+def element_gain(p: int, alpha: float, beta: float) -> float:
+    """max over real y of |R(i y)|, R the outlet/inlet transfer of one element under pure advection.
+
+    On an element of unit length, ``s x + D x + d0 u = 0`` gives the outlet
+    ``x_{p+1} = R(s) u``, a rational approximation of the exact delay
+    ``exp(-s)`` (with s = i omega h / v for a wave of angular frequency omega,
+    1/h, on an element of length h, m, at velocity v, m/h).  The exact delay
+    has |R(i y)| = 1; nodes whose R exceeds 1 somewhere on the imaginary axis
+    (Jacobi(0, 4) for p >= 2, Jacobi(1, 1) and (2, 2) for p >= 2) amplify that
+    wave element after element, by ``gain ** E`` across the bed, although
+    every eigenvalue is stable (the blocks are the single element's).
+    Gauss (0, 0) and Radau IIA (1, 0) nodes keep |R(i y)| <= 1.
+
+    Returns
+    -------
+    float
+        The gain (dimensionless), >= |R(0)| = 1.
+    """
+    c = Collocation(p=p, alpha=alpha, beta=beta, H=1.0)
+    mu = np.linalg.eigvals(c.D)  # R has its poles at -mu: its peaks lie near y = |Im mu|, |Re mu| wide
+    near = np.abs(mu.imag)[:, None] + np.abs(mu.real)[:, None] * np.linspace(-4.0, 4.0, 81)[None, :]
+    y = np.unique(np.clip(np.concatenate([np.linspace(0.0, 2.0 * np.max(np.abs(mu)) + 10.0, 2001), near.ravel()]),
+                          0.0, None))
+    g = np.concatenate([_transfer(c, y[i:i + 256]) for i in range(0, y.size, 256)])
+    k = int(np.argmax(g))
+    fine = np.linspace(y[max(k - 1, 0)], y[min(k + 1, y.size - 1)], 201)
+    return float(max(g[k], np.max(_transfer(c, fine))))
+
+
+def _transfer(c: Collocation, y: np.ndarray) -> np.ndarray:
+    """|R(i y)| of the unit element ``c`` at the real frequencies ``y`` (dimensionless)."""
+    k = c.p + 1
+    A = 1j * y[:, None, None] * np.eye(k) + c.D
+    b = np.broadcast_to(-c.d0[:, None], (y.size, k, 1))
+    return np.abs(np.linalg.solve(A, b)[:, -1, 0])
+
+
+#: state nodes per component up to which an element collocation keeps D dense (and the fused kernels)
+DENSE_NODES = 64
+#: most state nodes per component of collocation, E (p + 1): the ceiling of the finite-difference grid N
+MAX_NODES = 20000
+
+
+def collocation_scheme(p: int = 4, alpha: float = 0.0, beta: float = 4.0, H: float = 1.0, elements: int = 1):
+    """The collocation of these fields: :class:`Collocation` for one element (the paper's), else :class:`ElementCollocation`."""
+    if elements == 1:
+        return Collocation(p=p, alpha=alpha, beta=beta, H=H)
+    return ElementCollocation(p=p, alpha=alpha, beta=beta, H=H, elements=elements)
+
+
+def _check_nodes(v, prefix: str = "") -> None:
+    """Refuse more than :data:`MAX_NODES` state nodes, E (p + 1), naming ``elements`` (or its plant twin)."""
+    if v["elements"] * (v["p"] + 1) > MAX_NODES:
+        raise InputError(prefix + "elements", v["elements"],
+                         f"an integer >= 1 and <= {MAX_NODES // (v['p'] + 1)} for p = {v['p']} (at most "
+                         f"{MAX_NODES} collocation nodes, elements * (p + 1))")
+
+
 def _unstable_hint(v, best) -> str:
     """What to change when collocation is unstable: a smaller p if one is stable, else other exponents."""
     other = "alpha=0, beta=0" if (v["alpha"], v["beta"]) == (1.0, 1.0) else "alpha=1, beta=1"
@@ -247,9 +479,12 @@ SCHEMES.register(SchemeSpec(
                ui=(-0.5, 8.0, 0.5)),
         number("beta", 4.0, "", "Jacobi exponent of z", -1, 50, lo_open=True, group="Discretisation",
                ui=(-0.5, 8.0, 0.5)),
+        integer("elements", 1, "", "finite elements of the bed (1: the paper's global collocation)", 1, MAX_NODES // 2,
+                group="Discretisation", ui=(1, 32, 1)),
     ),
-    build=lambda v, H: Collocation(p=v["p"], alpha=v["alpha"], beta=v["beta"], H=H),
-    nodes=lambda v: v["p"] + 1,
+    build=lambda v, H: collocation_scheme(v["p"], v["alpha"], v["beta"], H, v["elements"]),
+    nodes=lambda v: v["elements"] * (v["p"] + 1),
+    rules=_check_nodes,
     order_key="p",
     hint=_unstable_hint,
     work_precision=tuple({"p": p, "alpha": a, "beta": b} for a, b in _WP_FAMILIES for p in range(2, 13)),
