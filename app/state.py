@@ -36,6 +36,7 @@ from __future__ import annotations
 import collections
 import multiprocessing
 import os
+import pickle
 import resource
 import signal
 import threading
@@ -509,7 +510,14 @@ def _parts() -> tuple:
     return tuple(FIELDS.keys()), SCHEME_REGISTRY.names(), CONTROLLERS.names(), MODELS.names()
 
 
+def _part_modules() -> list[str]:
+    """The modules outside fbr_core and app that registered parts: a child imports them too."""
+    mods = set().union(*(r.origins() for r in (SCHEME_REGISTRY, CONTROLLERS, MODELS)))
+    return sorted(m for m in mods if m and m != "__main__" and not m.startswith(("fbr_core", "app")))
+
+
 _PARTS = _parts()  # the parts a child process knows (it imports what this process had imported)
+_UNKNOWN: set = set()  # part sets a child did not know (registered by a function call, not by an import)
 _context: list = []
 _broken: list = []  # not empty once a child could not be started
 _start_lock = threading.Lock()
@@ -560,7 +568,7 @@ def computed(seconds: float, fn, *args):
 def children_available() -> bool:
     """True when child processes may compute: switched on, they could be started so far, and no part was registered
     since this module was imported (a child knows only the parts its imports register)."""
-    return CHILDREN and not _broken and _parts() == _PARTS
+    return CHILDREN and not _broken and _parts() == _PARTS and _parts() not in _UNKNOWN
 
 
 class ChildUnavailable(RuntimeError):
@@ -572,7 +580,8 @@ def _mp_context():
         ctx = multiprocessing.get_context("forkserver")
         # each child forks from a server that imported fbr_core, this module and the main script once (else every
         # child would run the main script again: the `panel` command imports all of Panel, seconds per child)
-        ctx.set_forkserver_preload(["__main__", __name__])
+        # and the modules that registered parts from outside fbr_core (a plug-in's scheme, a test's toy parts)
+        ctx.set_forkserver_preload(["__main__", __name__, *_part_modules()])
         _context.append(ctx)
     return _context[0]
 
@@ -610,7 +619,9 @@ def _in_child(fn, args):
     alive_r, alive_w = ctx.Pipe(duplex=False)
     args = tuple(_picklable(a) for a in args)
     limits = (CHILD_CPU_SECONDS, CHILD_MEMORY_BYTES)
-    proc = ctx.Process(target=_child_main, args=(result_w, alive_r, fn, args, limits), daemon=True, name="fbr-child")
+    job = pickle.dumps((fn, args))  # unpickled by the child once it has checked that it knows every part
+    proc = ctx.Process(target=_child_main, args=(result_w, alive_r, job, limits, _parts()), daemon=True,
+                       name="fbr-child")
     try:
         with _start_lock:
             proc.start()
@@ -646,6 +657,9 @@ def _wait_for(proc, conn):
                 break
             if status == "ok":
                 return payload
+            if status == "parts":
+                _UNKNOWN.add(payload)
+                raise ChildUnavailable("the child does not know every registered part")
             raise _rebuilt(status, payload)
         if not proc.is_alive() and not conn.poll():
             break
@@ -692,9 +706,14 @@ def _rebuilt(status: str, payload) -> BaseException:
     return cls(text)
 
 
-def _child_main(conn, alive, fn, args, limits) -> None:
+def _child_main(conn, alive, job, limits, parts) -> None:
     """The body of a child: a watch on the parent, low priority, ``limits`` = (CPU seconds, bytes of memory beyond
-    its start), ``fn(*args)``, the outcome sent back."""
+    its start), ``fn(*args)`` of the pickled ``job``, the outcome sent back; ("parts", parts) when it does not know
+    the parent's ``parts`` (a settings key of a part registered by a function call would not even unpickle)."""
+    if _parts() != parts:
+        conn.send(("parts", parts))
+        return
+    fn, args = pickle.loads(job)
     threading.Thread(target=_exit_with_parent, args=(alive,), daemon=True).start()
     _broken.append(True)  # a child computes everything itself
     os.nice(19)  # the lowest priority: the event loop, the browser and the cheap work of other sessions come first

@@ -9,6 +9,7 @@ every change.
 
 from __future__ import annotations
 
+import sys
 from typing import Callable, Generic, Iterator, TypeVar
 
 __all__ = ["Registry"]
@@ -28,6 +29,7 @@ class Registry(Generic[T]):
     def __init__(self, kind: str):
         self.kind = kind
         self._items: dict[str, T] = {}
+        self._origins: dict[str, str] = {}
         self._listeners: list[Callable[[], None]] = []
 
     def register(self, spec: T, *, replace: bool = False) -> T:
@@ -48,11 +50,17 @@ class Registry(Generic[T]):
                 self._items[name] = previous
             self._changed()
             raise
+        self._origins[name] = sys._getframe(1).f_globals.get("__name__", "")
         return spec
+
+    def origins(self) -> set[str]:
+        """The modules that registered the entries (a process that imports them knows every entry)."""
+        return {self._origins[n] for n in self._items if n in self._origins}
 
     def unregister(self, name: str) -> None:
         """Remove the entry ``name`` (a test's toy part, for instance)."""
         del self._items[name]
+        self._origins.pop(name, None)
         self._changed()
 
     def subscribe(self, listener: Callable[[], None]) -> None:
