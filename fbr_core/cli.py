@@ -26,6 +26,7 @@ from fbr_core.model.base import MODELS
 from fbr_core.spatial.base import SCHEMES
 from fbr_core.spatial.collocation import Collocation, ElementCollocation
 from fbr_core.studies import bench as wp
+from fbr_core.studies.reproduce import STAGES as REPRODUCE_STAGES
 from fbr_core.studies.reproduce import reproduce
 from fbr_core.studies.sweep import (
     DEFAULT_MEASURES,
@@ -258,11 +259,17 @@ def _cmd_bench(args):
             raise InputError("--plot", args.plot, "a file in an existing, writable directory")
     cases = wp.quick_cases(methods) if args.quick else wp.all_cases(methods)
 
+    bar = _bar(args, len(cases), "fbr bench", "row")
+
     def progress(row):
         if args.verbose:
-            print(wp.rows_to_table([row]).splitlines()[1], file=sys.stderr)
+            bar.write(wp.rows_to_table([row]).splitlines()[1], file=sys.stderr)
+        bar.update(1)
 
-    rows = wp.bench(cases, repeats=args.repeats, progress=progress)
+    try:
+        rows = wp.bench(cases, repeats=args.repeats, progress=progress)
+    finally:
+        bar.close()
     if args.plot is not None:
         wp.write_plot(rows, args.plot)
     if args.json:
@@ -274,9 +281,25 @@ def _cmd_bench(args):
 def _cmd_reproduce(args):
     if args.N < 10 or args.N > 5000:
         raise InputError("--faithful-N", args.N, "an integer from 10 to 5000")
-    reproduce(args.out, faithful_N=args.N, progress=(lambda msg: print(f"fbr reproduce: {msg}", file=sys.stderr))
-              if args.verbose else None)
+    bar = _bar(args, len(REPRODUCE_STAGES), "fbr reproduce", "stage")
+
+    def progress(stage):
+        if stage != REPRODUCE_STAGES[0]:
+            bar.update(1)
+        bar.set_postfix_str(stage)
+
+    try:
+        reproduce(args.out, faithful_N=args.N, progress=progress)
+    finally:
+        bar.close()
     print(os.path.join(args.out, "summary.md"))
+
+
+def _bar(args, total: int, desc: str, unit: str):
+    """The progress bar of a long command on stderr (points done, rate, time left); off with --quiet."""
+    from tqdm import tqdm  # imported by the long commands only
+
+    return tqdm(total=total, file=sys.stderr, disable=args.quiet, unit=unit, desc=desc, dynamic_ncols=True)
 
 
 def _vary_axes(args) -> list:
@@ -317,9 +340,7 @@ def _check_sweep_args(args) -> None:
 
 def _sweep_progress(args, total: int):
     """(progress, checkpoint, close): the stderr bar and the throttled writes of the rows done so far."""
-    from tqdm import tqdm  # only the sweep's bar needs it
-
-    bar = tqdm(total=total, file=sys.stderr, disable=args.quiet, unit="pt", desc="fbr sweep", dynamic_ncols=True)
+    bar = _bar(args, total, "fbr sweep", "pt")
     failures = [0]
     last = [0.0]
 
@@ -444,13 +465,14 @@ def _parser() -> argparse.ArgumentParser:
                    help="only this method (repeatable)")
     b.add_argument("--repeats", type=int, default=3, help="timed runs per row after one warm-up (default 3)")
     b.add_argument("--verbose", action="store_true", help="print each row to stderr as it finishes")
+    b.add_argument("--quiet", action="store_true", help="no progress bar")
     b.set_defaults(func=_cmd_bench)
 
     rp = sub.add_parser("reproduce", help="the paper's Figs 3-9 as HTML pages + CSV, and summary.md")
     rp.add_argument("--out", required=True, help="output directory (created if missing)")
     rp.add_argument("--faithful-N", dest="N", type=int, default=400,
                     help="grid of the faithful upwind2 plant the closed loops are also run on")
-    rp.add_argument("--verbose", action="store_true", help="print progress on stderr")
+    rp.add_argument("--quiet", action="store_true", help="no progress bar")
     rp.set_defaults(func=_cmd_reproduce)
     _add_sweep_parser(sub, keys)
     return p

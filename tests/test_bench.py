@@ -70,21 +70,26 @@ def test_bench_json_has_the_schema_and_no_nan(capsys):
     text = B.rows_to_json(rows)
     assert "NaN" not in text and "Infinity" not in text
     data = json.loads(text)
-    assert [sorted(d) for d in data] == [sorted(["method", "p", "alpha", "beta", "N", "error", "seconds", "stable"])] * 3
+    keys = ["method", "p", "alpha", "beta", "N", "error", "seconds", "stable", "elements"]
+    assert [sorted(d) for d in data] == [sorted(keys)] * 3
     colloc, unstable, fd = data
     assert colloc["method"] == "collocation" and colloc["p"] == 4 and colloc["N"] is None and colloc["stable"] is True
     assert colloc["error"] == pytest.approx(2.502e-2, rel=5e-3)
     # p = 9 with alpha = beta = 2 is unstable: flagged, not dropped, no numbers
     assert unstable == {"method": "collocation", "p": 9, "alpha": 2.0, "beta": 2.0, "N": None, "error": None,
-                        "seconds": None, "stable": False}
+                        "seconds": None, "stable": False, "elements": None}
     assert fd["method"] == "upwind1" and fd["N"] == 25 and fd["p"] is None and fd["alpha"] is None
     assert fd["error"] == pytest.approx(0.18255, rel=5e-3)
 
 
 def test_cli_bench_json_quick_prints_every_quick_row(capsys):
     assert main(["bench", "--json", "--quick", "--repeats", "1", "--method", "upwind1"]) == 0
-    data = json.loads(capsys.readouterr().out)
+    captured = capsys.readouterr()
+    data = json.loads(captured.out)
     assert [(d["method"], d["N"]) for d in data] == [("upwind1", 25), ("upwind1", 50), ("upwind1", 100)]
+    assert "fbr bench" in captured.err and "3/3" in captured.err  # the progress bar, on stderr only
+    assert main(["bench", "--json", "--quick", "--repeats", "1", "--method", "upwind1", "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
     assert all(d["stable"] and d["error"] > 0 and d["seconds"] > 0 for d in data)
 
 
@@ -93,8 +98,8 @@ def test_cli_bench_table_and_plot(tmp_path, capsys):
     assert main(["bench", "--quick", "--repeats", "1", "--method", "upwind2", "--plot", str(out)]) == 0
     table = capsys.readouterr().out
     lines = table.splitlines()
-    assert lines[0].split() == ["method", "p", "alpha", "beta", "N", "error", "ms", "stable"]
-    assert len(lines) == 1 + 3 + 1 and lines[1].split()[0] == "upwind2" and lines[1].split()[4] == "25"
+    assert lines[0].split() == ["method", "p", "alpha", "beta", "E", "N", "error", "ms", "stable"]
+    assert len(lines) == 1 + 3 + 1 and lines[1].split()[0] == "upwind2" and lines[1].split()[5] == "25"
     html = out.read_text(encoding="utf-8")
     assert "cdn.bokeh.org" not in html and "https://" not in html.split("<body>")[0]
     assert "upwind2" in html and "relative RMS error of S_out" in html
@@ -154,3 +159,17 @@ def test_collocation_steady_outlet_bias(alpha, beta, p, expected_bias):
     system = system_of(s)
     S_out = initial_state(s, system)[system.outlet_index()]
     assert S_out / (5.0 * np.exp(-3.0)) - 1.0 == pytest.approx(expected_bias, rel=1e-2)
+
+
+def test_element_rows_are_in_the_study_and_radau_elements_beat_their_global_row():
+    cases = [c for c in B.all_cases(["collocation"]) if dict(c.extra).get("elements")]
+    assert sorted({dict(c.extra)["elements"] for c in cases}) == [2, 4, 8, 16, 32]
+    assert {(c.alpha, c.beta) for c in cases} == {(1.0, 0.0), (0.0, 4.0)} and {c.p for c in cases} == {2, 3, 4}
+    radau = {"p": 3, "alpha": 1.0, "beta": 0.0}
+    glob = B.run_case(B.Case.of("collocation", radau), repeats=1)
+    elem = B.run_case(B.Case.of("collocation", {**radau, "elements": 8}), repeats=1)
+    assert glob.elements is None and elem.elements == 8
+    assert elem.error < 0.25 * glob.error  # 0.0092 against 0.048
+    lines = B.rows_to_table([glob, elem]).splitlines()
+    assert lines[0].split()[4] == "E" and lines[1].split()[4] == "1" and lines[2].split()[4] == "8"
+    assert B.family_of(elem) == "collocation (1,0) p=3 on elements" and B.family_of(glob) == "collocation (1,0)"

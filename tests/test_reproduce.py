@@ -99,6 +99,7 @@ def test_reproduce_writes_every_figure(capsys, tmp_path):
     out = tmp_path / "paper"
     code, stdout, err = _run(capsys, "reproduce", "--out", str(out), "--faithful-N", "60")
     assert code == 0, err
+    assert "fbr reproduce" in err and "8/8" in err and "minimum phase" in err  # the progress bar, every stage
     names = set(os.listdir(out))
     for k in range(3, 10):
         assert f"fig{k}.html" in names and f"fig{k}.csv" in names

@@ -468,6 +468,9 @@ def _unstable_hint(v, best) -> str:
 
 #: (alpha, beta) families and p of the work-precision study (``fbr bench``)
 _WP_FAMILIES = ((0.0, 0.0), (2.0, 2.0), (0.0, 4.0), (1.0, 1.0), (1.0, 0.0))
+#: the element rows of the study: Radau nodes (no wave amplification) and the paper's (0, 4); E = 1 is the global row
+_WP_ELEMENT_FAMILIES = ((1.0, 0.0), (0.0, 4.0))
+_WP_ELEMENTS = (2, 4, 8, 16, 32)
 
 SCHEMES.register(SchemeSpec(
     name="collocation",
@@ -487,7 +490,9 @@ SCHEMES.register(SchemeSpec(
     rules=_check_nodes,
     order_key="p",
     hint=_unstable_hint,
-    work_precision=tuple({"p": p, "alpha": a, "beta": b} for a, b in _WP_FAMILIES for p in range(2, 13)),
+    work_precision=tuple({"p": p, "alpha": a, "beta": b} for a, b in _WP_FAMILIES for p in range(2, 13))
+    + tuple({"p": p, "alpha": a, "beta": b, "elements": e} for a, b in _WP_ELEMENT_FAMILIES for p in (2, 3, 4)
+            for e in _WP_ELEMENTS),
     work_precision_quick=tuple({"p": 4, "alpha": a, "beta": b} for a, b in _WP_FAMILIES)
     + ({"p": 10, "alpha": 0.0, "beta": 0.0},),
 ))

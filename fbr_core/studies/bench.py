@@ -111,6 +111,8 @@ class BenchRow:
         Median wall time of one simulation, s; None as for ``error``.
     stable : bool
         The linearisation at the discrete steady state is stable.
+    elements : int or None
+        Finite elements of a collocation row on elements (None: the global collocation, or not collocation).
     """
 
     method: str
@@ -121,6 +123,7 @@ class BenchRow:
     error: float | None
     seconds: float | None
     stable: bool
+    elements: int | None = None
 
 
 #: the scheme parameters a row of the study has columns for (the fields of Case between method and extra);
@@ -202,8 +205,10 @@ def run_case(case: Case, base: Settings | None = None, repeats: int = 3) -> Benc
     error, seconds = row.get("error"), row.get("seconds")
     if error is None or not np.isfinite(error):
         error = seconds = None
+    elements = dict(case.extra).get("elements")
     return BenchRow(method=case.method, p=case.p, alpha=case.alpha, beta=case.beta, N=case.N,
-                    error=error, seconds=seconds, stable=bool(row.get("stable", False)))
+                    error=error, seconds=seconds, stable=bool(row.get("stable", False)),
+                    elements=None if elements in (None, 1) else int(elements))
 
 
 def bench(cases=None, repeats: int = 3, base: Settings | None = None, progress=None) -> list[BenchRow]:
@@ -253,7 +258,7 @@ def equivalent_fd(rows, row: BenchRow, scheme: str) -> tuple[float, float] | Non
 
 
 def rows_to_json(rows) -> str:
-    """The rows as a JSON list of objects (keys method, p, alpha, beta, N, error, seconds, stable)."""
+    """The rows as a JSON list of objects (keys method, p, alpha, beta, N, error, seconds, stable, elements)."""
     return json.dumps([asdict(r) for r in rows])
 
 
@@ -263,12 +268,13 @@ def _fmt(x, spec):
 
 def rows_to_table(rows) -> str:
     """A plain-text table of the rows, one per line."""
-    head = f"{'method':<12}{'p':>4}{'alpha':>7}{'beta':>6}{'N':>6}{'error':>11}{'ms':>10}  stable"
+    head = f"{'method':<12}{'p':>4}{'alpha':>7}{'beta':>6}{'E':>4}{'N':>6}{'error':>11}{'ms':>10}  stable"
     lines = [head]
     for r in rows:
         ms = None if r.seconds is None else 1e3 * r.seconds
+        E = r.elements if r.elements is not None else (1 if r.p is not None else None)
         lines.append(f"{r.method:<12}{_fmt(r.p, 'd'):>4}{_fmt(r.alpha, 'g'):>7}{_fmt(r.beta, 'g'):>6}"
-                     f"{_fmt(r.N, 'd'):>6}{_fmt(r.error, '.3e'):>11}{_fmt(ms, '.2f'):>10}  "
+                     f"{_fmt(E, 'd'):>4}{_fmt(r.N, 'd'):>6}{_fmt(r.error, '.3e'):>11}{_fmt(ms, '.2f'):>10}  "
                      f"{'yes' if r.stable else 'NO'}")
     lines.append(f"# error: relative RMS of S_out vs characteristics Richardson {REFERENCE_N} "
                  f"(own error ~{REFERENCE_ERROR:.1e}); ms: median of one simulation")
@@ -276,10 +282,19 @@ def rows_to_table(rows) -> str:
 
 
 def family_of(row: BenchRow) -> str:
-    """Label of the row's family: "collocation (a, b)" (a scheme with Jacobi exponents) or the scheme's name."""
+    """Label of the row's family: "collocation (a,b)" (a scheme with Jacobi exponents; "collocation (a,b) p=P on
+    elements" for a row on finite elements, whose line runs over E) or the scheme's name."""
+    if row.elements is not None:
+        return f"{row.method} ({row.alpha:g},{row.beta:g}) p={row.p} on elements"
     if row.alpha is not None and row.beta is not None:
         return f"{row.method} ({row.alpha:g},{row.beta:g})"
     return row.method
+
+
+def _size(row: BenchRow) -> str:
+    if row.elements is not None:
+        return f"E={row.elements}"
+    return f"p={row.p}" if row.p is not None else f"N={row.N}"
 
 
 def write_plot(rows, path: str, title: str = "Work-precision, Figs 3-4 experiment") -> None:
@@ -289,7 +304,7 @@ def write_plot(rows, path: str, title: str = "Work-precision, Figs 3-4 experimen
     the file opens offline.
     """
     from bokeh.models import BasicTickFormatter, ColumnDataSource, FixedTicker, HoverTool
-    from bokeh.palettes import Category10
+    from bokeh.palettes import Category20
     from bokeh.plotting import figure
 
     from fbr_core.studies.pages import write_page
@@ -301,19 +316,20 @@ def write_plot(rows, path: str, title: str = "Work-precision, Figs 3-4 experimen
     for r in rows:
         if family_of(r) not in families:
             families.append(family_of(r))
-    colours = Category10[10]
+    colours = Category20[20]
     for k, fam in enumerate(families):
         pts = [r for r in rows if family_of(r) == fam and r.error is not None and r.seconds is not None]
         if not pts:
             continue
-        pts.sort(key=lambda r: (r.p or 0, r.N or 0))
+        pts.sort(key=lambda r: (r.p or 0, r.elements or 0, r.N or 0))
         src = ColumnDataSource(dict(
             seconds=[r.seconds for r in pts], error=[r.error for r in pts],
-            size=[f"p={r.p}" if r.p is not None else f"N={r.N}" for r in pts], family=[fam] * len(pts)))
+            size=[_size(r) for r in pts], family=[fam] * len(pts)))
         dash = "solid" if getattr(SCHEMES.get(pts[0].method), "family", "") == "collocation" else "dashed"
-        fig.line("seconds", "error", source=src, color=colours[k % 10], line_width=2, line_dash=dash,
+        dash = "dotted" if pts[0].elements is not None else dash
+        fig.line("seconds", "error", source=src, color=colours[k % 20], line_width=2, line_dash=dash,
                  legend_label=fam)
-        fig.scatter("seconds", "error", source=src, color=colours[k % 10], size=7, legend_label=fam)
+        fig.scatter("seconds", "error", source=src, color=colours[k % 20], size=7, legend_label=fam)
     fig.add_tools(HoverTool(tooltips=[("", "@family @size"), ("error", "@error{0.000e}"),
                                       ("seconds", "@seconds{0.0000}")]))
     # labelled ticks at 1, 2, 5 x 10^k over the whole range (Bokeh's log ticker labels only two decades here)

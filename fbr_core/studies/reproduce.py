@@ -111,6 +111,10 @@ def _prepare(out_dir: str) -> None:
         raise InputError("--out", out_dir, "a writable directory")
 
 
+#: the stages of :func:`reproduce`, in order (each announced to ``progress`` before it starts)
+STAGES = ("fig3", "fig4", "fig5", "fig6", "fig7", "fig8", "fig9", "minimum phase")
+
+
 def reproduce(out_dir: str, faithful_N: int = 400, progress=None) -> dict:
     """Write every figure (3-9) to ``out_dir`` and return the measured numbers.
 
@@ -121,7 +125,7 @@ def reproduce(out_dir: str, faithful_N: int = 400, progress=None) -> dict:
     faithful_N : int
         Grid of the faithful upwind2 plant the closed loops are also run on.
     progress : callable, optional
-        Called with a short message per figure.
+        Called with the name of each stage of :data:`STAGES` before it starts, then with "done".
     """
     _prepare(out_dir)
     say = progress or (lambda msg: None)
@@ -147,6 +151,7 @@ def reproduce(out_dir: str, faithful_N: int = 400, progress=None) -> dict:
     m["faithful_N"] = faithful_N
     with open(out("summary.md"), "w", encoding="utf-8") as fh:
         fh.write(summary_markdown(m))
+    say("done")
     return m
 
 
