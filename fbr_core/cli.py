@@ -383,6 +383,51 @@ def _cmd_sweep(args):
               f"{table.attrs['computed']} computed) -> {args.out}", file=sys.stderr)
 
 
+def _cmd_tune(args):
+    from fbr_core.studies.tune import tune
+
+    s = _settings(args)
+    axes = _vary_axes(args) if args.vary else None
+    if args.grid < 2 or args.grid > 40:
+        raise InputError("--grid", args.grid, "an integer from 2 to 40")
+    if args.refine < 0 or args.refine > 500:
+        raise InputError("--refine", args.refine, "an integer from 0 to 500")
+    bar = _bar(args, None, "fbr tune", "run")
+    try:
+        result = tune(s, controller=args.controller, vary=axes, n=args.grid, refine=args.refine,
+                      workers=args.workers, progress=lambda rows: bar.update(len(rows)))
+    finally:
+        bar.close()
+    if result.best is None:
+        raise SimulationError(f"no tuning of the {result.grid_points}-point grid is stable on the plant and on the "
+                              "controller's model; widen the grid (--vary) or choose another controller")
+    if args.json:
+        print(json.dumps(result.to_dict()))
+        return
+    sets = " ".join(f"--set {k}={v:.4g}" for k, v in result.best.items())
+    print(f"--set controller={result.controller} {sets}")
+    print(f"IAE after the disturbance {result.iae_after:.4g} g h/l, largest deviation {result.max_dev_after:.4g} g/l "
+          f"(on plant={s.plant}); {result.stable_points} of {result.grid_points} grid points stable on plant and "
+          f"model, {result.simulations} closed-loop runs, {result.seconds:.1f} s")
+
+
+def _add_tune_parser(sub, keys: dict) -> None:
+    """The ``fbr tune`` subcommand."""
+    tu = sub.add_parser("tune", help="the best IAE after the disturbance among tunings stable on plant and model",
+                        **keys)
+    _add_settings_arguments(tu, "the experiment (its plant, Ts, disturbance)")
+    tu.add_argument("--controller", help="the controller to tune (default: the settings' controller)")
+    tu.add_argument("--vary", action="append", metavar="KEY=SPEC",
+                    help="a tuned key and its grid, as for fbr sweep (default: the controller's fields, log-spaced)")
+    tu.add_argument("--grid", type=int, default=8, help="values per key of the default grid (default 8)")
+    tu.add_argument("--refine", type=int, default=30,
+                    help="closed-loop runs of the Nelder-Mead refinement at most (default 30; 0: the grid only)")
+    tu.add_argument("--workers", type=int, help="local processes for the grid's runs (default: every core)")
+    tu.add_argument("--json", action="store_true", help="the result as JSON")
+    tu.add_argument("--quiet", action="store_true", help="no progress bar")
+    tu.set_defaults(func=_cmd_tune, samples=None)
+
+
 def _add_sweep_parser(sub, keys: dict) -> None:
     """The ``fbr sweep`` subcommand."""
     sw = sub.add_parser("sweep", help="measures of a grid or a sample of settings, on local cores or a Dask cluster",
@@ -475,6 +520,7 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--quiet", action="store_true", help="no progress bar")
     rp.set_defaults(func=_cmd_reproduce)
     _add_sweep_parser(sub, keys)
+    _add_tune_parser(sub, keys)
     return p
 
 

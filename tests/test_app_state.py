@@ -17,6 +17,7 @@ from app.state import (
     run_key,
     settings_to_query,
 )
+from fbr_core.control.base import CONTROLLERS
 from fbr_core.experiment.runner import run
 from fbr_core.experiment.scenarios import SCENARIOS
 from fbr_core.experiment.settings import FIELDS, Settings, settings_from_json
@@ -49,7 +50,9 @@ def test_state_opens_on_the_paper_adaptive_run_and_matches_fbr_core():
     # the adaptive run reaches the setpoint 0.26 g/l set at t = 24 h well before the Sin ramp at 99 h
     k = np.searchsorted(st.result.t, 95.0)
     assert st.result.S_out[k] == pytest.approx(0.26, abs=2e-3)
-    assert set(st.companions) == {"open", "pi"}
+    assert set(st.companions) == set(CONTROLLERS.names()) - {"adaptive"}
+    for discrete in ("gmv", "mpc"):  # the discrete-time laws refuse fig5's continuous loop, with a message
+        assert "Ts" in st.companions[discrete]
     assert st.checks["zero_dynamics"].minimum_phase
     assert st.checks["closed_loop"]["adaptive"].stable and st.checks["closed_loop"]["pi"].stable
 
@@ -185,7 +188,7 @@ def test_fig9_flags_the_flow_bound_and_the_performance_table_ranks_the_controlle
     assert st.recompute()
     assert len(st.warnings) == 1 and "lower bound Fmin = 0" in st.warnings[0] and "Kp" in st.warnings[0]
     perf = st.performance
-    assert set(perf) == {"pi", "adaptive", "open"}
+    assert set(perf) == set(CONTROLLERS.names())
     pi_whole, pi_after = perf["pi"]
     ad_whole, ad_after = perf["adaptive"]
     # the sampled PI at Kp = 0.15, Ti = 0.8 h never settles after the ramp; the adaptive law does

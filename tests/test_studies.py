@@ -18,6 +18,7 @@ import fbr_core
 import fbr_core.experiment.runner as runner_module
 import fbr_core.studies.evaluate as evaluate_module
 from fbr_core.cli import main
+from fbr_core.control.base import CONTROLLERS
 from fbr_core.experiment.runner import run
 from fbr_core.experiment.scenarios import scenario_settings
 from fbr_core.experiment.settings import FIELDS, Settings
@@ -92,7 +93,9 @@ def test_verdict_measures_run_no_time_integration(integrations):
     assert integrations == []
     assert row["zero_dynamics_max_real"] == zero_dynamics_of(s).max_real and row["minimum_phase"] is True
     assert row["closed_loop_max_real"] == closed_loop_verdict_of(s).max_real
-    assert set(row["verdicts"].closed_loop) == {"adaptive", "pi"}
+    assert set(row["verdicts"].closed_loop) == set(CONTROLLERS.names(lambda c: c.linearised is not None))
+    assert {"adaptive", "pi"} <= set(row["verdicts"].closed_loop)
+    assert row["closed_loop_stable"] == (row["closed_loop_max_real"] < -1e-9)
     # a run is one integration, shared by every measure that reads it
     row = evaluate(s, ("result", "failure", "performance"))
     assert row["status"] == "ok" and row["failure"] == "" and row["performance"]["IAE"] > 0

@@ -7,17 +7,27 @@ operating point: the eigenvalues of the joint Jacobian for Ts = 0, the
 multipliers of the one-period map (zero-order hold, exact matrix
 exponential) for Ts > 0.  The loop it linearises is the one
 :func:`fbr_core.solvers.closed_loop.simulate_closed_loop` integrates.
+
+A discrete-time controller (one that updates its states at samples, rule 9
+of :mod:`fbr_core.control.base`) has a sampled-data verdict only: with
+``T`` the linearised sample (the state at t_k to the held loop's start
+``[x, xc+, F_k, m_k]``, ``xc+ = update(xc, m_k, F_k)``) and ``Phi`` the
+exact exponential of the held loop over Ts (the plant's zero-order-hold
+discretisation and the controller's continuous states), the one-period map
+is ``Phi T``; stable when its eigenvalues lie inside the unit circle.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
+from fbr_core.analysis.nyquist import controller_partials
 from fbr_core.analysis.operating import flow_derivative
+from fbr_core.control.base import updates_at_samples
 from fbr_core.control.sensor import Sensor
 from fbr_core.system import DiscreteSystem
 
@@ -52,19 +62,6 @@ class ClosedLoopSpectrum:
     F: float
 
 
-def _fd(fun, v, h_rel=1e-6):
-    v = np.asarray(v, float)
-    f0 = np.atleast_1d(np.asarray(fun(v), float))
-    J = np.empty((f0.size, v.size))
-    for j in range(v.size):
-        h = h_rel * max(1.0, abs(v[j]))
-        vp, vm = v.copy(), v.copy()
-        vp[j] += h
-        vm[j] -= h
-        J[:, j] = (np.atleast_1d(fun(vp)) - np.atleast_1d(fun(vm))) / (2 * h)
-    return J
-
-
 @dataclass(frozen=True)
 class LinearLoop:
     """Plant, sensor and controller linearised at an operating point (dense arrays).
@@ -83,6 +80,9 @@ class LinearLoop:
         d F_law / d xc and d F_law / d m.
     g_c, g_m, g_F : ndarray (nc, nc), (nc, nm), (nc,)
         d xc' / d xc, d xc' / d m and d xc' / d F (the applied and the asked flow moved together).
+    u_c, u_m, u_F : ndarray (nc, nc), (nc, nm), (nc,) or None
+        d xc+ / d xc, d xc+ / d m and d xc+ / d F of a discrete-time
+        controller's update at a sample (None: the update keeps xc).
     """
 
     A: np.ndarray
@@ -93,6 +93,9 @@ class LinearLoop:
     g_c: np.ndarray
     g_m: np.ndarray
     g_F: np.ndarray
+    u_c: np.ndarray | None = None
+    u_m: np.ndarray | None = None
+    u_F: np.ndarray | None = None
 
     @property
     def sizes(self) -> tuple[int, int, int]:
@@ -105,22 +108,16 @@ def linearise_loop(plant: DiscreteSystem, sensor: Sensor, controller, x_op: np.n
     """The loop's partial derivatives at (x_op, xc_op, F_op), setpoint ``r`` (g/l), inlet ``xin`` (n2,), g/l.
 
     The plant's by its Jacobian and :func:`flow_derivative`, the sensor's
-    by :meth:`Sensor.state_matrix`, the controller's (``law`` and
-    ``derivative``, at t = 0) by central differences.
+    by :meth:`Sensor.state_matrix`, the controller's (``law``,
+    ``derivative`` and a discrete-time controller's ``update``, at t = 0)
+    by central differences.
     """
     A = plant.jacobian(x_op, F_op)
     A = A.toarray() if sp.issparse(A) else np.array(A, float)
     B = flow_derivative(plant, x_op, xin)
     m_op = sensor.measure(x_op, xin[sensor.component])
-    xc_op = np.asarray(xc_op, float)
-    return LinearLoop(
-        A=A, B=B, mx=sensor.state_matrix(),
-        F_c=_fd(lambda v: controller.law(0.0, v, m_op, r), xc_op)[0],
-        F_m=_fd(lambda v: controller.law(0.0, xc_op, v, r), m_op)[0],
-        g_c=_fd(lambda v: controller.derivative(0.0, v, m_op, r, F_op, F_op), xc_op),
-        g_m=_fd(lambda v: controller.derivative(0.0, xc_op, v, r, F_op, F_op), m_op),
-        g_F=_fd(lambda v: controller.derivative(0.0, xc_op, m_op, r, v[0], v[0]), np.array([F_op]))[:, 0],
-    )
+    part = controller_partials(controller, xc_op, m_op, r, F_op)
+    return LinearLoop(A=A, B=B, mx=sensor.state_matrix(), **{f.name: getattr(part, f.name) for f in fields(part)})
 
 
 def closed_loop_spectrum(plant: DiscreteSystem, sensor: Sensor, controller, x_op: np.ndarray, xc_op: np.ndarray,
@@ -150,6 +147,9 @@ def closed_loop_spectrum(plant: DiscreteSystem, sensor: Sensor, controller, x_op
     and the noise are not part of the linear verdict.
     """
     n, nc = plant.n, controller.n_states
+    if Ts == 0 and updates_at_samples(controller):
+        raise ValueError(f"{controller.label} updates its states at samples: its verdict is a sampled-data one, "
+                         "give Ts > 0")
     if n + nc > max_states:
         raise ValueError(f"the closed-loop verdict needs a dense {n + nc}-state eigenproblem; "
                          f"use a plant with fewer than {max_states} states")
@@ -170,6 +170,14 @@ def _continuous_spectrum(lin: LinearLoop, F_op: float) -> ClosedLoopSpectrum:
     return ClosedLoopSpectrum(ev, None, mr, bool(mr < -1e-9), 0.0, float(F_op))
 
 
+def _updated(lin: LinearLoop, Kf: np.ndarray) -> np.ndarray:
+    """d xc+ / d [x_plant, xc] at a sample: the update's derivatives through m_k and F_k (rows of ``Kf``)."""
+    n = lin.A.shape[0]
+    T = lin.u_m @ Kf[1:] + np.outer(lin.u_F, Kf[0])
+    T[:, n:] += lin.u_c
+    return T
+
+
 def _sampled_spectrum(lin: LinearLoop, Ts: float, F_op: float) -> ClosedLoopSpectrum:
     """Multipliers of the one-period map: F and m held over [t_k, t_k + Ts), exact exponential of the hold."""
     n, nc, nm = lin.sizes
@@ -185,7 +193,11 @@ def _sampled_spectrum(lin: LinearLoop, Ts: float, F_op: float) -> ClosedLoopSpec
     Kf[0, :n] = lin.F_m @ lin.mx
     Kf[0, n:] = lin.F_c
     Kf[1:, :n] = lin.mx
-    Map = Phi[: n + nc, : n + nc] + Phi[: n + nc, n + nc :] @ Kf
+    if lin.u_c is None:
+        Map = Phi[: n + nc, : n + nc] + Phi[: n + nc, n + nc :] @ Kf
+    else:
+        Map = Phi[: n + nc, n : n + nc] @ _updated(lin, Kf) + Phi[: n + nc, n + nc :] @ Kf
+        Map[:, :n] += Phi[: n + nc, :n]
     mu = np.linalg.eigvals(Map)
     with np.errstate(divide="ignore"):
         ev = np.log(mu.astype(complex)) / Ts

@@ -29,8 +29,18 @@ nodes, the last being the outlet; ``xc`` the controller's states):
 8. ``scalar_kernel(nm)`` -> :class:`~fbr_core.control.kernel.ScalarKernel`
    or None: the law and the dynamics on plain floats for the fused
    right-hand side (None: the loop is assembled from the methods above).
+9. ``update(t, xc, m, r, F)`` -> xc (optional): a discrete-time
+   controller's jump at each sample t_k of a sampled loop (Ts > 0), called
+   once the flow F (m^3/h, after the bounds) of sample k is known; the loop
+   then holds F and integrates the continuous states from the returned xc.
+   It is how a controller keeps F_{k-1} or any state updated at samples
+   (those states have derivative 0 in rule 5).  The default keeps xc: the
+   controller is continuous, and a sampled loop discretises its ODEs
+   exactly for held inputs.  A controller that overrides it
+   (:func:`updates_at_samples`) runs sampled only; its linearised verdict
+   is the sampled-data one (:mod:`fbr_core.analysis.loop_spectrum`).
 
-:class:`ControllerBase` supplies rules 6-8 for a controller that needs none of them.
+:class:`ControllerBase` supplies rules 6-9 for a controller that needs none of them.
 """
 
 from __future__ import annotations
@@ -43,12 +53,12 @@ import numpy as np
 from fbr_core.fields import FieldSpec
 from fbr_core.registry import Registry
 
-__all__ = ["Controller", "ControllerBase", "ControllerSpec", "ControlContext", "CONTROLLERS"]
+__all__ = ["Controller", "ControllerBase", "ControllerSpec", "ControlContext", "CONTROLLERS", "updates_at_samples"]
 
 
 @runtime_checkable
 class Controller(Protocol):
-    """What the closed loop reads of a controller (see the module rules)."""
+    """What the closed loop reads of a controller (see the module rules; rule 9, ``update``, is optional)."""
 
     label: str
     n_states: int
@@ -69,7 +79,7 @@ class Controller(Protocol):
 
 
 class ControllerBase:
-    """Defaults for rules 6-8 of the contract: no signals, no guard, no fast path."""
+    """Defaults for rules 6-9 of the contract: no signals, no guard, no fast path, no state updated at samples."""
 
     label = "controller"
     guard = None
@@ -82,6 +92,16 @@ class ControllerBase:
 
     def scalar_kernel(self, nm: int):
         return None
+
+    def update(self, t, xc, m, r, F):
+        """Rule 9: the states after sample t (h) with applied flow F (m^3/h); the default keeps ``xc``."""
+        return xc
+
+
+def updates_at_samples(controller) -> bool:
+    """True when ``controller`` overrides rule 9 (a discrete-time controller: it needs Ts > 0)."""
+    own = getattr(type(controller), "update", None)
+    return own is not None and own is not ControllerBase.update
 
 
 @dataclass(frozen=True)
@@ -102,6 +122,13 @@ class ControlContext:
         Nominal flow, m^3/h.
     A : float
         Cross-section of the bed, m^2.
+    Ts : float
+        Sampling period of the loop, h (0: continuous); a discrete-time
+        controller predicts over it.
+    digital : Digital or None
+        How the loop runs (:class:`~fbr_core.control.digital.Digital`: flow
+        bounds, noise, delay), for a controller that plans with them (the
+        MPC's bounds and filter); None: unknown (no bounds, no noise).
     """
 
     model: Any
@@ -109,6 +136,8 @@ class ControlContext:
     params: Mapping
     F0: float
     A: float
+    Ts: float = 0.0
+    digital: Any = None
 
 
 @dataclass(frozen=True)

@@ -148,7 +148,8 @@ def setpoint_of(s: Settings, S_out0: float):
 def control_context(s: Settings, model: DiscreteSystem) -> ControlContext:
     """What the settings' controller is built from (its fields, the model, the preset)."""
     spec = CONTROLLERS[s.controller]
-    return ControlContext(model=model, preset=preset_of(s), params=spec.params(s), F0=s.F0, A=s.A)
+    return ControlContext(model=model, preset=preset_of(s), params=spec.params(s), F0=s.F0, A=s.A, Ts=s.Ts,
+                          digital=digital_of(s))
 
 
 def controller_of(s: Settings, model: DiscreteSystem):

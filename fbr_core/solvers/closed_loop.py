@@ -20,7 +20,10 @@ controller's own nodes (see :class:`~fbr_core.control.sensor.Sensor`).
   noise and delay), F_k is computed, clipped and held; over [t_k, t_k+1) the
   plant and the controller's own states are integrated together with the
   measurements held (the controller's ODEs are thus discretised exactly for
-  held inputs, and the loop tends to the continuous one as Ts -> 0).
+  held inputs, and the loop tends to the continuous one as Ts -> 0).  A
+  discrete-time controller (rule 9 of :mod:`fbr_core.control.base`,
+  ``update``) has its states updated at each sample once F_k is known
+  (e.g. F_{k-1} := F_k, the flow applied); it runs sampled only.
 
 :class:`ClosedLoop` is the loop as an object with named steps (one
 integration segment, one sample, the result); :func:`simulate_closed_loop`
@@ -40,6 +43,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.integrate import ODEintWarning, odeint, solve_ivp
 
+from fbr_core.control.base import updates_at_samples
 from fbr_core.control.digital import Digital
 from fbr_core.control.sensor import Sensor
 from fbr_core.errors import SimulationError
@@ -235,6 +239,10 @@ class ClosedLoop:
         self.options = SolverOptions() if options is None else options
         self.fused = fused
         self.n, self.nc = plant.n, controller.n_states
+        self.discrete = updates_at_samples(controller)
+        if self.discrete and not self.digital.sampled:
+            raise ValueError(f"{controller.label} updates its states at samples (a discrete-time controller): "
+                             "it needs a sampled loop, Ts > 0")
         self.method = self.options.method_for(plant)
         self.ivp_method = self.options.ivp_method_for(plant)
         self.ivp_kwargs = {}
@@ -376,7 +384,10 @@ class ClosedLoop:
                 self._hold(fun, a, b)
 
     def _sample(self, k: int, a: float):
-        """Sample k at t = a h: read the sensor, apply the law and the bounds; the held loop's fun(t, y)."""
+        """Sample k at t = a h: read the sensor, apply the law and the bounds; the held loop's fun(t, y).
+
+        A discrete-time controller's ``update`` is applied here; an output row at t = a keeps the states just before it.
+        """
         digital, controller, n = self.digital, self.controller, self.n
         tau = a - digital.delay
         x_seen = self.y[:n] if digital.delay == 0 else self._plant_at(tau)
@@ -389,6 +400,8 @@ class ClosedLoop:
         F_law = float(controller.law(a, self.y[n:], m, r))
         F = float(digital.clip(F_law))
         self.samples.record(k, m, F, r, F <= digital.Fmin or F >= digital.Fmax)
+        if self.discrete:
+            self.y = np.concatenate([self.y[:n], controller.update(a, self.y[n:], m, r, F)])
         return self._held_rhs(m, r, F, F_law)
 
     def _held_rhs(self, m: np.ndarray, r: float, F: float, F_law: float):

@@ -38,6 +38,7 @@ import numpy as np
 from fbr_core.control.base import CONTROLLERS
 from fbr_core.errors import InputError, UnstableDiscretisation
 from fbr_core.experiment.build import initial_state, inputs_of, setpoint_of, system_of
+from fbr_core.experiment.response import closed_loop_unstable_of
 from fbr_core.experiment.runner import (
     check_non_negative,
     check_stability,
@@ -293,6 +294,10 @@ def _closed_loop(p: _Point):
     return p._shared("closed_loop", lambda: closed_loop_verdict_of(p.s))
 
 
+def _unstable(p: _Point) -> int:
+    return p._shared("closed_loop_unstable", lambda: closed_loop_unstable_of(p.s))
+
+
 def _zero_dynamics(p: _Point):
     return p._shared("zero_dynamics", lambda: zero_dynamics_of(p.s))
 
@@ -311,8 +316,10 @@ for _m in (
             _closed_loop),
     Measure("closed_loop_max_real", "largest real part of the linearised closed loop, 1/h",
             lambda p: float(_closed_loop(p).max_real)),
-    Measure("closed_loop_stable", "the linearised closed loop is stable (bool)",
-            lambda p: bool(_closed_loop(p).stable)),
+    Measure("closed_loop_unstable", "unstable eigenvalues of the linearised closed loop (count; from the plant's "
+            "frequency response, computed once per plant: experiment.response)", _unstable),
+    Measure("closed_loop_stable", "the linearised closed loop is stable (bool; as closed_loop_unstable == 0)",
+            lambda p: _unstable(p) == 0),
     Measure("verdicts", "Verdicts of experiment.verdicts.assess (every controller, before and after the disturbance)",
             lambda p: assess(p.s, max_states=p.study.max_states)),
     Measure("result", "the SimulationResult of the run (a broken-down loop up to its failure)",

@@ -336,12 +336,12 @@ def _run_dask(study, points, chunks, client, on_rows):
         on_rows(idx, rows)
 
 
-def _study_of(base: Settings, axes, measures, options: dict) -> _Plan:
+def _study_of(base: Settings, keys, measures, options: dict) -> _Plan:
     """The sweep's plan; the ``error`` measure gets the base's reference (varying only the discretisation)."""
     options = dict(options)
     if "error" in measures and "reference" not in options:
         fixed = set(model_keys(base)) | set(input_keys(base))
-        moved = [a.key for a in axes if a.key in fixed]
+        moved = [k for k in keys if k in fixed]
         if moved:
             raise InputError(moved[0], "(varied)", "a discretisation key: the error measure compares against "
                              "one reference of the base settings, so the model and the inputs must not vary")
@@ -365,7 +365,7 @@ def _axes_of(vary, samples) -> list[Axis]:
 def sweep(base: Settings | None = None, vary=(), measures=DEFAULT_MEASURES, *, samples: int | None = None,
           seed: int = 0, workers: int | None = None, scheduler=None, done=None, chunk: int | None = None,
           progress: Callable[[list], None] | None = None, checkpoint: Callable[[pd.DataFrame], None] | None = None,
-          timeout: float = 10.0, **options) -> pd.DataFrame:
+          timeout: float = 10.0, points: Sequence[Mapping] | None = None, **options) -> pd.DataFrame:
     """The measures of every point of a sweep, one row per point in the points' order.
 
     Parameters
@@ -392,6 +392,8 @@ def sweep(base: Settings | None = None, vary=(), measures=DEFAULT_MEASURES, *, s
         ``checkpoint(table)`` after every finished chunk with the rows done so far, in order (to save them).
     timeout : float
         Seconds to wait for the scheduler.
+    points : sequence of mappings or None
+        The points themselves (key -> value), instead of ``vary``: e.g. the stable candidates of a tuning.
     **options
         Passed to :class:`~fbr_core.studies.evaluate.Study` (``check``, ``repeats``, ...); a closed loop
         that breaks down is a "failed" row (``on_failure="raise"``) unless ``on_failure="truncate"``.
@@ -406,11 +408,15 @@ def sweep(base: Settings | None = None, vary=(), measures=DEFAULT_MEASURES, *, s
 
     options.setdefault("on_failure", "raise")
     base = base or Settings()
-    axes = _axes_of(vary, samples)
     measures = sweep_measures(measures)
-    points = points_of(axes, samples, seed)
-    keys = [a.key for a in axes]
-    study = _study_of(base, axes, measures, options)
+    if points is None:
+        axes = _axes_of(vary, samples)
+        points = points_of(axes, samples, seed)
+        keys = [a.key for a in axes]
+    else:
+        points = [dict(p) for p in points]
+        keys = list(dict.fromkeys(k for p in points for k in p))
+    study = _study_of(base, keys, measures, options)
     rows: list = [None] * len(points)
     _fill_done(rows, points, [*keys, *measures], done)
     todo = [i for i, r in enumerate(rows) if r is None]
