@@ -92,7 +92,6 @@ def test_nodes_and_block_lower_bidiagonal_derivative():
 @pytest.mark.parametrize("alpha,beta", [(0.0, 4.0), (1.0, 1.0)])
 def test_derivative_exact_for_piecewise_polynomials_of_the_element_degree(p, alpha, beta):
     c = ElementCollocation(p=p, alpha=alpha, beta=beta, H=1.0, elements=4)
-    z = c.nodes
     cut = 0.5  # an element end: (z - cut)_+^(p+1) is a polynomial on each element
     f = lambda z: 1.0 - z + z ** (p + 1) + 2.0 * np.clip(z - cut, 0, None) ** (p + 1)  # noqa: E731
     df = lambda z: -1.0 + (p + 1) * z**p + 2.0 * (p + 1) * np.clip(z - cut, 0, None) ** p  # noqa: E731
