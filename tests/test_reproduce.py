@@ -8,6 +8,7 @@ import os
 import pytest
 
 from fbr_core.cli import main
+from fbr_core.control.base import CONTROLLERS
 from fbr_core.experiment.scenarios import SCENARIOS, scenario_settings
 
 
@@ -99,7 +100,7 @@ def test_reproduce_writes_every_figure(capsys, tmp_path):
     out = tmp_path / "paper"
     code, stdout, err = _run(capsys, "reproduce", "--out", str(out), "--faithful-N", "60")
     assert code == 0, err
-    assert "fbr reproduce" in err and "8/8" in err and "minimum phase" in err  # the progress bar, every stage
+    assert "fbr reproduce" in err and "9/9" in err and "minimum phase" in err  # the progress bar, every stage
     names = set(os.listdir(out))
     for k in range(3, 10):
         assert f"fig{k}.html" in names and f"fig{k}.csv" in names
@@ -114,6 +115,15 @@ def test_reproduce_writes_every_figure(capsys, tmp_path):
     assert max(abs(float(r["S_out_sampled"]) - float(r["S_star"])) for r in rows) > 0.03
     rows = list(csv.DictReader(io.StringIO((out / "fig6.csv").read_text())))
     assert set(rows[0]) == {"z", "S_t0", "S_t40", "S_t250"}
+    # every controller on the model and on the faithful plant, side by side
+    assert "controllers.html" in names and "controllers.csv" in names
+    section = summary.split("## Every controller")[1].split("\n## ")[0]
+    lines = {tuple(c.strip() for c in row.split("|")[1:3]): row for row in section.splitlines()
+             if row.startswith("| ") and "---" not in row and "controller |" not in row}
+    names_ = CONTROLLERS.names(lambda c: c.closed_loop)
+    assert set(lines) == {(c, w) for c in names_ for w in ("model", "faithful")}
+    assert "runs to the end" in lines[("mpc", "faithful")] and "fails at t =" in lines[("adaptive", "faithful")]
+    assert "| 0 |" in lines[("mpc", "faithful")] and "| 0 |" not in lines[("adaptive", "faithful")]
 
 
 def test_reproduce_refuses_an_unwritable_directory(capsys, tmp_path):

@@ -9,7 +9,10 @@ numbers this run measured, and the measurements are also returned as a dict.
 Besides the paper's own runs (plant = the controller's 4-point model), the
 closed-loop figures are repeated on a faithful plant (upwind2, N =
 ``faithful_N``), as the paper did not do; a loop that fails there is shown up
-to its failure and the failure is reported.
+to its failure and the failure is reported.  One more page,
+``controllers.html``, runs Fig. 5's scenario sampled every 0.5 h under every
+registered closed-loop controller with its defaults, on the model and on the
+faithful plant, with each one's verdict and performance after the ramp.
 """
 
 from __future__ import annotations
@@ -21,7 +24,9 @@ from dataclasses import replace
 
 import numpy as np
 
+from fbr_core.control.base import CONTROLLERS
 from fbr_core.errors import InputError, SimulationError
+from fbr_core.experiment.response import closed_loop_unstable_of
 from fbr_core.experiment.runner import run
 from fbr_core.experiment.scenarios import scenario_settings
 from fbr_core.experiment.settings import Settings
@@ -29,7 +34,7 @@ from fbr_core.experiment.verdicts import closed_loop_verdict_of, performance_of,
 from fbr_core.results import SimulationResult
 from fbr_core.studies.evaluate import Study, evaluate
 
-__all__ = ["reproduce", "FIGURES", "minimum_phase_table"]
+__all__ = ["reproduce", "FIGURES", "STAGES", "COMPARISON_TS", "minimum_phase_table"]
 
 FIGURES = ("fig3", "fig4", "fig5", "fig6", "fig7", "fig8", "fig9")
 
@@ -112,7 +117,10 @@ def _prepare(out_dir: str) -> None:
 
 
 #: the stages of :func:`reproduce`, in order (each announced to ``progress`` before it starts)
-STAGES = ("fig3", "fig4", "fig5", "fig6", "fig7", "fig8", "fig9", "minimum phase")
+STAGES = ("fig3", "fig4", "fig5", "fig6", "fig7", "fig8", "fig9", "controllers", "minimum phase")
+
+#: the sampling period of the side-by-side comparison of every controller (h): GMV and MPC are sampled only
+COMPARISON_TS = 0.5
 
 
 def reproduce(out_dir: str, faithful_N: int = 400, progress=None) -> dict:
@@ -146,6 +154,8 @@ def reproduce(out_dir: str, faithful_N: int = 400, progress=None) -> dict:
     m["fig8"] = _fig8(out, faithful_N)
     say("fig9")
     m["fig9"] = _fig9(out)
+    say("controllers")
+    m["controllers"] = _controllers(out, faithful_N)
     say("minimum phase")
     m["minimum_phase"] = minimum_phase_table()
     m["faithful_N"] = faithful_N
@@ -233,6 +243,51 @@ def _fig5(out, faithful_N: int) -> tuple[dict, SimulationResult]:
            ("Z (g COD/l)", "t (h)", [("Z^", r5.t, r5.signals["Z_hat"]), ("Z true", r5.t, r5.signals["Z_true"])])],
           out("fig5.html"))
     return m5, r5
+
+
+def _controller_numbers(s: Settings, res: SimulationResult) -> dict:
+    """A comparison row: verdict, failure, performance after the disturbance, flow range."""
+    failure = res.info.get("failure", "")
+    try:
+        unstable = closed_loop_unstable_of(s)
+    except (InputError, SimulationError, ValueError) as exc:
+        unstable = f"no verdict ({exc})"
+    row = {"unstable_eigenvalues": unstable, "failure": failure.split(";")[0], "t_last": float(res.t[-1]),
+           "F_min": float(np.min(res.F)), "F_max": float(np.max(res.F)), "S_min": float(np.min(res.S_out))}
+    perf = None if failure or row["S_min"] < 0 else performance_of(s, res)
+    row["performance_after_disturbance"] = None if perf is None else perf.to_dict()
+    return row
+
+
+def _controllers(out, faithful_N: int) -> dict:
+    """Fig. 5's scenario sampled every COMPARISON_TS h: every closed-loop controller with its defaults, on the
+    4-point model and on the faithful plant, side by side."""
+    base = replace(scenario_settings("fig5"), Ts=COMPARISON_TS)
+    plants = {"model": {}, "faithful": _faithful(faithful_N)}
+    numbers, panels, cols = {}, [], {}
+    for where, plant in plants.items():
+        curves = []
+        for name in CONTROLLERS.names(lambda c: c.closed_loop):
+            s = replace(base, controller=name, **plant)
+            try:
+                res = _closed(s)
+            except SimulationError as exc:  # e.g. a negative concentration: upwind2 is not positivity-preserving
+                numbers[(name, where)] = {"unstable_eigenvalues": closed_loop_unstable_of(s), "refused": str(exc)}
+                curves.append((f"{name}: refused ({str(exc).split(':')[-1].strip()[:60]})", [], []))
+                continue
+            numbers[(name, where)] = _controller_numbers(s, res)
+            curves.append((f"{name}: {_failure_text(res)}", res.t, res.S_out))
+            cols[f"S_out_{name}_{where}"] = res.S_out
+            if res.t.size > cols.get("t", res.t[:0]).size:
+                cols["t"] = res.t  # a loop that failed has the first rows of the others' grid
+        curves.append(("S*", cols["t"], np.interp(cols["t"], res.t, res.signals["S_star"])))
+        title = "4-point model (as in the paper)" if where == "model" else f"faithful plant (upwind2 N={faithful_N})"
+        panels.append((f"S_out (g COD/l), {title}", "t (h)", curves))
+    _write_csv(out("controllers.csv"), {"t": cols.pop("t"), **cols})
+    _page(f"Every controller on the model and on the faithful plant (Fig. 5's scenario, Ts = {COMPARISON_TS:g} h)",
+          "Each controller with its defaults; a loop that fails is drawn up to its failure. The paper judged its "
+          "designs on the 4-point model only.", panels, out("controllers.html"))
+    return numbers
 
 
 def _fig6(out, r5: SimulationResult) -> dict:
@@ -519,5 +574,24 @@ def _summary_minimum_phase(m: dict) -> list[str]:
 
 
 #: the sections of summary.md, in order
+def _summary_controllers(m: dict) -> list[str]:
+    rows = m["controllers"]
+    L = [f"## Every controller on the model and on the faithful plant (Fig. 5's scenario, Ts = {COMPARISON_TS:g} h)",
+         "", "Not in the paper, which judged its designs on its 4-point model only. Each controller with its "
+         "defaults; performance after the Sin ramp (analysis.performance).", "",
+         "| controller | plant | unstable closed-loop eigenvalues | outcome | IAE after (g h/l) | "
+         "max deviation after (g/l) | F range (m^3/h) |", "| --- | --- | --- | --- | --- | --- | --- |"]
+    for (name, where), r in rows.items():
+        if "refused" in r:
+            L.append(f"| {name} | {where} | {r['unstable_eigenvalues']} | refused: {r['refused']} | n/a | n/a | n/a |")
+            continue
+        perf = r["performance_after_disturbance"] or {}
+        outcome = (f"fails at t = {r['t_last']:.1f} h ({r['failure']})" if r["failure"]
+                   else "negative S_out" if r["S_min"] < 0 else "runs to the end")
+        L.append(f"| {name} | {where} | {r['unstable_eigenvalues']} | {outcome} | {_fmt(perf.get('IAE'), '.3g')} | "
+                 f"{_fmt(perf.get('max_deviation'), '.3g')} | {r['F_min']:.5f} - {r['F_max']:.5f} |")
+    return [*L, ""]
+
+
 _SECTIONS = (_summary_fig3, _summary_fig4, _summary_fig5, _summary_fig6_7, _summary_fig8, _summary_fig9,
-             _summary_minimum_phase)
+             _summary_controllers, _summary_minimum_phase)
