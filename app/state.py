@@ -348,9 +348,12 @@ THREAD_SECONDS = 0.5
 CHILD_CPU_SECONDS = 30
 CHILD_MEMORY_BYTES = 2 * 2**30
 
-#: children computing at once, server-wide (one per core); more wait for a slot, so that many heavy links at once
-#: take at most this many times CHILD_MEMORY_BYTES
-MAX_CHILDREN = max(1, min(2, os.cpu_count() or 1))
+#: children computing at once, server-wide: one core fewer than the machine has (at least one, at most two), so
+#: that one core stays with the event loop, the browsers and the cheap work of every session (with two children
+#: on this 2-core machine a light session's key press took 2.3x its idle time beside a heavy session that runs
+#: every controller's 20000-sample companion); more wait for a slot, so that many heavy links at once take at
+#: most this many times CHILD_MEMORY_BYTES
+MAX_CHILDREN = max(1, min(2, (os.cpu_count() or 1) - 1))
 
 
 def _model_states(s: Settings) -> int:
