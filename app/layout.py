@@ -8,8 +8,9 @@ lock), so the page never freezes.  Each change runs under its own
 :class:`~fbr_core.cancel.CancelToken`: a newer change, a closed page or a
 destroyed session cancels the older work (a child process computing it is
 killed at once, fbr_core's checkpoints stop the work in a thread), and a
-cancelled stage is never shown.  Sliders report ``value_throttled`` (the
-value when a drag ends, or each key press).
+cancelled stage is never shown.  A slider runs each value it passes while
+dragged when the settings' run is quick (``value``), else the value where
+the drag ends (``value_throttled``).
 
 User text (values from the URL or the widgets, echoed in messages) is
 shown as text: every message goes through ``html.escape`` into an HTML
@@ -28,6 +29,7 @@ import threading
 import time
 import traceback
 import weakref
+from dataclasses import replace
 from functools import partial
 
 import numpy as np
@@ -39,7 +41,7 @@ from panel.io.state import set_curdoc
 from tornado import httputil
 
 from fbr_core.cancel import CancelToken, cancel_all, checkpoint
-from fbr_core.errors import Cancelled
+from fbr_core.errors import Cancelled, InputError
 from fbr_core.experiment.build import preset_of, state_count, steady_profile_of
 from fbr_core.experiment.scenarios import SCENARIOS
 from fbr_core.studies.compare import FD_SCHEMES, REFERENCE_N
@@ -58,6 +60,7 @@ from .state import (
     compute_main,
     compute_performance,
     compute_verdicts,
+    controllers,
     model_field_keys,
     query_to_values,
     run_seconds,
@@ -67,9 +70,9 @@ from .state import (
 __all__ = ["Dashboard", "configure_server", "create_app"]
 
 _CSS = """
-.fbr-table table { border-collapse: collapse; font-size: 13px; }
-.fbr-table th, .fbr-table td { border-bottom: 1px solid #ddd; padding: 3px 8px; text-align: right; }
-.fbr-table th:first-child, .fbr-table td:first-child { text-align: left; }
+table { border-collapse: collapse; font-size: 13px; }
+:host(.fbr-table) th, :host(.fbr-table) td { border-bottom: 1px solid #ddd; padding: 3px 8px; text-align: right; }
+:host(.fbr-table) th:first-child, :host(.fbr-table) td:first-child { text-align: left; }
 """
 
 #: the message boxes (an HTML pane of escaped text, styled as Panel's Alert)
@@ -81,6 +84,14 @@ _ALERT_CSS = """
 """
 
 
+#: the status line and its busy mark (a CSS animation: no model changes while it spins)
+_STATUS_CSS = """
+.fbr-status-line { font-size: 14px; line-height: 22px; white-space: nowrap; overflow: hidden; text-overflow: ellipsis; }
+.fbr-spin { display: inline-block; width: 14px; height: 14px; margin: 0 8px -2px 2px; border-radius: 50%;
+            border: 2px solid #c8d3df; border-top-color: #1f77b4; animation: fbr-spin 0.8s linear infinite; }
+@keyframes fbr-spin { to { transform: rotate(360deg); } }
+"""
+
 #: the busy indicator appears only when the main run takes longer than this
 _BUSY_AFTER_MS = 150
 
@@ -88,6 +99,39 @@ _BUSY_AFTER_MS = 150
 #: _SYNC_SECONDS (app.state.predicted_seconds) is computed with the page, any other after it has loaded (the paper's
 #: collocation runs have 10 states and take 0.02-0.5 s; 200 states is N = 100 cells of the digester)
 _SYNC_STATES = 200
+
+#: a main run on at most _SYNC_STATES states that took at most this long (s) brings the companions and verdicts in
+#: the same patch (each patch repaints every figure of the view: 60-170 ms of the browser's main thread)
+_QUICK_SECONDS = 0.1
+
+_MISSING = object()
+
+#: stage two already went out with the main run
+_DONE = object()
+
+
+def _quick(s, seconds: float) -> bool:
+    """Whether stage two goes out with the main run: the main run took at most ``seconds`` and every companion is
+    predicted as quick (:func:`app.state.run_seconds`)."""
+    if state_count(s) > _SYNC_STATES or seconds > _QUICK_SECONDS:
+        return False
+    for c in controllers():
+        if c == s.controller:
+            continue
+        try:
+            predicted = run_seconds(replace(s, controller=c))
+        except InputError:  # a companion refused on these settings is a message, computed at once
+            continue
+        if predicted is None or predicted > _QUICK_SECONDS:
+            return False
+    return True
+
+
+#: the control groups shown collapsed when the page opens
+COLLAPSED_GROUPS = ("Model", "Plant", "Run", "GMV (discrete)", "MPC", "Digital implementation and flow bounds")
+
+#: index of the comparison view among the tabs
+_COMPARISON_TAB = 2
 _SYNC_SECONDS = 0.5
 
 #: a page without a connection for this long (after it had loaded) is gone: its work is withdrawn
@@ -160,6 +204,43 @@ class _Watch:
 _WATCH = _Watch()
 
 
+class _TextBox(pn.viewable.Viewer):
+    """An HTML pane of a view's tab whose text waits while the tab is hidden (its text is set as given: the callers
+    escape user input).
+
+    Panel re-applies its design to a pane whose text changes while its tab is off the document (dynamic tabs), and
+    then points the pane's stylesheets at Panel's CDN, which the page must never load; a text change on a shown
+    pane is one innerHTML change in the browser (a Bokeh ``Div`` would lay the whole page out again).
+    """
+
+    def __init__(self, css_classes, text: str = ""):
+        super().__init__()
+        self.pane = pn.pane.HTML(text, css_classes=list(css_classes), sizing_mode="stretch_width",
+                                 stylesheets=[_CSS])
+        self._pending = None
+        self._shown = True
+
+    @property
+    def object(self) -> str:
+        return self._pending if self._pending is not None else self.pane.object
+
+    @object.setter
+    def object(self, text: str) -> None:
+        if self._shown:
+            self.pane.object = text
+        else:
+            self._pending = text
+
+    def show(self, shown: bool) -> None:
+        """The tab of this pane is shown (the waiting text goes out) or hidden."""
+        self._shown = shown
+        if shown and self._pending is not None:
+            self.pane.object, self._pending = self._pending, None
+
+    def __panel__(self):
+        return self.pane
+
+
 class _Worker:
     """One daemon thread running the calls submitted to it, in order (a stopping server does not wait for it)."""
 
@@ -196,6 +277,13 @@ def _decimals(step: float) -> int:
     return max(0, -int(math.floor(math.log10(step)))) if step > 0 else 3
 
 
+def _rounded(key: str, value):
+    """A slider's float value to its step's decimals (2.0 + 0.1 steps give 2.1, not 2.1000000000000005)."""
+    if isinstance(value, float) and key in CONTROLS:
+        return round(value, _decimals(CONTROLS[key][2]) + 6)
+    return value
+
+
 def _label(key: str) -> str:
     unit = SPECS[key].unit
     return f"{key} ({unit})" if unit else key
@@ -220,11 +308,15 @@ class Dashboard(pn.viewable.Viewer):
         self._workers = {}  # "main": the run the user waits for; "background": the stages behind it (made on use)
         self._syncing = False
         self._t_view = None  # time (h) shown by the profiles view
+        self._compared = 0  # generation whose comparison is on the page
         self.plots = Plots()
         self._build_widgets()
         self._build_views()
         self._layout = self._build_layout()
         self._queue = collections.deque()
+        if not self._live():  # a dashboard outside a served page (the tests) has every view at once
+            for index in list(self._builders):
+                self._open_view(index)
         if self._live():
             self._start_session()
         else:
@@ -331,12 +423,12 @@ class Dashboard(pn.viewable.Viewer):
         else:
             w = _FloatSlider(start=float(start), end=float(end), step=float(step), value=float(shown),
                                        format="0." + "0" * _decimals(step) if _decimals(step) else "0", **common)
-        w.param.watch(partial(self._on_control, key), "value_throttled")
+        w.param.watch(partial(self._on_slide, key), ["value", "value_throttled"])
         return w
 
     def _build_cards(self):
         """One card per control group (:data:`app.state.GROUPS`): a select per choice, a slider per ``ui``."""
-        self.controls, self.cards = {}, []
+        self.controls, self.cards, self._card_widgets = {}, [], []
         for title, keys in GROUPS:
             ws = []
             for key in keys:
@@ -345,18 +437,30 @@ class Dashboard(pn.viewable.Viewer):
                 self.controls[key] = self._make_widget(key)
                 ws.append(self.controls[key])
             if ws:
-                self.cards.append(pn.Card(*ws, title=title, collapsed=title in ("Model", "Plant"),
-                                          sizing_mode="stretch_width"))
+                collapsed = title in COLLAPSED_GROUPS
+                # a collapsed card of a served page gets its widgets when first opened: until then they cost the
+                # page nothing
+                lazy = collapsed and self._live()
+                card = pn.Card(*([] if lazy else ws), title=title, collapsed=collapsed, sizing_mode="stretch_width")
+                if lazy:
+                    card.param.watch(partial(self._on_card, card, ws), "collapsed")
+                self.cards.append(card)
+                self._card_widgets.append(ws)
         self._preset_keys = model_field_keys()
         self._sync_visibility()
+
+    @staticmethod
+    def _on_card(card, widgets, event):
+        if not event.new and not card.objects:
+            card.objects = widgets
 
     def _sync_visibility(self):
         """Show a model preset's fields only while that preset is selected (a card with none shown hides)."""
         model = self.state.values.get("model", self.state.settings.model)
         for key, w in self.controls.items():
             w.visible = key not in self._preset_keys or model in self._preset_keys[key]
-        for card in self.cards:
-            card.visible = any(w.visible for w in card.objects)
+        for card, widgets in zip(self.cards, self._card_widgets):
+            card.visible = any(w.visible for w in widgets)
 
     def _build_widgets(self):
         self._build_cards()
@@ -395,16 +499,18 @@ class Dashboard(pn.viewable.Viewer):
                                     stylesheets=[_ALERT_CSS])
         self.downloads_note = pn.pane.HTML("", visible=False, css_classes=["fbr-downloads-note"],
                                            sizing_mode="stretch_width", stylesheets=[_ALERT_CSS])
-        self.spinner = pn.indicators.LoadingSpinner(value=False, size=22, name="", css_classes=["fbr-busy"])
-        self.status = pn.pane.Str("", css_classes=["fbr-status"], sizing_mode="stretch_width")
-        self.cl_verdicts = pn.pane.HTML("", css_classes=["fbr-verdicts-closed-loop"], sizing_mode="stretch_width")
-        self.cl_table = pn.pane.HTML("", css_classes=["fbr-table", "fbr-performance"], sizing_mode="stretch_width")
+        # one HTML pane of fixed height for the status and its busy mark: a text change is only an innerHTML change
+        # in the browser, where a spinner's class change would lay the whole page out again (200-400 ms)
+        self.status = pn.pane.HTML("", css_classes=["fbr-status"], sizing_mode="stretch_width", height=26,
+                                   stylesheets=[_STATUS_CSS])
+        self.cl_verdicts = _TextBox(["fbr-verdicts-closed-loop"])
+        self.cl_table = _TextBox(["fbr-table", "fbr-performance"])
         self.player = pn.widgets.Player(name="time index", start=0, end=1, value=0, interval=120,
                                         loop_policy="once", show_loop_controls=False, css_classes=["fbr-time"],
                                         width=420)
         self.player.param.watch(self._on_time, "value")
-        self.cmp_table = pn.pane.HTML("", css_classes=["fbr-table", "fbr-comparison"], sizing_mode="stretch_width")
-        self.cmp_verdicts = pn.pane.HTML("", css_classes=["fbr-verdicts-comparison"], sizing_mode="stretch_width")
+        self.cmp_table = _TextBox(["fbr-table", "fbr-comparison"])
+        self.cmp_verdicts = _TextBox(["fbr-verdicts-comparison"])
         cl = P.closed_loop
         self.tab_closed = pn.Column(
             self.cl_verdicts,
@@ -415,47 +521,79 @@ class Dashboard(pn.viewable.Viewer):
             pn.Row(pn.pane.Bokeh(cl["rho"], sizing_mode="stretch_width"),
                    pn.pane.Bokeh(cl["Z"], sizing_mode="stretch_width"), sizing_mode="stretch_width"),
             sizing_mode="stretch_width", name="Closed loop")
-        pr = P.profiles
-        self.tab_profiles = pn.Column(
+        # the other views are built when first opened (their sources are kept up to date meanwhile)
+        self.tab_profiles = pn.Column(sizing_mode="stretch_width", name="Profiles")
+        self.tab_compare = pn.Column(sizing_mode="stretch_width", name="Collocation vs finite differences")
+        self._builders = {1: self._build_profiles_view, 2: self._build_comparison_view}
+        self._tab_boxes = {0: [self.cl_verdicts, self.cl_table], _COMPARISON_TAB: [self.cmp_table, self.cmp_verdicts]}
+        if self._live():
+            for box in self._tab_boxes[_COMPARISON_TAB]:
+                box.show(False)
+        self.tabs = pn.Tabs(("Closed loop", self.tab_closed), ("Profiles", self.tab_profiles),
+                            ("Collocation vs finite differences", self.tab_compare),
+                            sizing_mode="stretch_width", css_classes=["fbr-tabs"], dynamic=True)
+        # only the open tab is in the browser (dynamic): a hidden view costs the page nothing, and the comparison,
+        # which only that view shows, is computed when it is open
+        self.tabs.param.watch(self._on_tab, "active")
+
+    def _build_profiles_view(self):
+        pr = self.plots.profiles
+        self.tab_profiles.objects = [
             self.player,
             pn.Row(pn.pane.Bokeh(pr["S"], sizing_mode="stretch_width"),
                    pn.pane.Bokeh(pr["X"], sizing_mode="stretch_width"), sizing_mode="stretch_width"),
-            pn.pane.Bokeh(pr["heatmap"], sizing_mode="stretch_width"),
-            sizing_mode="stretch_width", name="Profiles")
-        cm = P.comparison
-        self.tab_compare = pn.Column(
-            pn.pane.Markdown(f"The open-loop experiment of the current settings (flow held at F0), by collocation "
-                             f"(p, alpha, beta) and by finite differences (scheme below the presets, N points), "
-                             f"both against the method of characteristics on {REFERENCE_N} cells."),
+            pn.pane.Bokeh(pr["heatmap"], sizing_mode="stretch_width")]
+
+    def _build_comparison_view(self):
+        cm = self.plots.comparison
+        self.tab_compare.objects = [
+            _TextBox([], f"<p>The open-loop experiment of the current settings (flow held at F0), by collocation "
+                         f"(p, alpha, beta) and by finite differences (scheme below the presets, N points), both "
+                         f"against the method of characteristics on {REFERENCE_N} cells.</p>"),
             self.cmp_table, pn.pane.Bokeh(cm["outlet"], sizing_mode="stretch_width"),
             pn.pane.Bokeh(cm["error"], sizing_mode="stretch_width"),
             pn.Row(pn.pane.Bokeh(cm["spectrum"], sizing_mode="stretch_width"), self.cmp_verdicts,
-                   sizing_mode="stretch_width"),
-            sizing_mode="stretch_width", name="Collocation vs finite differences")
-        self.tabs = pn.Tabs(("Closed loop", self.tab_closed), ("Profiles", self.tab_profiles),
-                            ("Collocation vs finite differences", self.tab_compare),
-                            sizing_mode="stretch_width", css_classes=["fbr-tabs"])
+                   sizing_mode="stretch_width")]
+
+    def _open_view(self, index: int) -> None:
+        """Build view ``index`` if it is not built yet."""
+        build = self._builders.pop(index, None)
+        if build is not None:
+            build()
 
     def _build_layout(self):
         sidebar = pn.Column(
             pn.pane.Markdown("### fbr: fixed-bed bioreactor\nDochain, Babary & Tali-Maamar (1992)"),
             self.preset, self.fd_select, pn.Row(self.download_csv, self.download_json, sizing_mode="stretch_width"),
             self.downloads_note, *self.cards, width=360, scroll=True, height_policy="max", css_classes=["fbr-sidebar"])
-        main = pn.Column(pn.Row(self.spinner, self.status, sizing_mode="stretch_width"), self.message, self.warning,
-                         self.tabs, sizing_mode="stretch_width")
-        return pn.Row(sidebar, main, sizing_mode="stretch_both", stylesheets=[_CSS])
+        main = pn.Column(self.status, self.message, self.warning, self.tabs, sizing_mode="stretch_width")
+        return pn.Row(sidebar, main, sizing_mode="stretch_both")
 
     def __panel__(self):
         return self._layout
 
     # ------------------------------------------------------------ events
+    def _on_slide(self, key, event):
+        """A slider moved: while dragging (``value``) the run follows the hand when it is quick, else it waits
+        for the release (``value_throttled``); a value already applied is not run again."""
+        if self._syncing:
+            return
+        if event.name == "value" and not self._follows_hand():
+            return
+        if _rounded(key, event.new) == self.state.values.get(key, _MISSING) and not self.state.message:
+            return
+        self._on_control(key, event)
+
+    def _follows_hand(self) -> bool:
+        """Whether a drag runs each value it passes: the settings' run is predicted quick and small."""
+        s = self.state.settings
+        seconds = run_seconds(s)
+        return seconds is not None and seconds <= _QUICK_SECONDS and state_count(s) <= _SYNC_STATES
+
     def _on_control(self, key, event):
         if self._syncing:
             return
-        value = event.new
-        if isinstance(value, float) and key in CONTROLS:
-            value = round(value, _decimals(CONTROLS[key][2]) + 6)  # 2.0 + 0.1 steps give 2.1, not 2.1000000000000005
-        s = self.state.set_values(**{key: value})
+        s = self.state.set_values(**{key: _rounded(key, event.new)})
         if key == "method" and event.new in self.fd_select.options:
             self._set_quietly(self.fd_select, event.new)
         if key == "model":
@@ -568,15 +706,19 @@ class Dashboard(pn.viewable.Viewer):
             with working(token, self._wanted):
                 if self._stale(gen):
                     return
+                two = None
                 if main is None:
+                    started = time.perf_counter()
                     main = compute_main(s)
                     checkpoint()  # a withdrawn run is never shown
-                    self._to_ui(self._apply_main, gen, main)
+                    if main.result is not None and _quick(s, time.perf_counter() - started):
+                        two = self._compute_stage_two(s, main.result)  # one patch, one repaint of the figures
+                    self._to_ui(self._apply_main, gen, main, two)
             if self._stale(gen):
                 return
             # started from the event loop, after the main run's patch has gone out, so that it does not
             # compete with that patch for the interpreter
-            self._to_ui(self._start_background, gen, token, s, fd, main.result)
+            self._to_ui(self._start_background, gen, token, s, fd, main.result if two is None else _DONE)
         except Cancelled:
             return
         except Exception as exc:  # the session must keep working whatever happens in a stage
@@ -597,18 +739,55 @@ class Dashboard(pn.viewable.Viewer):
             with working(token, self._wanted):
                 if self._stale(gen):
                     return
-                if main_result is not None:
+                if main_result is _DONE:  # stage two came with the main run
+                    pass
+                elif main_result is not None:
                     self._stage_two(gen, s, main_result)
                 else:  # the run was refused: the comparison view still gets this model's zero dynamics
                     checks = compute_verdicts(s)
                     self._to_ui(self._apply_zero_dynamics, gen, checks)
                 if self._stale(gen):
                     return
-                self._to_ui(self._busy_for, gen,
-                            f"collocation vs {fd} vs reference (characteristics N={REFERENCE_N}) ...")
-                cmp_ = compute_comparison(s, fd)
-                checkpoint()
-                self._to_ui(self._apply_comparison, gen, cmp_)
+                if self._comparison_open():
+                    self._comparison(gen, s, fd)
+                self._to_ui(self._finish, gen)
+        except Cancelled:
+            return
+        except Exception as exc:
+            self._crashed(gen, exc)
+
+    def _comparison(self, gen, s, fd):
+        """Stage 3 (only while the comparison view is open): collocation and ``fd`` against the reference."""
+        self._to_ui(self._busy_for, gen, f"collocation vs {fd} vs reference (characteristics N={REFERENCE_N}) ...")
+        cmp_ = compute_comparison(s, fd)
+        checkpoint()
+        self._to_ui(self._apply_comparison, gen, cmp_)
+
+    def _comparison_open(self) -> bool:
+        return self.tabs.active == _COMPARISON_TAB or not self._live()
+
+    def _on_tab(self, event):
+        """A view opened: build it on first opening; the comparison's stage is computed for the settings on the
+        page, unless it is there."""
+        self._open_view(event.new)
+        for index, boxes in self._tab_boxes.items():
+            for box in boxes:
+                box.show(index == event.new)
+        if event.new != _COMPARISON_TAB:
+            return
+        with self._lock:
+            gen, token = self._gen, self._token
+        if self._compared == gen or token is None:
+            return
+        s, fd = self.state.settings, self.state.fd_scheme
+        self._submit("background", self._work_comparison, gen, token, s, fd)
+
+    def _work_comparison(self, gen, token, s, fd):
+        try:
+            with working(token, self._wanted):
+                if self._stale(gen) or self._compared == gen:
+                    return
+                self._comparison(gen, s, fd)
                 self._to_ui(self._finish, gen)
         except Cancelled:
             return
@@ -617,14 +796,19 @@ class Dashboard(pn.viewable.Viewer):
 
     def _stage_two(self, gen, s, main_result):
         self._to_ui(self._busy_for, gen, "simulating the other controllers and the verdicts ...")
+        two = self._compute_stage_two(s, main_result)
+        if not self._stale(gen):
+            self._to_ui(self._apply_companions, gen, *two)
+
+    @staticmethod
+    def _compute_stage_two(s, main_result):
+        """The companions, the verdicts and the performance indices of the settings ``s``."""
         companions = compute_companions(s)
         checkpoint()
-        if self._stale(gen):
-            return
         checks = compute_verdicts(s)
         perf = compute_performance(s, {s.controller: main_result, **companions})
         checkpoint()
-        self._to_ui(self._apply_companions, gen, companions, checks, perf)
+        return companions, checks, perf
 
     def _crashed(self, gen, exc):
         traceback.print_exc()
@@ -639,8 +823,7 @@ class Dashboard(pn.viewable.Viewer):
             self._busy(True, text)
 
     def _busy(self, on, text=""):
-        self.spinner.value = bool(on)
-        self.status.object = text
+        self.status.object = _status_html(text, bool(on))
 
     def _finish(self, gen):
         if not self._stale(gen):
@@ -664,8 +847,13 @@ class Dashboard(pn.viewable.Viewer):
         self.downloads_note.object = _alert(note, "info")
         self.downloads_note.visible = bool(note)
 
-    def _apply_main(self, gen, out):
+    def _apply_main(self, gen, out, two=None):
+        """The main run on the page (and stage two with it, when it came in the same patch)."""
         if self._stale(gen):
+            return
+        if two is not None:
+            self._apply_main(gen, out)
+            self._apply_companions(gen, *two)
             return
         self._applied = gen
         ok = self.state.accept_main(out)
@@ -705,12 +893,19 @@ class Dashboard(pn.viewable.Viewer):
     def _apply_comparison(self, gen, cmp_):
         if self._stale(gen):
             return
+        self._compared = gen
         self.state.accept_comparison(cmp_)
         if self.state.comparison_message:
             self.cmp_table.object = f"<p><b>Comparison not available:</b> {html.escape(cmp_)}</p>"
             return
         self.plots.update_comparison(cmp_)
         self.cmp_table.object = verdicts.comparison_html(cmp_)
+
+
+def _status_html(text: str, busy: bool) -> str:
+    """The status line: escaped ``text`` after a spinning mark while ``busy``."""
+    mark = '<span class="fbr-spin" aria-label="busy"></span>' if busy else ""
+    return f'<div class="fbr-status-line">{mark}{html.escape(text)}</div>' if text or busy else ""
 
 
 def _alert(text: str, kind: str) -> str:

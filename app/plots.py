@@ -190,7 +190,11 @@ def _legend(f):
 
 
 class Plots:
-    """Every figure and data source of one session (build once, then update the data)."""
+    """Every figure and data source of one session (build once, then update the data).
+
+    The sources are made at once and always hold the newest data; the figures of the profiles and comparison
+    views are built when first asked for (:attr:`profiles`, :attr:`comparison`), i.e. when the view opens.
+    """
 
     def __init__(self):
         #: the controllers registered when the figures were built: one line each, one pair of columns each
@@ -204,9 +208,27 @@ class Plots:
                                                                   "err_fd")}, name="compare")
         self.spec = {k: ColumnDataSource(spectrum_data(None), name=f"spectrum_{k}")
                      for k in ("collocation", "fd", "zero")}
+        self.color_mapper = LinearColorMapper(palette=Viridis256, low=0.0, high=1.0)
+        self.time_marker = Span(location=0.0, dimension="height", line_color="white", line_width=2,
+                                line_dash="dashed")
+        self.heatmap_ranges = (Range1d(0, 1), Range1d(0, 1))
         self._build_closed_loop()
-        self._build_profiles()
-        self._build_comparison()
+        self._profiles = self._comparison = None
+        self._profile_titles = ("Substrate S(z) at the chosen time", "Biomass X(z) at the chosen time")
+
+    @property
+    def profiles(self) -> dict:
+        """The profiles view's figures, built on first use (the sources are always there and up to date)."""
+        if self._profiles is None:
+            self._profiles = self._build_profiles()
+        return self._profiles
+
+    @property
+    def comparison(self) -> dict:
+        """The comparison view's figures, built on first use."""
+        if self._comparison is None:
+            self._comparison = self._build_comparison()
+        return self._comparison
 
     # ---- closed loop
     def _build_closed_loop(self):
@@ -246,14 +268,13 @@ class Plots:
         fX.line("z", "X", source=self.profile, color="#2ca02c", line_width=2, legend_label="interpolant")
         fX.scatter("z", "X", source=self.nodes, size=9, color="#ff7f0e", legend_label="nodes")
         _legend(fX)
-        self.color_mapper = LinearColorMapper(palette=Viridis256, low=0.0, high=1.0)
-        fH = _fig("S(t, z) (g COD/l)", "t (h)", "z (m)", height=300, x_range=Range1d(0, 1), y_range=Range1d(0, 1))
+        x_range, y_range = self.heatmap_ranges
+        fH = _fig("S(t, z) (g COD/l)", "t (h)", "z (m)", height=300, x_range=x_range, y_range=y_range)
         fH.image(image="image", x="x", y="y", dw="dw", dh="dh", source=self.heatmap, color_mapper=self.color_mapper)
         fH.add_layout(ColorBar(color_mapper=self.color_mapper, width=10), "right")
-        self.time_marker = Span(location=0.0, dimension="height", line_color="white", line_width=2,
-                                line_dash="dashed")
         fH.add_layout(self.time_marker)
-        self.profiles = {"S": fS, "X": fX, "heatmap": fH}
+        fS.title.text, fX.title.text = self._profile_titles
+        return {"S": fS, "X": fX, "heatmap": fH}
 
     # ---- comparison
     def _build_comparison(self):
@@ -277,7 +298,7 @@ class Plots:
                     legend_label="zero dynamics")
         fsp.add_layout(Span(location=0.0, dimension="height", line_color="black", line_width=1))
         _legend(fsp)
-        self.comparison = {"outlet": fo, "error": fe, "spectrum": fsp}
+        return {"outlet": fo, "error": fe, "spectrum": fsp}
 
     # ---- updates
     def update_outlet(self, result: SimulationResult, controller: str, companions: dict | None = None):
@@ -287,9 +308,9 @@ class Plots:
         data = heatmap_data(result)
         img = data["image"][0]
         self.color_mapper.update(low=float(np.nanmin(img)), high=float(np.nanmax(img)))
-        fH = self.profiles["heatmap"]
-        fH.x_range.update(start=data["x"][0], end=data["x"][0] + data["dw"][0])
-        fH.y_range.update(start=0.0, end=data["dh"][0])
+        x_range, y_range = self.heatmap_ranges
+        x_range.update(start=data["x"][0], end=data["x"][0] + data["dw"][0])
+        y_range.update(start=0.0, end=data["dh"][0])
         self.heatmap.data = data
 
     def update_profile(self, result: SimulationResult, k: int):
@@ -298,8 +319,9 @@ class Plots:
         t = float(result.t[k])
         self.time_marker.location = t
         # the time goes into the titles (a figure redraw), not into a text pane (a page re-layout)
-        self.profiles["S"].title.text = f"Substrate S(z) at t = {t:.4g} h"
-        self.profiles["X"].title.text = f"Biomass X(z) at t = {t:.4g} h"
+        self._profile_titles = (f"Substrate S(z) at t = {t:.4g} h", f"Biomass X(z) at t = {t:.4g} h")
+        if self._profiles is not None:
+            self._profiles["S"].title.text, self._profiles["X"].title.text = self._profile_titles
 
     def update_comparison(self, cmp_):
         self.compare.data = comparison_data(cmp_)

@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 from served import served_app
 
+from app.layout import COLLAPSED_GROUPS
 from fbr_core.experiment.scenarios import SCENARIOS
 from fbr_core.experiment.settings import settings_from_json
 
@@ -37,6 +38,15 @@ RENDERED = ("() => { const d = window.Bokeh && Bokeh.documents[0]; if (!d) retur
             " const o = d.get_model_by_name('outlet'); return !!o && o.data.t.length > 0 &&"
             " document.querySelectorAll('canvas').length + [...document.querySelectorAll('*')]"
             ".filter(e => e.shadowRoot).length > 0 }")
+HAS_SOURCE = "(name) => !!(window.Bokeh && Bokeh.documents[0] && Bokeh.documents[0].get_model_by_name(name))"
+FILLED = ("(name) => { const m = window.Bokeh && Bokeh.documents[0] && Bokeh.documents[0].get_model_by_name(name);"
+          " return !!m && m.data[Object.keys(m.data)[0]].length > 0 }")
+#: the sources of the views that start hidden, and the tab that brings each to the page
+TAB_OF_SOURCE = {"profile": "Profiles", "nodes": "Profiles", "heatmap": "Profiles",
+                 "compare": "Collocation vs finite differences",
+                 "spectrum_collocation": "Collocation vs finite differences",
+                 "spectrum_fd": "Collocation vs finite differences",
+                 "spectrum_zero": "Collocation vs finite differences"}
 READY = ("() => [...Bokeh.documents[0]._all_models.values()].some(m => m.css_classes &&"
          " m.css_classes.includes('fbr-status') && (m.text || '').includes('ready'))")
 
@@ -68,6 +78,7 @@ class Session:
         self.page.on("request", lambda r: self.requests.append(r.url))
         self.page.on("console", lambda m: self.errors.append(m.text) if m.type == "error" else None)
         self.page.on("pageerror", lambda e: self.errors.append(str(e)))
+        self._cards_open = False
         self.page.goto(server["base"] + "/app" + query)
         self.page.wait_for_function(RENDERED if rendered else "() => window.Bokeh && Bokeh.documents.length > 0",
                                     timeout=60000)
@@ -78,16 +89,42 @@ class Session:
         self.page.wait_for_function(READY, timeout=timeout)
 
     def data(self, name, col):
+        if name in TAB_OF_SOURCE and not self.page.evaluate(HAS_SOURCE, name):
+            self.open_tab(TAB_OF_SOURCE[name])  # a view's figures reach the page when it is first opened
         return self.page.evaluate(DATA, [name, col])
 
+    def open_tab(self, title, source=None):
+        """Click the tab ``title`` and wait for its first source to be on the page."""
+        self.page.get_by_text(title, exact=True).first.click()
+        name = source or next((n for n, t in TAB_OF_SOURCE.items() if t == title), None)
+        if name is not None:
+            self.page.wait_for_function(FILLED, arg=name, timeout=60000)
+
+    def open_cards(self):
+        """Open every control group that starts collapsed (its widgets reach the page on first opening)."""
+        if self._cards_open:
+            return
+        self._cards_open = True
+        for title in COLLAPSED_GROUPS:
+            header = self.page.get_by_text(title, exact=True)
+            if header.count():
+                header.first.click()
+        self.page.wait_for_timeout(300)
+
     def models(self, cls):
-        return self.page.evaluate(BY_CLASS, cls)
+        found = self.page.evaluate(BY_CLASS, cls)
+        if not found and cls.startswith("fbr-") and not self._cards_open:
+            self.open_cards()
+            found = self.page.evaluate(BY_CLASS, cls)
+        return found
 
     def value(self, key):
         return self.models(f"fbr-{key}")[0]["value"]
 
     def press(self, key, button="ArrowRight"):
         handle = self.page.locator(f".fbr-{key} .noUi-handle")
+        if not handle.count():
+            self.open_cards()
         handle.focus()
         handle.press(button)
 
@@ -151,6 +188,7 @@ def test_page_renders_the_default_scenario(default_page):
 
 def test_every_listed_control_exists(default_page):
     s = default_page
+    s.open_cards()
     for key in SLIDERS:
         assert s.page.locator(f".fbr-{key}").count() == 1, key
         assert s.page.locator(f".fbr-{key} .noUi-handle").count() == 1, key
@@ -178,6 +216,8 @@ def test_moving_lam_and_p_changes_the_data_and_the_url(session):
     assert "p=5" in url and "lam=2.1" in url
     again = session(url[url.index("?"):])
     assert again.value("lam") == pytest.approx(2.1) and again.value("p") == 5
+    s.open_tab("Closed loop")  # a hidden view's figures are off the page: the outlet comes back with its view
+    s.page.wait_for_timeout(500)
     assert again.data("outlet", "S_out") == pytest.approx(s.data("outlet", "S_out"), abs=1e-12, nan_ok=True)
     s.check_clean()
     again.check_clean()
@@ -286,8 +326,7 @@ def test_heavy_setting_shows_progress_and_the_server_keeps_answering(session, se
     with urllib.request.urlopen(server["base"] + "/app/", timeout=30) as r:  # another user gets a page meanwhile
         assert r.status == 200
     assert time.monotonic() - start < 5.0
-    s.page.get_by_text("Profiles", exact=True).first.click()
-    s.page.wait_for_function(RENDERED, timeout=60000)
+    s.open_tab("Profiles")  # its profile arrives with the run
     # the cached run keeps node values at 101 of the 3000 grid points (fbr_core.results.compacted): the node
     # markers are that many plus the inlet; the profile itself comes from every node
     assert len(s.data("nodes", "z")) == 102

@@ -5,7 +5,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import toy_parts
-from test_app_browser import browser, server, session  # noqa: F401  (the served-dashboard fixtures)
+from test_app_browser import BY_CLASS, browser, server, session  # noqa: F401  (the served-dashboard fixtures)
 
 from app import layout, plots, state, verdicts
 from app.plots import CONTROLLER_COLORS, CONTROLLER_NAMES, OUTLET_COLUMNS, Plots, outlet_data
@@ -172,11 +172,13 @@ SET_SELECT = ("([cls, value]) => { const m = [...Bokeh.documents[0]._all_models.
 @pytest.mark.browser
 def test_the_served_dashboard_runs_two_step_and_shows_its_fields(session):  # noqa: F811
     s = session("?scenario=fig3&model=two_step&t_end=20")
-    assert s.value("model") == "two_step" and s.message() == ""
+    assert s.message() == ""
     assert s.data("outlet", "t")[-1] == pytest.approx(20.0)
-    s.page.get_by_text("Model", exact=True).first.click()  # the card opens collapsed (its fields hidden with it)
+    assert s.page.evaluate(BY_CLASS, "fbr-model") == []  # the card opens collapsed, its fields not yet on the page
+    s.page.get_by_text("Model", exact=True).first.click()
     s.page.wait_for_function("() => [...Bokeh.documents[0]._all_models.values()].some(m => m.css_classes &&"
                              " m.css_classes.includes('fbr-k2') && m.visible)")
+    assert s.value("model") == "two_step"
     assert s.models("fbr-k2")[0]["visible"] and s.models("fbr-S2in")[0]["visible"]
     assert not s.models("fbr-kd")[0]["visible"]
     S_two = s.data("outlet", "S_out")

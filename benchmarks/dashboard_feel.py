@@ -1,0 +1,233 @@
+"""What a user feels of the dashboard, measured in headless Chromium: busy time, settle time, drag frames, load.
+
+Starts ``panel serve app`` (as scripts/serve.sh does) on a free loopback port, opens the default scenario
+and measures, all on the page's ``performance.now()`` clock:
+
+* **a slider step**: ``--samples`` isolated ArrowRight presses on the ``--key`` handle, each from a settled
+  page.  *Busy* is the sum of the main thread's long tasks (a ``PerformanceObserver`` on ``longtask``: tasks
+  over 50 ms) that start after the press; *data* is when the ``outlet`` source first holds the new run;
+  *settled* is the end of the last long task or the last document change after the press, whichever is
+  later, once the page has been quiet (no change, no long task) for 1.5 s.
+* **a drag**: the handle dragged with the mouse across ``--drag-px`` pixels in 2 s (40 moves); *frames* is
+  the number of times the ``outlet`` data changed between the press of the button and its release, and the
+  final value of the slider is checked against the settings of the run on the page.
+* **a burst**: ten presses 150 ms apart; *settled* is counted from the last press.
+* **page load**: navigation to the first plot with data, long tasks until then, and the document's models.
+
+Run from the repository root::
+
+    .venv/bin/python benchmarks/dashboard_feel.py [--samples 10] [--key lam] [--query "?scenario=fig5"] [--json F]
+
+Timings depend on the machine's load: the load average is printed with them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+        "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+#: installed before any page script: the long tasks, and the document's changes once Bokeh has one
+INIT = """
+window.__lt = [];
+new PerformanceObserver(list => { for (const e of list.getEntries()) window.__lt.push([e.startTime, e.duration]); })
+  .observe({type: 'longtask', buffered: true});
+window.__changes = []; window.__outlet = [];
+window.__hook = () => {
+  const d = window.Bokeh && Bokeh.documents[0];
+  if (!d || window.__hooked) return !!window.__hooked;
+  const o = d.get_model_by_name('outlet');
+  if (!o) return false;
+  window.__hooked = true;
+  d.on_change(() => window.__changes.push(performance.now()), true);
+  o.connect(o.properties.data.change, () => window.__outlet.push(performance.now()));
+  return true;
+};
+"""
+RENDERED = ("() => { window.__hook(); const d = window.Bokeh && Bokeh.documents[0]; if (!d) return false;"
+            " const o = d.get_model_by_name('outlet'); return !!o && o.data.t.length > 0 }")
+READY = ("() => [...Bokeh.documents[0]._all_models.values()].some(m => m.css_classes &&"
+         " m.css_classes.includes('fbr-status') && (m.text || '').includes('ready'))")
+#: [time of the last change or long-task end, busy ms after t0, long tasks after t0, first outlet change after t0]
+SINCE = """(t0) => {
+  const lt = window.__lt.filter(([s, d]) => s + d > t0);
+  const busy = lt.reduce((a, [s, d]) => a + d - Math.max(0, t0 - s), 0);
+  const ends = lt.map(([s, d]) => s + d).concat(window.__changes.filter(c => c > t0));
+  const outlet = window.__outlet.filter(c => c > t0);
+  return [ends.length ? Math.max(...ends) : t0, busy, lt.length, outlet.length ? outlet[0] : null, outlet.length];
+}"""
+VALUE = ("(cls) => { const m = [...Bokeh.documents[0]._all_models.values()]"
+         ".find(m => m.css_classes && m.css_classes.includes(cls)); return m ? m.value : null }")
+
+
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _quiet(page, t0: float, quiet_ms: float = 1500, timeout_s: float = 120) -> list:
+    """Wait until nothing changed and no long task ran for ``quiet_ms``; the SINCE figures from ``t0``."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        last, *rest = page.evaluate(SINCE, t0)
+        now = page.evaluate("() => performance.now()")
+        if now - last >= quiet_ms or time.monotonic() > deadline:
+            return [last, *rest]
+        page.wait_for_timeout(200)
+
+
+def _new_page(browser, url):
+    page = browser.new_page(viewport={"width": 1400, "height": 1000})
+    page.add_init_script(INIT)
+    page.goto(url)
+    page.wait_for_function(RENDERED, timeout=120000)
+    return page
+
+
+def measure(url: str, samples: int, key: str, drag_px: int) -> dict:
+    from playwright.sync_api import sync_playwright
+
+    out: dict = {}
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=ARGS)
+        # page load, three times (the first also warms the server's caches of this scenario)
+        loads = []
+        for _ in range(3):
+            page = _new_page(browser, url)
+            first = page.evaluate("() => performance.now()")
+            busy = page.evaluate(f"() => window.__lt.filter(([s, d]) => s < {first}).reduce((a, [s, d]) => a + d, 0)")
+            models = page.evaluate("() => Bokeh.documents[0]._all_models.size")
+            page.wait_for_function(READY, timeout=120000)
+            last, *_ = _quiet(page, 0)
+            loads.append({"first_plot_ms": first, "busy_before_first_plot_ms": busy, "models": models,
+                          "settled_ms": last})
+            page.close()
+        out["load"] = loads
+
+        page = _new_page(browser, url)
+        page.wait_for_function(READY, timeout=120000)
+        _quiet(page, 0)
+        handle = page.locator(f".fbr-{key} .noUi-handle")
+        steps = []
+        for i in range(samples):
+            handle.focus()
+            t0 = page.evaluate("() => performance.now()")
+            handle.press("ArrowRight" if i % 2 == 0 else "ArrowLeft")
+            last, busy, n_lt, data, _ = _quiet(page, t0)
+            steps.append({"busy_ms": busy, "long_tasks": n_lt, "data_ms": None if data is None else data - t0,
+                          "settled_ms": last - t0})
+        out["steps"] = steps
+
+        # a drag of the handle across drag_px pixels in 2 s, then back to settle
+        box = handle.bounding_box()
+        x0, y0 = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+        t0 = page.evaluate("() => performance.now()")
+        page.mouse.move(x0, y0)
+        page.mouse.down()
+        moves = 40
+        for j in range(1, moves + 1):
+            page.mouse.move(x0 + drag_px * j / moves, y0)
+            page.wait_for_timeout(2000 / moves)
+        t_up = page.evaluate("() => performance.now()")
+        page.mouse.up()
+        during = page.evaluate("(a) => window.__outlet.filter(c => c > a[0] && c <= a[1]).length", [t0, t_up])
+        last, busy, _, _, n_outlet = _quiet(page, t_up)
+        released = page.evaluate(VALUE, f"fbr-{key}")
+        shown = page.evaluate("() => window.location.search")
+        out["drag"] = {"frames_during": during, "outlet_changes_total": n_outlet + during,
+                       "settled_after_release_ms": last - t_up, "released_value": released, "url": shown}
+
+        # a burst of ten presses 150 ms apart
+        handle.focus()
+        t0 = page.evaluate("() => performance.now()")
+        for i in range(10):
+            handle.press("ArrowLeft")
+            page.wait_for_timeout(150)
+        t_last = page.evaluate("() => performance.now()") - 150
+        last, busy, _, _, n_outlet = _quiet(page, t_last)
+        out["burst"] = {"settled_after_last_press_ms": last - t_last, "busy_after_last_ms": busy,
+                        "outlet_changes": n_outlet, "value": page.evaluate(VALUE, f"fbr-{key}"),
+                        "url": page.evaluate("() => window.location.search")}
+        browser.close()
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--samples", type=int, default=10, help="isolated key presses (at least 10)")
+    ap.add_argument("--key", default="lam", help="settings key of the slider to press and drag")
+    ap.add_argument("--query", default="", help="URL query, e.g. ?scenario=fig3 (default: the default scenario)")
+    ap.add_argument("--drag-px", type=int, default=120, help="pixels the drag moves the handle")
+    ap.add_argument("--url", default=None, help="measure an already served dashboard at this address instead")
+    ap.add_argument("--json", default=None, help="also write the figures to this file")
+    args = ap.parse_args(argv)
+    proc = None
+    if args.url is None:
+        port = _port()
+        proc = subprocess.Popen([str(ROOT / ".venv" / "bin" / "panel"), "serve", "app", "--setup", "app/main.py",
+                                 "--address", "127.0.0.1", "--port", str(port), "--allow-websocket-origin",
+                                 f"127.0.0.1:{port}"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, start_new_session=True,
+                                env={"MALLOC_ARENA_MAX": "2", "OPENBLAS_NUM_THREADS": "1", **os.environ})
+        url = f"http://127.0.0.1:{port}/app{args.query}"
+        for _ in range(300):
+            try:
+                urllib.request.urlopen(url, timeout=5).close()
+                break
+            except OSError:
+                time.sleep(0.2)
+    else:
+        url = args.url + args.query
+    try:
+        r = measure(url, max(10, args.samples), args.key, args.drag_px)
+    finally:
+        if proc is not None:
+            os.killpg(proc.pid, signal.SIGTERM)
+            proc.wait(timeout=20)
+    r["load_average"] = os.getloadavg()
+    r["cores"] = os.cpu_count()
+    st = r["steps"]
+
+    def _each(rows, k):
+        return " ".join(f"{x[k]:.0f}" for x in rows)
+
+    def med(rows, k):
+        vals = [x[k] for x in rows if x[k] is not None]
+        return statistics.median(vals) if vals else float("nan")
+
+    print(f"slider step on {args.key} ({len(st)} isolated presses): busy median {med(st, 'busy_ms'):.0f} ms "
+          f"(each: {_each(st, 'busy_ms')}), data {med(st, 'data_ms'):.0f} ms, "
+          f"settled median {med(st, 'settled_ms'):.0f} ms (each: {_each(st, 'settled_ms')})")
+    d = r["drag"]
+    print(f"2-s drag over {args.drag_px} px: {d['frames_during']} outlet updates during the drag, settled "
+          f"{d['settled_after_release_ms']:.0f} ms after release; slider {d['released_value']}, address {d['url']}")
+    b = r["burst"]
+    print(f"ten presses 150 ms apart: settled {b['settled_after_last_press_ms']:.0f} ms after the last, "
+          f"{b['outlet_changes']} outlet updates after it; slider {b['value']}, address {b['url']}")
+    ld = r["load"]
+    print(f"page load: first plot with data median {med(ld, 'first_plot_ms'):.0f} ms "
+          f"({_each(ld, 'first_plot_ms')}), long tasks before it "
+          f"{med(ld, 'busy_before_first_plot_ms'):.0f} ms, {ld[-1]['models']} Bokeh models, settled "
+          f"{med(ld, 'settled_ms'):.0f} ms")
+    la = r["load_average"]
+    print(f"load average (1, 5, 15 min): {la[0]:.2f} {la[1]:.2f} {la[2]:.2f} on {r['cores']} cores")
+    if args.json:
+        Path(args.json).write_text(json.dumps(r, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
