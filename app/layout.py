@@ -59,9 +59,12 @@ from .state import (
     compute_comparison,
     compute_main,
     compute_performance,
+    compute_plant,
     compute_verdicts,
     controllers,
     model_field_keys,
+    plant_label,
+    plant_settings,
     query_to_values,
     run_seconds,
     working,
@@ -294,7 +297,8 @@ class Dashboard(pn.viewable.Viewer):
 
     state = param.ClassSelector(class_=DashboardState)
 
-    def __init__(self, query: dict | None = None, location: Location | None = None, **params):
+    def __init__(self, query: dict | None = None, location: Location | None = None, plant_view: bool | None = None,
+                 **params):
         state = DashboardState()
         state.apply_url(*query_to_values(query or {}))  # a refused link leaves the scenario's settings and says why
         super().__init__(state=state, **params)
@@ -309,6 +313,9 @@ class Dashboard(pn.viewable.Viewer):
         self._syncing = False
         self._t_view = None  # time (h) shown by the profiles view
         self._compared = 0  # generation whose comparison is on the page
+        #: every design is also run on the faithful plant (app.state.plant_settings); off outside a served page,
+        #: where tests build dashboards by the dozen
+        self._plant_view = plant_view if plant_view is not None else self._live()
         self.plots = Plots()
         self._build_widgets()
         self._build_views()
@@ -512,9 +519,12 @@ class Dashboard(pn.viewable.Viewer):
         self.cmp_table = _TextBox(["fbr-table", "fbr-comparison"])
         self.cmp_verdicts = _TextBox(["fbr-verdicts-comparison"])
         cl = P.closed_loop
+        self.plant_verdicts = _TextBox(["fbr-verdicts-plant"])
         self.tab_closed = pn.Column(
             self.cl_verdicts,
-            pn.pane.Bokeh(cl["S"], sizing_mode="stretch_width"),
+            pn.Row(pn.pane.Bokeh(cl["S"], sizing_mode="stretch_width"),
+                   pn.pane.Bokeh(cl["S_plant"], sizing_mode="stretch_width"), sizing_mode="stretch_width"),
+            self.plant_verdicts,
             pn.Row(pn.pane.Bokeh(cl["F"], sizing_mode="stretch_width"),
                    pn.pane.Bokeh(cl["Sin"], sizing_mode="stretch_width"), sizing_mode="stretch_width"),
             self.cl_table,
@@ -525,7 +535,7 @@ class Dashboard(pn.viewable.Viewer):
         self.tab_profiles = pn.Column(sizing_mode="stretch_width", name="Profiles")
         self.tab_compare = pn.Column(sizing_mode="stretch_width", name="Collocation vs finite differences")
         self._builders = {1: self._build_profiles_view, 2: self._build_comparison_view}
-        self._tab_boxes = {0: [self.cl_verdicts, self.cl_table], _COMPARISON_TAB: [self.cmp_table, self.cmp_verdicts]}
+        self._tab_boxes = {0: [self.cl_verdicts, self.cl_table, self.plant_verdicts], _COMPARISON_TAB: [self.cmp_table, self.cmp_verdicts]}
         if self._live():
             for box in self._tab_boxes[_COMPARISON_TAB]:
                 box.show(False)
@@ -748,6 +758,10 @@ class Dashboard(pn.viewable.Viewer):
                     self._to_ui(self._apply_zero_dynamics, gen, checks)
                 if self._stale(gen):
                     return
+                if main_result is not None and self._plant_view:
+                    self._plant_stage(gen, s)
+                if self._stale(gen):
+                    return
                 if self._comparison_open():
                     self._comparison(gen, s, fd)
                 self._to_ui(self._finish, gen)
@@ -755,6 +769,21 @@ class Dashboard(pn.viewable.Viewer):
             return
         except Exception as exc:
             self._crashed(gen, exc)
+
+    def _plant_stage(self, gen, s):
+        """Stage 2b: every controller on the faithful plant, shown as each run comes, then their verdicts."""
+        label = plant_label(s)
+        self._to_ui(self._busy_for, gen, f"the designs on the faithful plant ({label}) ...")
+        runs = compute_plant(s, on_run=lambda so_far: self._to_ui(self._apply_plant, gen, s, label, so_far, None))
+        checks = compute_verdicts(plant_settings(s))
+        checkpoint()
+        self._to_ui(self._apply_plant, gen, s, label, runs, checks)
+
+    def _apply_plant(self, gen, s, label, runs, checks):
+        if self._stale(gen):
+            return
+        self.plots.update_outlet_plant(runs, s.controller, label)
+        self.plant_verdicts.object = verdicts.plant_html(plant_settings(s), label, checks, runs)
 
     def _comparison(self, gen, s, fd):
         """Stage 3 (only while the comparison view is open): collocation and ``fd`` against the reference."""
@@ -851,10 +880,6 @@ class Dashboard(pn.viewable.Viewer):
         """The main run on the page (and stage two with it, when it came in the same patch)."""
         if self._stale(gen):
             return
-        if two is not None:
-            self._apply_main(gen, out)
-            self._apply_companions(gen, *two)
-            return
         self._applied = gen
         ok = self.state.accept_main(out)
         self._show_message()
@@ -862,7 +887,10 @@ class Dashboard(pn.viewable.Viewer):
             return
         r, s = self.state.result, self.state.result_settings
         P = self.plots
-        P.update_outlet(r, s.controller, {})
+        if two is not None:  # the outlet gets the companions at once (one data change, one repaint)
+            self._apply_companions(gen, *two)
+        else:
+            P.update_outlet(r, s.controller, {})
         P.update_heatmap(r)
         k = time_index(r, self._t_view if self._t_view is not None else r.t[-1])
         self._syncing = True

@@ -4,7 +4,8 @@ The ``*_data`` functions are pure (result in, dict of equal-length columns
 out) so that the tests can check them without a browser.  :class:`Plots`
 owns the figures and their named ``ColumnDataSource`` objects; updating a
 view only ever assigns ``source.data`` (and a few ranges or spans), never
-a new figure.  Source names the tests read: ``outlet`` (t, S_out, ...),
+a new figure.  Source names the tests read: ``outlet`` (t, S_out, ...), ``outlet_plant`` (the same columns, on the
+faithful plant),
 ``profile`` (z, S, X), ``nodes``, ``heatmap``, ``compare``,
 ``spectrum_collocation``, ``spectrum_fd``, ``spectrum_zero``.
 """
@@ -200,6 +201,9 @@ class Plots:
         #: the controllers registered when the figures were built: one line each, one pair of columns each
         self.controllers = display_order()
         self.outlet = ColumnDataSource({k: np.zeros(0) for k in outlet_columns(self.controllers)}, name="outlet")
+        #: the same controllers on the faithful plant (app.state.plant_settings), as they come
+        self.outlet_plant = ColumnDataSource({k: np.zeros(0) for k in outlet_columns(self.controllers)},
+                                             name="outlet_plant")
         self.profile = ColumnDataSource({"z": np.zeros(0), "S": np.zeros(0), "X": np.zeros(0)}, name="profile")
         self.nodes = ColumnDataSource({"z": np.zeros(0), "S": np.zeros(0), "X": np.zeros(0)}, name="nodes")
         self.heatmap = ColumnDataSource({"image": [np.zeros((1, 1))], "x": [0.0], "y": [0.0], "dw": [1.0],
@@ -241,6 +245,15 @@ class Plots:
         fs.add_tools(HoverTool(tooltips=[("t", "@t{0.00} h"), ("S_out", "@S_out{0.0000}"), ("S*", "@S_star{0.0000}")],
                                mode="vline", renderers=[fs.renderers[0]]))
         _legend(fs)
+        fp = _fig("The same designs on the faithful plant", "t (h)", "S_out (g COD/l)", x_range=fs.x_range,
+                  y_range=fs.y_range, height=300)
+        for c in self.controllers:
+            spec = CONTROLLERS[c]
+            fp.line("t", f"S_out_{c}", source=self.outlet_plant, color=spec.color, line_width=2,
+                    legend_label=spec.label)
+        fp.line("t", "S_star", source=self.outlet_plant, color="black", line_dash="dashed", line_width=1.5,
+                legend_label="S*")
+        _legend(fp)
         ff = _fig("Flow rate F(t)", "t (h)", "F (m^3/h)", x_range=fs.x_range, height=220)
         for c in self.controllers:
             spec = CONTROLLERS[c]
@@ -256,7 +269,7 @@ class Plots:
         fz.line("t", "Z_hat", source=src, color=_ESTIMATE_COLOR, line_width=2, line_dash="dashed",
                 legend_label="Z_hat")
         _legend(fz)
-        self.closed_loop = {"S": fs, "F": ff, "Sin": fin, "rho": frho, "Z": fz}
+        self.closed_loop = {"S": fs, "S_plant": fp, "F": ff, "Sin": fin, "rho": frho, "Z": fz}
 
     # ---- profiles
     def _build_profiles(self):
@@ -303,6 +316,21 @@ class Plots:
     # ---- updates
     def update_outlet(self, result: SimulationResult, controller: str, companions: dict | None = None):
         self.outlet.data = outlet_data(result, controller, companions, self.controllers)
+
+    def update_outlet_plant(self, runs: dict, controller: str, label: str):
+        """The plant view's runs so far (controller -> result or message) on the plant ``label``; ``S_out`` and
+        ``F`` are those of ``controller`` (NaN while it has no run)."""
+        results = {c: r for c, r in runs.items() if isinstance(r, SimulationResult)}
+        if not results:
+            data = {k: np.zeros(0) for k in outlet_columns(self.controllers)}
+        elif controller in results:
+            data = outlet_data(results[controller], controller, results, self.controllers)
+        else:
+            first = next(iter(results))
+            data = outlet_data(results[first], first, results, self.controllers)
+            data["S_out"], data["F"] = _nan(data["t"].size), _nan(data["t"].size)
+        self.outlet_plant.data = data
+        self.closed_loop["S_plant"].title.text = f"The same designs on the faithful plant ({label})"
 
     def update_heatmap(self, result: SimulationResult):
         data = heatmap_data(result)

@@ -83,7 +83,8 @@ from fbr_core.studies.compare import (
 
 __all__ = ["CONTROLS", "DASHBOARD_BUDGET", "DASHBOARD_SECONDS", "GROUPS", "SPECS", "DashboardState", "MainOutcome",
            "OverBudget", "budgeted", "check_dashboard_budget", "compute_companions", "compute_comparison",
-           "compute_main", "compute_performance", "compute_verdicts", "computed", "controllers", "cost_key",
+           "compute_main", "compute_performance", "compute_plant", "compute_verdicts", "FAITHFUL_PLANT", "plant_settings",
+           "plant_label", "computed", "controllers", "cost_key",
            "default_scenario", "describe_failure", "groups", "in_child", "model_field_keys", "predicted_seconds",
            "query_to_values", "run_key", "run_seconds", "settings_to_query", "start_children", "state_count",
            "withdrawn", "working"]
@@ -882,6 +883,50 @@ def _companion(sc: Settings, c: str) -> dict:
     if res.info.get("failure"):
         return {c: res, f"{c}_failure": f"broke down at t = {res.t[-1]:.4g} h: {res.info['failure']}"}
     return {c: res if res.is_finite() else "the solution is not finite"}
+
+
+#: the faithful plant every design is also shown on when the settings run the loop on the controller's own model
+#: (upwind2 on 400 cells puts the PI stability boundary within 0.02 % of 800 cells:
+#: benchmarks/results/faithful_plant.txt)
+FAITHFUL_PLANT = {"plant": "upwind2", "plant_N": 400}
+
+
+def plant_settings(s: Settings) -> Settings:
+    """The settings of the plant view: ``s`` on :data:`FAITHFUL_PLANT`, or ``s`` itself when it names a plant."""
+    return s if s.plant != "same" else replace(s, **FAITHFUL_PLANT)
+
+
+def plant_label(s: Settings) -> str:
+    """The plant of :func:`plant_settings`, e.g. "upwind2 N=400"."""
+    sp = plant_settings(s)
+    return build.scheme_of(sp, sp.plant, prefix=PLANT_PREFIX).label
+
+
+def compute_plant(s: Settings, on_run=None) -> dict:
+    """Stage 2b: every controller on the plant of :func:`plant_settings`, the settings' own first.
+
+    Returns ``{controller: result or message}`` (and ``{c}_failure`` where
+    a loop broke down), as :func:`compute_companions` does; ``on_run(runs)``
+    is called with the runs so far after each one (the view shows them as
+    they come).  Each run goes through the cache and, when heavy, a child
+    process; a newer setting cancels it.
+    """
+    sp = plant_settings(s)
+    order = [s.controller, *(c for c in controllers() if c != s.controller)]
+    out = {}
+    for c in order:
+        try:
+            sc = replace(sp, controller=c)
+        except Cancelled:
+            raise
+        except _FAILURES as exc:
+            out[c] = describe_failure(exc)
+            continue
+        out.update(_companion(sc, c))
+        checkpoint()
+        if on_run is not None:
+            on_run(dict(out))
+    return out
 
 
 #: largest state count for which the dense zero-dynamics and closed-loop eigenproblems are solved

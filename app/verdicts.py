@@ -17,7 +17,7 @@ from fbr_core.experiment.settings import Settings
 
 from .plots import display_order
 
-__all__ = ["closed_loop_html", "comparison_html", "performance_html", "zero_dynamics_html"]
+__all__ = ["closed_loop_html", "comparison_html", "performance_html", "plant_html", "zero_dynamics_html"]
 
 
 def _name(c: str) -> str:
@@ -98,6 +98,28 @@ def closed_loop_html(s: Settings, spectrum, checks: dict, companions: dict) -> s
         if isinstance(r, str):
             c = c.removesuffix("_failure")
             parts.append(f'<b style="color:#cf222e">{_esc(c)} run: {_esc(r)}</b>')
+    return '<div class="fbr-verdicts">' + "<br>".join(parts) + "</div>"
+
+
+def plant_html(s: Settings, label: str, checks: dict | None, runs: dict) -> str:
+    """The verdict lines of the plant view: each linearised loop on the faithful plant ``label`` (``checks`` from
+    :func:`app.state.compute_verdicts` of the plant's settings; None while they compute) and the runs that failed.
+    """
+    parts = [f"<b>On the faithful plant ({_esc(label)})</b>, the controllers unchanged (designed on their own "
+             "model):"]
+    if checks is None:
+        parts.append("closed-loop verdicts: computing ...")
+    else:
+        after = checks.get("closed_loop_after", {})
+        for c, v in checks.get("closed_loop", {}).items():
+            line = _loop_line(_verdict_name(c, s), v, s)
+            if c in after and not isinstance(after[c][1], str):
+                line += "; after the disturbance: " + _badge(after[c][1].stable, "stable", "UNSTABLE")
+            parts.append(line)
+    for c, r in runs.items():
+        if isinstance(r, str):
+            parts.append(f'<b style="color:#cf222e">{_esc(_name(c.removesuffix("_failure")))} on the plant: '
+                         f'{_esc(r)}</b>')
     return '<div class="fbr-verdicts">' + "<br>".join(parts) + "</div>"
 
 

@@ -3,11 +3,13 @@
 Starts ``panel serve app`` (as scripts/serve.sh does) on a free loopback port, opens the default scenario
 and measures, all on the page's ``performance.now()`` clock:
 
-* **a slider step**: ``--samples`` isolated ArrowRight presses on the ``--key`` handle, each from a settled
-  page.  *Busy* is the sum of the main thread's long tasks (a ``PerformanceObserver`` on ``longtask``: tasks
-  over 50 ms) that start after the press; *data* is when the ``outlet`` source first holds the new run;
-  *settled* is the end of the last long task or the last document change after the press, whichever is
-  later, once the page has been quiet (no change, no long task) for 1.5 s.
+* **a slider step**: ``--samples`` isolated presses (right, left, ...) on the ``--key`` handle, each from a
+  settled page.  *Busy* is the sum of the main thread's long tasks (a ``PerformanceObserver`` on
+  ``longtask``: tasks over 50 ms) after the press until the model's view has settled; *data* is when the
+  ``outlet`` source first holds the new run; *settled* is the last change of the model's view (every model
+  but the plant view's ``outlet_plant`` and verdicts and the status line) or the end of the long task it
+  caused, whichever is later; *plant* is when ``outlet_plant`` first holds a run of the new setting (its
+  runs come later, by design).  Each press waits until the whole page has been quiet for 1.5 s.
 * **a drag**: the handle dragged with the mouse across ``--drag-px`` pixels in 2 s (40 moves); *frames* is
   the number of times the ``outlet`` data changed between the press of the button and its release, and the
   final value of the slider is checked against the settings of the run on the page.
@@ -44,14 +46,21 @@ INIT = """
 window.__lt = [];
 new PerformanceObserver(list => { for (const e of list.getEntries()) window.__lt.push([e.startTime, e.duration]); })
   .observe({type: 'longtask', buffered: true});
-window.__changes = []; window.__outlet = [];
+window.__changes = []; window.__outlet = []; window.__apart = []; window.__plant = [];
 window.__hook = () => {
   const d = window.Bokeh && Bokeh.documents[0];
   if (!d || window.__hooked) return !!window.__hooked;
   const o = d.get_model_by_name('outlet');
   if (!o) return false;
   window.__hooked = true;
-  d.on_change(() => window.__changes.push(performance.now()), true);
+  // the plant view's own changes (its source, its verdicts) and the status line come after the model's view has
+  // settled: they are timed apart
+  const apart = (m) => !!m && (m.name === 'outlet_plant' || (m.css_classes || []).some(
+    c => c === 'fbr-verdicts-plant' || c === 'fbr-status'));
+  d.on_change((e) => { const t = performance.now();
+    for (const x of (e.events || [e])) (apart(x.model) ? window.__apart : window.__changes).push(t); }, true);
+  const p = d.get_model_by_name('outlet_plant');
+  if (p) p.connect(p.properties.data.change, () => window.__plant.push(performance.now()));
   o.connect(o.properties.data.change, () => window.__outlet.push(performance.now()));
   return true;
 };
@@ -60,13 +69,20 @@ RENDERED = ("() => { window.__hook(); const d = window.Bokeh && Bokeh.documents[
             " const o = d.get_model_by_name('outlet'); return !!o && o.data.t.length > 0 }")
 READY = ("() => [...Bokeh.documents[0]._all_models.values()].some(m => m.css_classes &&"
          " m.css_classes.includes('fbr-status') && (m.text || '').includes('ready'))")
-#: [time of the last change or long-task end, busy ms after t0, long tasks after t0, first outlet change after t0]
+#: [settled: the last change of the model's view or the end of a long task it caused, busy ms after t0 until then,
+#:  long tasks, first outlet change after t0, outlet changes, first plant data after t0, last change of any kind]
 SINCE = """(t0) => {
-  const lt = window.__lt.filter(([s, d]) => s + d > t0);
+  const changes = window.__changes.filter(c => c > t0);
+  const last = changes.length ? Math.max(...changes) : t0;
+  const lt = window.__lt.filter(([s, d]) => s + d > t0 && s <= last + 50);
   const busy = lt.reduce((a, [s, d]) => a + d - Math.max(0, t0 - s), 0);
-  const ends = lt.map(([s, d]) => s + d).concat(window.__changes.filter(c => c > t0));
+  const settled = Math.max(last, ...lt.map(([s, d]) => s + d));
   const outlet = window.__outlet.filter(c => c > t0);
-  return [ends.length ? Math.max(...ends) : t0, busy, lt.length, outlet.length ? outlet[0] : null, outlet.length];
+  const plant = window.__plant.filter(c => c > t0);
+  const all = window.__lt.filter(([s, d]) => s + d > t0).map(([s, d]) => s + d)
+    .concat(changes, window.__apart.filter(c => c > t0));
+  return [settled, busy, lt.length, outlet.length ? outlet[0] : null, outlet.length, plant.length ? plant[0] : null,
+          all.length ? Math.max(...all) : t0];
 }"""
 VALUE = ("(cls) => { const m = [...Bokeh.documents[0]._all_models.values()]"
          ".find(m => m.css_classes && m.css_classes.includes(cls)); return m ? m.value : null }")
@@ -79,13 +95,14 @@ def _port() -> int:
 
 
 def _quiet(page, t0: float, quiet_ms: float = 1500, timeout_s: float = 120) -> list:
-    """Wait until nothing changed and no long task ran for ``quiet_ms``; the SINCE figures from ``t0``."""
+    """Wait until nothing changed (the plant view and the status line included) and no long task ran for
+    ``quiet_ms``; the SINCE figures from ``t0``."""
     deadline = time.monotonic() + timeout_s
     while True:
-        last, *rest = page.evaluate(SINCE, t0)
+        figures = page.evaluate(SINCE, t0)
         now = page.evaluate("() => performance.now()")
-        if now - last >= quiet_ms or time.monotonic() > deadline:
-            return [last, *rest]
+        if now - figures[-1] >= quiet_ms or time.monotonic() > deadline:
+            return figures
         page.wait_for_timeout(200)
 
 
@@ -111,7 +128,7 @@ def measure(url: str, samples: int, key: str, drag_px: int) -> dict:
             busy = page.evaluate(f"() => window.__lt.filter(([s, d]) => s < {first}).reduce((a, [s, d]) => a + d, 0)")
             models = page.evaluate("() => Bokeh.documents[0]._all_models.size")
             page.wait_for_function(READY, timeout=120000)
-            last, *_ = _quiet(page, 0)
+            *_, last = _quiet(page, 0)
             loads.append({"first_plot_ms": first, "busy_before_first_plot_ms": busy, "models": models,
                           "settled_ms": last})
             page.close()
@@ -126,9 +143,9 @@ def measure(url: str, samples: int, key: str, drag_px: int) -> dict:
             handle.focus()
             t0 = page.evaluate("() => performance.now()")
             handle.press("ArrowRight" if i % 2 == 0 else "ArrowLeft")
-            last, busy, n_lt, data, _ = _quiet(page, t0)
+            last, busy, n_lt, data, _, plant, _ = _quiet(page, t0)
             steps.append({"busy_ms": busy, "long_tasks": n_lt, "data_ms": None if data is None else data - t0,
-                          "settled_ms": last - t0})
+                          "settled_ms": last - t0, "plant_ms": None if plant is None else plant - t0})
         out["steps"] = steps
 
         # a drag of the handle across drag_px pixels in 2 s, then back to settle
@@ -144,7 +161,7 @@ def measure(url: str, samples: int, key: str, drag_px: int) -> dict:
         t_up = page.evaluate("() => performance.now()")
         page.mouse.up()
         during = page.evaluate("(a) => window.__outlet.filter(c => c > a[0] && c <= a[1]).length", [t0, t_up])
-        last, busy, _, _, n_outlet = _quiet(page, t_up)
+        last, busy, _, _, n_outlet, _, _ = _quiet(page, t_up)
         released = page.evaluate(VALUE, f"fbr-{key}")
         shown = page.evaluate("() => window.location.search")
         out["drag"] = {"frames_during": during, "outlet_changes_total": n_outlet + during,
@@ -157,7 +174,7 @@ def measure(url: str, samples: int, key: str, drag_px: int) -> dict:
             handle.press("ArrowLeft")
             page.wait_for_timeout(150)
         t_last = page.evaluate("() => performance.now()") - 150
-        last, busy, _, _, n_outlet = _quiet(page, t_last)
+        last, busy, _, _, n_outlet, _, _ = _quiet(page, t_last)
         out["burst"] = {"settled_after_last_press_ms": last - t_last, "busy_after_last_ms": busy,
                         "outlet_changes": n_outlet, "value": page.evaluate(VALUE, f"fbr-{key}"),
                         "url": page.evaluate("() => window.location.search")}
@@ -210,7 +227,8 @@ def main(argv=None) -> int:
 
     print(f"slider step on {args.key} ({len(st)} isolated presses): busy median {med(st, 'busy_ms'):.0f} ms "
           f"(each: {_each(st, 'busy_ms')}), data {med(st, 'data_ms'):.0f} ms, "
-          f"settled median {med(st, 'settled_ms'):.0f} ms (each: {_each(st, 'settled_ms')})")
+          f"settled median {med(st, 'settled_ms'):.0f} ms (each: {_each(st, 'settled_ms')}); the plant's first "
+          f"curve after {med(st, 'plant_ms'):.0f} ms")
     d = r["drag"]
     print(f"2-s drag over {args.drag_px} px: {d['frames_during']} outlet updates during the drag, settled "
           f"{d['settled_after_release_ms']:.0f} ms after release; slider {d['released_value']}, address {d['url']}")

@@ -67,6 +67,17 @@ def browser():
         b.close()
 
 
+def open_collapsed(page):
+    """Open every control group that starts collapsed, and wait for their sliders to reach the page."""
+    for title in COLLAPSED_GROUPS:
+        header = page.get_by_text(title, exact=True)
+        if header.count():
+            header.first.click()
+    page.wait_for_function("(keys) => keys.every(k => [...Bokeh.documents[0]"
+                           "._all_models.values()].some(m => m.css_classes && m.css_classes.includes('fbr-' + k)))",
+                           arg=SLIDERS, timeout=30000)
+
+
 class Session:
     """One browser context and page with its request and console log."""
 
@@ -105,11 +116,7 @@ class Session:
         if self._cards_open:
             return
         self._cards_open = True
-        for title in COLLAPSED_GROUPS:
-            header = self.page.get_by_text(title, exact=True)
-            if header.count():
-                header.first.click()
-        self.page.wait_for_timeout(300)
+        open_collapsed(self.page)
 
     def models(self, cls):
         found = self.page.evaluate(BY_CLASS, cls)

@@ -302,3 +302,13 @@ def test_compacted_results_keep_outlet_and_profiles_and_thin_the_nodes():
     assert np.array_equal(c.xi2, r.xi2[:, :, k])
     small = run(replace(SCENARIOS["fig3"].settings(), t_end=5.0))
     assert compacted(small) is small
+
+
+def test_the_plant_view_runs_on_the_faithful_plant_unless_the_settings_name_one():
+    from app.state import FAITHFUL_PLANT, plant_label, plant_settings
+
+    s = SCENARIOS["fig5"].settings()
+    assert s.plant == "same" and plant_settings(s) == replace(s, **FAITHFUL_PLANT)
+    assert plant_label(s) == "upwind2 N=400"
+    named = replace(s, plant="upwind1", plant_N=200)
+    assert plant_settings(named) is named and plant_label(named) == "upwind1 N=200"

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import pytest
 from served import served_app
-from test_app_browser import CHROMIUM, CHROMIUM_ARGS, READY, RENDERED, SLIDERS
+from test_app_browser import CHROMIUM, CHROMIUM_ARGS, READY, RENDERED, SLIDERS, open_collapsed
 
 pytestmark = pytest.mark.browser
 
@@ -34,9 +34,8 @@ ROOT = Path(__file__).resolve().parent.parent
 SESSIONS = 5
 CHANGES = 500
 WARMUP = 150  # presses before the memory baseline: the bounded result caches fill in about 120 (rss_trace)
-# s, the whole soak: a guard against a hang, not a speed test.  Each press waits for a page whose main thread is
-# busy for about a second after the previous one (issue 14); five pages on two cores took 1.4 s per change on the
-# CI machine (610 s for 426 changes), about 0.7 s on an idle one.
+# s, the whole soak: a guard against a hang, not a speed test (five pages on two cores took 1.4 s per change on the
+# CI machine when each change kept a page's main thread busy for about a second; now about 0.1 s).
 TIME_LIMIT = 1500.0
 MEMORY_LIMIT_MB = 100.0
 KEYS = ["ArrowRight", "ArrowLeft", "ArrowRight", "ArrowLeft", "PageUp", "PageDown", "Home", "End"]
@@ -84,6 +83,7 @@ def test_soak_500_changes_5_sessions(soak_server):
             page.goto(soak_server["base"] + "/app")
             page.wait_for_function(RENDERED, timeout=90000)
             page.wait_for_function(READY, timeout=120000)
+            open_collapsed(page)  # the groups that start collapsed get their sliders when opened
             contexts.append(ctx)
             pages.append(page)
             requests.append(reqs)

@@ -1,0 +1,114 @@
+"""The dashboard follows the hand and shows the real bed (headless Chromium against `panel serve app`).
+
+Each curve the page shows is compared with the same run computed here by fbr_core, not with another of the
+page's own numbers.  The latency figures themselves are measured by benchmarks/dashboard_feel.py (not timed here).
+"""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from test_app_browser import BY_CLASS, FILLED, HAS_SOURCE, browser, server, session  # noqa: F401
+
+from app.state import FAITHFUL_PLANT, run_key
+from fbr_core.experiment.runner import run_closed_loop
+from fbr_core.experiment.scenarios import SCENARIOS
+
+pytestmark = pytest.mark.browser
+
+#: counts the outlet source's data changes from the moment it is armed
+ARM = ("() => { const o = Bokeh.documents[0].get_model_by_name('outlet'); window.__n = 0;"
+       " if (!window.__armed) { window.__armed = true; o.connect(o.properties.data.change, () => window.__n++); } }")
+
+
+def _finite(values) -> np.ndarray:
+    v = np.array([np.nan if x is None else x for x in values], float)
+    return v[np.isfinite(v)]
+
+
+def _expected(**changes):
+    """The default view's main run with ``changes``, computed here (the run the page should show) on the output
+    grid the dashboard keeps (:func:`app.state.run_key`: a fine plant's output is thinned to bound memory)."""
+    return run_closed_loop(run_key(replace(SCENARIOS["fig5"].settings(), **changes)), on_failure="truncate")
+
+
+def _shows_run_of(s, lam: float) -> None:
+    got = _finite(s.data("outlet", "S_out"))
+    want = _expected(lam=lam).S_out
+    assert got.size == want.size and np.allclose(got, want, rtol=0, atol=1e-9)
+
+
+def test_the_default_view_shows_each_design_on_the_model_and_on_the_faithful_plant(session):  # noqa: F811
+    s = session()
+    s.page.wait_for_function(FILLED, arg="outlet_plant", timeout=120000)
+    s.wait_ready(timeout=120000)  # after the plant's runs and verdicts
+    # the adaptive law on the plant, as fbr_core computes it: it breaks down at about 38 h (SPEC section 8)
+    plant = _expected(**FAITHFUL_PLANT)
+    on_plant = _finite(s.data("outlet_plant", "S_out_adaptive"))
+    assert on_plant.size == plant.t.size and np.allclose(on_plant, plant.S_out, rtol=0, atol=1e-9)
+    assert 30.0 < plant.t[-1] < 45.0
+    on_model = _finite(s.data("outlet", "S_out_adaptive"))
+    assert on_model.size == _expected().t.size  # on its own model the same design runs to the end (250 h)
+    text = s.models("fbr-verdicts-plant")[0]["text"]
+    assert "faithful plant (upwind2 N=400)" in text and "UNSTABLE" in text and "broke down" in text
+    # the open loop on the plant: the whole run, finite
+    assert _finite(s.data("outlet_plant", "S_out_open")).size == len(s.data("outlet_plant", "t"))
+    s.check_clean()
+
+
+def test_a_mouse_drag_shows_intermediate_curves_and_ends_on_the_released_value(session):  # noqa: F811
+    s = session()
+    handle = s.page.locator(".fbr-lam .noUi-handle")
+    box = handle.bounding_box()
+    x0, y0 = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    s.page.evaluate(ARM)
+    s.page.mouse.move(x0, y0)
+    s.page.mouse.down()
+    for j in range(1, 41):  # 2 s
+        s.page.mouse.move(x0 + 120 * j / 40, y0)
+        s.page.wait_for_timeout(50)
+    during = s.page.evaluate("() => window.__n")
+    s.page.mouse.up()
+    assert during >= 8, f"{during} curves during a 2-s drag"
+    lam = s.value("lam")
+    assert lam > 2.5
+    s.page.wait_for_function("(lam) => window.location.search.includes('lam=' + lam)", arg=lam, timeout=30000)
+    s.wait_ready(timeout=120000)
+    _shows_run_of(s, lam)
+    s.check_clean()
+
+
+def test_a_burst_of_presses_ends_on_the_data_of_the_last(session):  # noqa: F811
+    s = session()
+    handle = s.page.locator(".fbr-lam .noUi-handle")
+    handle.focus()
+    for _ in range(10):
+        handle.press("ArrowLeft")
+        s.page.wait_for_timeout(150)
+    s.page.wait_for_function("() => window.location.search.includes('lam=1.0')", timeout=30000)
+    s.wait_ready(timeout=120000)
+    assert s.value("lam") == pytest.approx(1.0)
+    _shows_run_of(s, 1.0)
+    s.check_clean()
+
+
+def test_the_hidden_views_are_built_when_opened_and_render_correctly(session):  # noqa: F811
+    s = session()
+    page = s.page
+    assert not page.evaluate(HAS_SOURCE, "profile") and not page.evaluate(HAS_SOURCE, "compare")
+    before = page.evaluate("() => Bokeh.documents[0]._all_models.size")
+    t = s.data("outlet", "t")
+    s.open_tab("Profiles")
+    assert page.evaluate("() => Bokeh.documents[0]._all_models.size") > before
+    cfg = SCENARIOS["fig5"].settings()
+    assert s.data("profile", "S")[0] == pytest.approx(_expected().inlet[-1, 0])  # the inlet at the last time
+    assert len(s.data("nodes", "z")) == 6
+    s.open_tab("Collocation vs finite differences")  # its stage is computed now
+    page.wait_for_function(FILLED, arg="compare", timeout=120000)
+    assert len(s.data("compare", "S_ref")) == len(t)
+    assert "minimum phase" in s.models("fbr-verdicts-comparison")[0]["text"]
+    s.open_tab("Closed loop", source="outlet")
+    assert s.data("outlet", "t")[-1] == pytest.approx(cfg.t_end)
+    canvases = page.evaluate(BY_CLASS, "fbr-verdicts-closed-loop")
+    assert canvases and "minimum phase" in canvases[0]["text"]
+    s.check_clean()
