@@ -41,9 +41,10 @@ from panel.io.state import set_curdoc
 from tornado import httputil
 
 from fbr_core.cancel import CancelToken, cancel_all, checkpoint
-from fbr_core.errors import Cancelled, InputError
+from fbr_core.errors import Cancelled, InputError, SimulationError
 from fbr_core.experiment.build import preset_of, state_count, steady_profile_of
 from fbr_core.experiment.scenarios import SCENARIOS
+from fbr_core.experiment.settings import FIELDS
 from fbr_core.studies.compare import FD_SCHEMES, REFERENCE_N
 
 from . import state as app_state
@@ -52,7 +53,9 @@ from .plots import Plots, time_index
 from .state import (
     CONTROLS,
     GROUPS,
+    PLANT_VIEW,
     SPECS,
+    THREAD_SECONDS,
     DashboardState,
     available,
     compute_companions,
@@ -61,11 +64,16 @@ from .state import (
     compute_performance,
     compute_plant,
     compute_verdicts,
+    computed,
     controllers,
+    describe_failure,
     model_field_keys,
     plant_label,
     plant_settings,
+    plant_verdicts,
+    progress_to,
     query_to_values,
+    report_progress,
     run_seconds,
     working,
 )
@@ -91,7 +99,7 @@ _ALERT_CSS = """
 _STATUS_CSS = """
 .fbr-status-line { font-size: 14px; line-height: 22px; white-space: nowrap; overflow: hidden; text-overflow: ellipsis; }
 .fbr-spin { display: inline-block; width: 14px; height: 14px; margin: 0 8px -2px 2px; border-radius: 50%;
-            border: 2px solid #c8d3df; border-top-color: #1f77b4; animation: fbr-spin 0.8s linear infinite; }
+            border: 2px solid #c8d3df; border-top-color: #1f77b4; animation: fbr-spin 1s steps(8) infinite; }
 @keyframes fbr-spin { to { transform: rotate(360deg); } }
 """
 
@@ -135,6 +143,11 @@ COLLAPSED_GROUPS = ("Model", "Plant", "Run", "GMV (discrete)", "MPC", "Digital i
 
 #: index of the comparison view among the tabs
 _COMPARISON_TAB = 2
+#: index of the map view
+_MAP_TAB = 3
+#: grid values per key of the map (an MPC point costs about 0.5 s: its map is coarser)
+_MAP_N = {"mpc": 6}
+_MAP_N_DEFAULT = 20
 _SYNC_SECONDS = 0.5
 
 #: a page without a connection for this long (after it had loaded) is gone: its work is withdrawn
@@ -315,7 +328,7 @@ class Dashboard(pn.viewable.Viewer):
         self._compared = 0  # generation whose comparison is on the page
         #: every design is also run on the faithful plant (app.state.plant_settings); off outside a served page,
         #: where tests build dashboards by the dozen
-        self._plant_view = plant_view if plant_view is not None else self._live()
+        self._plant_view = plant_view if plant_view is not None else (PLANT_VIEW and self._live())
         self.plots = Plots()
         self._build_widgets()
         self._build_views()
@@ -535,12 +548,19 @@ class Dashboard(pn.viewable.Viewer):
         self.tab_profiles = pn.Column(sizing_mode="stretch_width", name="Profiles")
         self.tab_compare = pn.Column(sizing_mode="stretch_width", name="Collocation vs finite differences")
         self._builders = {1: self._build_profiles_view, 2: self._build_comparison_view}
-        self._tab_boxes = {0: [self.cl_verdicts, self.cl_table, self.plant_verdicts], _COMPARISON_TAB: [self.cmp_table, self.cmp_verdicts]}
+        self.tab_map = pn.Column(sizing_mode="stretch_width", name="Map")
+        self.map_note = _TextBox(["fbr-map-note"])
+        self.map_view = None  # app.mapview.MapFigure, made when the view first opens
+        self._map_for = None  # (settings without the two mapped keys, keys) of the map on the page
+        self._builders[_MAP_TAB] = self._build_map_view
+        self._tab_boxes = {0: [self.cl_verdicts, self.cl_table, self.plant_verdicts],
+                           _COMPARISON_TAB: [self.cmp_table, self.cmp_verdicts], _MAP_TAB: [self.map_note]}
         if self._live():
-            for box in self._tab_boxes[_COMPARISON_TAB]:
+            for box in (*self._tab_boxes[_COMPARISON_TAB], *self._tab_boxes[_MAP_TAB]):
                 box.show(False)
         self.tabs = pn.Tabs(("Closed loop", self.tab_closed), ("Profiles", self.tab_profiles),
                             ("Collocation vs finite differences", self.tab_compare),
+                            ("Map: closed-loop stability", self.tab_map),
                             sizing_mode="stretch_width", css_classes=["fbr-tabs"], dynamic=True)
         # only the open tab is in the browser (dynamic): a hidden view costs the page nothing, and the comparison,
         # which only that view shows, is computed when it is open
@@ -564,6 +584,18 @@ class Dashboard(pn.viewable.Viewer):
             pn.pane.Bokeh(cm["error"], sizing_mode="stretch_width"),
             pn.Row(pn.pane.Bokeh(cm["spectrum"], sizing_mode="stretch_width"), self.cmp_verdicts,
                    sizing_mode="stretch_width")]
+
+    def _build_map_view(self):
+        from .mapview import MapFigure
+
+        self.map_view = MapFigure()
+        self.map_view.on_pick(self._on_map_pick)
+        self.tab_map.objects = [
+            self.map_note,
+            pn.pane.Bokeh(self.map_view.figure),
+            _TextBox([], "<p>Each cell is the linearised closed loop of the current controller, its other settings "
+                         "unchanged, on the faithful plant (argument principle on the plant's response: "
+                         "fbr_core.analysis.nyquist). Click a cell to take its two values.</p>")]
 
     def _open_view(self, index: int) -> None:
         """Build view ``index`` if it is not built yet."""
@@ -758,13 +790,13 @@ class Dashboard(pn.viewable.Viewer):
                     self._to_ui(self._apply_zero_dynamics, gen, checks)
                 if self._stale(gen):
                     return
-                if main_result is not None and self._plant_view:
-                    self._plant_stage(gen, s)
-                if self._stale(gen):
-                    return
+                if self._live() and self.tabs.active == _MAP_TAB:  # the open view's stage first
+                    self._map_stage(gen, s)
                 if self._comparison_open():
                     self._comparison(gen, s, fd)
-                self._to_ui(self._finish, gen)
+                self._to_ui(self._finish, gen)  # the model's view is done: the plant view says its own progress
+                if main_result is not None and self._plant_view:
+                    self._plant_stage(gen, s)
         except Cancelled:
             return
         except Exception as exc:
@@ -773,11 +805,15 @@ class Dashboard(pn.viewable.Viewer):
     def _plant_stage(self, gen, s):
         """Stage 2b: every controller on the faithful plant, shown as each run comes, then their verdicts."""
         label = plant_label(s)
-        self._to_ui(self._busy_for, gen, f"the designs on the faithful plant ({label}) ...")
+        self._to_ui(self._apply_plant_note, gen, s, label)
         runs = compute_plant(s, on_run=lambda so_far: self._to_ui(self._apply_plant, gen, s, label, so_far, None))
-        checks = compute_verdicts(plant_settings(s))
+        checks = plant_verdicts(plant_settings(s))
         checkpoint()
         self._to_ui(self._apply_plant, gen, s, label, runs, checks)
+
+    def _apply_plant_note(self, gen, s, label):
+        if not self._stale(gen):
+            self.plant_verdicts.object = verdicts.plant_html(plant_settings(s), label, None, {})
 
     def _apply_plant(self, gen, s, label, runs, checks):
         if self._stale(gen):
@@ -802,6 +838,12 @@ class Dashboard(pn.viewable.Viewer):
         for index, boxes in self._tab_boxes.items():
             for box in boxes:
                 box.show(index == event.new)
+        if event.new == _MAP_TAB:
+            with self._lock:
+                gen, token = self._gen, self._token
+            if token is not None:
+                self._submit("background", self._work_map, gen, token, self.state.settings)
+            return
         if event.new != _COMPARISON_TAB:
             return
         with self._lock:
@@ -810,6 +852,89 @@ class Dashboard(pn.viewable.Viewer):
             return
         s, fd = self.state.settings, self.state.fd_scheme
         self._submit("background", self._work_comparison, gen, token, s, fd)
+
+    def _work_map(self, gen, token, s):
+        try:
+            with working(token, self._wanted):
+                if not self._stale(gen):
+                    self._map_stage(gen, s)
+                    self._to_ui(self._finish, gen)
+        except Cancelled:
+            return
+        except Exception as exc:
+            self._crashed(gen, exc)
+
+    def _map_stage(self, gen, s):
+        """The map view: the stability map around ``s`` (in a child, its progress on the status line), or only the
+        marker moved when ``s`` differs from the map's settings in the two mapped keys alone and lies on the map."""
+        from . import mapview
+
+        keys = mapview.map_keys(s.controller)
+        if keys is None:
+            self._to_ui(self._apply_map_note, gen, f"No map for controller={s.controller}: choose a closed-loop "
+                                                   "controller.")
+            return
+        base = (replace(s, **{k: FIELDS.spec(k).default for k in keys}), keys)
+        point = tuple(getattr(s, k) for k in keys)
+        data = self.map_view.data if self.map_view is not None else None
+        if base == self._map_for and data is not None and _on_map(data, point):
+            self._to_ui(self._mark_map, gen, point)
+            return
+        n = _MAP_N.get(s.controller, _MAP_N_DEFAULT)
+        self._to_ui(self._busy_for, gen, f"stability map of {n} x {n} points on the faithful plant ...")
+        shown = [0]
+
+        def progress(done, total):
+            if done * 10 // total > shown[0]:
+                shown[0] = done * 10 // total
+                self._to_ui(self._busy_for, gen, f"stability map: {done} of {total} points ...")
+
+        try:
+            with progress_to(progress):
+                result = computed(THREAD_SECONDS + 1, mapview.compute_map, s, n, None, 1.0, report_progress)
+        except (InputError, SimulationError) as exc:
+            self._to_ui(self._apply_map_note, gen, f"No map: {describe_failure(exc)}")
+            return
+        checkpoint()
+        self._to_ui(self._apply_map, gen, base, result)
+
+    def _apply_map(self, gen, base, data):
+        if self._stale(gen):
+            return
+        self._map_for = base
+        self.map_view.update(data)
+        self.map_note.object = html.escape(_map_note(data))
+
+    def _apply_map_note(self, gen, text):
+        if not self._stale(gen):
+            self.map_note.object = html.escape(text)
+
+    def _mark_map(self, gen, point):
+        if not self._stale(gen):
+            self.map_view.mark(*point)
+
+    def _on_map_pick(self, x, y):
+        """A click on the map: its two values go into their controls (and the settings run)."""
+        data = self.map_view.data
+        if data is None:
+            return
+        kx, ky = data.keys
+        values = {kx: _rounded(kx, x), ky: _rounded(ky, y)}
+        s = self.state.set_values(**values)
+        self._syncing = True
+        try:
+            for key, value in values.items():
+                w = self.controls.get(key)
+                if w is not None and not isinstance(w, pn.widgets.Select):
+                    w.param.update(start=min(w.start, value), end=max(w.end, value))
+                    w.value = value
+        finally:
+            self._syncing = False
+        if s is None:
+            self._show_message()
+            return
+        self.map_view.mark(*values.values())
+        self.schedule()
 
     def _work_comparison(self, gen, token, s, fd):
         try:
@@ -928,6 +1053,21 @@ class Dashboard(pn.viewable.Viewer):
             return
         self.plots.update_comparison(cmp_)
         self.cmp_table.object = verdicts.comparison_html(cmp_)
+
+
+def _on_map(data, point) -> bool:
+    """Whether ``point`` lies inside the cells of the map ``data``."""
+    cols = data.columns
+    x, y = point
+    return (x is not None and y is not None and len(cols["x"]) > 0
+            and float(np.min(cols["left"])) <= x <= float(np.max(cols["right"]))
+            and float(np.min(cols["bottom"])) <= y <= float(np.max(cols["top"])))
+
+
+def _map_note(data) -> str:
+    from .mapview import map_note
+
+    return map_note(data)
 
 
 def _status_html(text: str, busy: bool) -> str:

@@ -245,8 +245,8 @@ class Plots:
         fs.add_tools(HoverTool(tooltips=[("t", "@t{0.00} h"), ("S_out", "@S_out{0.0000}"), ("S*", "@S_star{0.0000}")],
                                mode="vline", renderers=[fs.renderers[0]]))
         _legend(fs)
-        fp = _fig("The same designs on the faithful plant", "t (h)", "S_out (g COD/l)", x_range=fs.x_range,
-                  y_range=fs.y_range, height=300)
+        # its own ranges: a plant run arriving must not redraw the model's figures (shared ranges would)
+        fp = _fig("The same designs on the faithful plant", "t (h)", "S_out (g COD/l)", height=300)
         for c in self.controllers:
             spec = CONTROLLERS[c]
             fp.line("t", f"S_out_{c}", source=self.outlet_plant, color=spec.color, line_width=2,

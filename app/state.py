@@ -34,6 +34,7 @@ caller withdraws work by cancelling the token it runs under
 from __future__ import annotations
 
 import collections
+import functools
 import multiprocessing
 import os
 import pickle
@@ -81,13 +82,46 @@ from fbr_core.studies.compare import (
     scheme_error,
 )
 
-__all__ = ["CONTROLS", "DASHBOARD_BUDGET", "DASHBOARD_SECONDS", "GROUPS", "SPECS", "DashboardState", "MainOutcome",
-           "OverBudget", "budgeted", "check_dashboard_budget", "compute_companions", "compute_comparison",
-           "compute_main", "compute_performance", "compute_plant", "compute_verdicts", "FAITHFUL_PLANT", "plant_settings",
-           "plant_label", "computed", "controllers", "cost_key",
-           "default_scenario", "describe_failure", "groups", "in_child", "model_field_keys", "predicted_seconds",
-           "query_to_values", "run_key", "run_seconds", "settings_to_query", "start_children", "state_count",
-           "withdrawn", "working"]
+__all__ = [
+    "CONTROLS",
+    "DASHBOARD_BUDGET",
+    "DASHBOARD_SECONDS",
+    "FAITHFUL_PLANT",
+    "GROUPS",
+    "SPECS",
+    "DashboardState",
+    "MainOutcome",
+    "OverBudget",
+    "budgeted",
+    "check_dashboard_budget",
+    "compute_companions",
+    "compute_comparison",
+    "compute_main",
+    "compute_performance",
+    "compute_plant",
+    "compute_verdicts",
+    "computed",
+    "controllers",
+    "cost_key",
+    "default_scenario",
+    "describe_failure",
+    "groups",
+    "in_child",
+    "model_field_keys",
+    "plant_label",
+    "plant_run",
+    "plant_settings",
+    "plant_verdicts",
+    "predicted_seconds",
+    "query_to_values",
+    "run_key",
+    "run_seconds",
+    "settings_to_query",
+    "start_children",
+    "state_count",
+    "withdrawn",
+    "working",
+]
 
 #: the one state count (ODE states a run integrates): :func:`fbr_core.experiment.build.state_count`
 state_count = build.state_count
@@ -546,6 +580,31 @@ def working(token: CancelToken | None, wanted=None):
         _job.current = previous
 
 
+_progress_conn: list = []  # in a child: the pipe its progress goes back through
+
+
+@contextmanager
+def progress_to(callback):
+    """Within the block, :func:`report_progress` in this thread (or in a child it starts) calls ``callback``."""
+    previous = getattr(_job, "progress", None)
+    _job.progress = callback
+    try:
+        yield
+    finally:
+        _job.progress = previous
+
+
+def report_progress(done: int, total: int) -> None:
+    """How far a long computation is (``done`` of ``total``): to the callback of :func:`progress_to`, from a
+    child process through its pipe."""
+    if _progress_conn:
+        _progress_conn[0].send(("progress", (done, total)))
+        return
+    callback = getattr(_job, "progress", None)
+    if callback is not None:
+        callback(done, total)
+
+
 def withdrawn() -> bool:
     """True when the work of this thread was withdrawn (its token cancelled, or no longer wanted)."""
     token, wanted = getattr(_job, "current", None) or (None, None)
@@ -661,6 +720,9 @@ def _wait_for(proc, conn):
                 break
             if status == "ok":
                 return payload
+            if status == "progress":
+                report_progress(*payload)
+                continue
             if status == "parts":
                 _UNKNOWN.add(payload)
                 raise ChildUnavailable("the child does not know every registered part")
@@ -718,6 +780,7 @@ def _child_main(conn, alive, job, limits, parts) -> None:
         conn.send(("parts", parts))
         return
     fn, args = pickle.loads(job)
+    _progress_conn.append(conn)
     threading.Thread(target=_exit_with_parent, args=(alive,), daemon=True).start()
     _broken.append(True)  # a child computes everything itself
     os.nice(19)  # the lowest priority: the event loop, the browser and the cheap work of other sessions come first
@@ -801,6 +864,8 @@ class ResultCache:
 #: the server-wide caches (72 MB at most together).  Cached results are compacted (node values at about 101
 #: nodes: fbr_core.results.compacted), so the default view's reference (250 h on 400 cells) holds 8 MB.
 RUNS = ResultCache(24e6, 32)
+#: the plant view's runs, outlet only (app.state.outlet_only)
+PLANT_RUNS = ResultCache(16e6, 64)
 REFERENCES = ResultCache(20e6, 8)
 #: one scheme of the comparison view measured against the reference (a SchemeError), keyed by its run_key
 SCHEMES = ResultCache(28e6, 32)
@@ -874,16 +939,21 @@ def compute_companions(s: Settings, max_states: int = COMPANION_MAX_STATES) -> d
     return out
 
 
-def _companion(sc: Settings, c: str) -> dict:
-    """``{c: result or message}`` (and ``{c}_failure`` when the loop broke down) for one companion run."""
+def _companion(sc: Settings, c: str, get=None) -> dict:
+    """``{c: result or message}`` (and ``{c}_failure`` when the loop broke down) for one companion run
+    (``get``: how the run is computed, by default :func:`cached_run`)."""
     try:
-        res = cached_run(sc)
+        res = (get or cached_run)(sc)
     except (InputError, SimulationError, SteadyStateError, np.linalg.LinAlgError, ValueError) as exc:
         return {c: describe_failure(exc)}
     if res.info.get("failure"):
         return {c: res, f"{c}_failure": f"broke down at t = {res.t[-1]:.4g} h: {res.info['failure']}"}
     return {c: res if res.is_finite() else "the solution is not finite"}
 
+
+#: run every design on the faithful plant too (the plant view); FBR_DASHBOARD_PLANT=0 switches it off on a server
+#: whose cores are scarce (it is one more heavy stage per change, in a child process)
+PLANT_VIEW = os.environ.get("FBR_DASHBOARD_PLANT", "1") != "0"
 
 #: the faithful plant every design is also shown on when the settings run the loop on the controller's own model
 #: (upwind2 on 400 cells puts the PI stability boundary within 0.02 % of 800 cells:
@@ -922,11 +992,55 @@ def compute_plant(s: Settings, on_run=None) -> dict:
         except _FAILURES as exc:
             out[c] = describe_failure(exc)
             continue
-        out.update(_companion(sc, c))
+        out.update(_companion(sc, c, plant_run))
         checkpoint()
         if on_run is not None:
             on_run(dict(out))
     return out
+
+
+def outlet_only(res: SimulationResult) -> SimulationResult:
+    """A copy of ``res`` that keeps the outlet node only (and the profiles at z = 0 and H): what the plant view
+    draws, in a few hundred kB where a 400-cell run compacted to 101 nodes holds 8 MB."""
+    ends = [0, res.z_fine.size - 1]
+    pair = (res.fixed_profile[:, :, ends].copy(), res.flowing_profile[:, :, ends].copy())
+    return replace(res, xi1=res.xi1[:, :, -1:].copy(), xi2=res.xi2[:, :, -1:].copy(),
+                   nodes=np.r_[res.nodes[0], res.nodes[-1]], z_fine=res.z_fine[ends].copy(),
+                   profiles=lambda: pair, signals=dict(res.signals),
+                   info={**res.info, "nodes_kept": f"the outlet of {res.xi2.shape[2]}"})
+
+
+def _plant_run_uncached(key: Settings) -> SimulationResult:
+    return outlet_only(_run_uncached(key))
+
+
+_PLANT_FAILED: collections.OrderedDict = collections.OrderedDict()  # run key -> the exception it raised (64 last)
+_PLANT_LOCK = threading.Lock()
+
+
+def plant_run(s: Settings) -> SimulationResult:
+    """A run of the plant view: ``run(s)`` through its own cache (:data:`PLANT_RUNS`), outlet only; a run that
+    failed fails again at once (a design unstable on the plant can take seconds to drive S negative)."""
+    key = run_key(s)
+    with _PLANT_LOCK:
+        failed = _PLANT_FAILED.get(key)
+    if failed is not None:
+        raise failed
+    try:
+        return PLANT_RUNS.get(key, lambda: budgeted(key, _plant_run_uncached, key))
+    except (SimulationError, SteadyStateError, np.linalg.LinAlgError) as exc:
+        with _PLANT_LOCK:
+            _PLANT_FAILED[key] = exc
+            while len(_PLANT_FAILED) > 64:
+                _PLANT_FAILED.popitem(last=False)
+        raise
+
+
+@functools.lru_cache(maxsize=32)
+def plant_verdicts(sp: Settings) -> dict:
+    """:func:`compute_verdicts` of the plant view's settings, kept for the 32 most recent (a press back to a value
+    seen before costs nothing; each is about a second of dense eigenproblems on 800 states)."""
+    return compute_verdicts(sp)
 
 
 #: largest state count for which the dense zero-dynamics and closed-loop eigenproblems are solved

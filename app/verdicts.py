@@ -108,7 +108,7 @@ def plant_html(s: Settings, label: str, checks: dict | None, runs: dict) -> str:
     parts = [f"<b>On the faithful plant ({_esc(label)})</b>, the controllers unchanged (designed on their own "
              "model):"]
     if checks is None:
-        parts.append("closed-loop verdicts: computing ...")
+        parts.append(f"computing the runs and the closed-loop verdicts on the plant ({len(runs)} runs so far) ...")
     else:
         after = checks.get("closed_loop_after", {})
         for c, v in checks.get("closed_loop", {}).items():

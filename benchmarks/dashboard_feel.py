@@ -7,9 +7,10 @@ and measures, all on the page's ``performance.now()`` clock:
   settled page.  *Busy* is the sum of the main thread's long tasks (a ``PerformanceObserver`` on
   ``longtask``: tasks over 50 ms) after the press until the model's view has settled; *data* is when the
   ``outlet`` source first holds the new run; *settled* is the last change of the model's view (every model
-  but the plant view's ``outlet_plant`` and verdicts and the status line) or the end of the long task it
-  caused, whichever is later; *plant* is when ``outlet_plant`` first holds a run of the new setting (its
-  runs come later, by design).  Each press waits until the whole page has been quiet for 1.5 s.
+  but the status line, before the plant view's first change: what follows that is the plant's) or the end
+  of the long task it caused, whichever is later; *plant* is when ``outlet_plant`` first holds a run of the new setting (its
+  runs come later, by design).  Each press waits until the plant view is done and the whole page has been
+  quiet for 1.5 s.
 * **a drag**: the handle dragged with the mouse across ``--drag-px`` pixels in 2 s (40 moves); *frames* is
   the number of times the ``outlet`` data changed between the press of the button and its release, and the
   final value of the slider is checked against the settings of the run on the page.
@@ -46,7 +47,7 @@ INIT = """
 window.__lt = [];
 new PerformanceObserver(list => { for (const e of list.getEntries()) window.__lt.push([e.startTime, e.duration]); })
   .observe({type: 'longtask', buffered: true});
-window.__changes = []; window.__outlet = []; window.__apart = []; window.__plant = [];
+window.__changes = []; window.__outlet = []; window.__apart = []; window.__plant = []; window.__plantv = [];
 window.__hook = () => {
   const d = window.Bokeh && Bokeh.documents[0];
   if (!d || window.__hooked) return !!window.__hooked;
@@ -55,10 +56,12 @@ window.__hook = () => {
   window.__hooked = true;
   // the plant view's own changes (its source, its verdicts) and the status line come after the model's view has
   // settled: they are timed apart
-  const apart = (m) => !!m && (m.name === 'outlet_plant' || (m.css_classes || []).some(
-    c => c === 'fbr-verdicts-plant' || c === 'fbr-status'));
+  const plant = (m) => !!m && (m.name === 'outlet_plant' || (m.css_classes || []).includes('fbr-verdicts-plant'));
+  const apart = (m) => !!m && (m.css_classes || []).includes('fbr-status');
   d.on_change((e) => { const t = performance.now();
-    for (const x of (e.events || [e])) (apart(x.model) ? window.__apart : window.__changes).push(t); }, true);
+    for (const x of (e.events || [e])) {
+      if (plant(x.model)) window.__plantv.push(t);
+      (plant(x.model) || apart(x.model) ? window.__apart : window.__changes).push(t); } }, true);
   const p = d.get_model_by_name('outlet_plant');
   if (p) p.connect(p.properties.data.change, () => window.__plant.push(performance.now()));
   o.connect(o.properties.data.change, () => window.__outlet.push(performance.now()));
@@ -72,18 +75,24 @@ READY = ("() => [...Bokeh.documents[0]._all_models.values()].some(m => m.css_cla
 #: [settled: the last change of the model's view or the end of a long task it caused, busy ms after t0 until then,
 #:  long tasks, first outlet change after t0, outlet changes, first plant data after t0, last change of any kind]
 SINCE = """(t0) => {
-  const changes = window.__changes.filter(c => c > t0);
+  // what follows the plant view's first change after t0 is the plant's (its figure's ranges, its redraws)
+  const pv = window.__plantv.filter(c => c > t0);
+  const cut = pv.length ? Math.min(...pv) : Infinity;
+  const changes = window.__changes.filter(c => c > t0 && c < cut);
   const last = changes.length ? Math.max(...changes) : t0;
-  const lt = window.__lt.filter(([s, d]) => s + d > t0 && s <= last + 50);
+  const lt = window.__lt.filter(([s, d]) => s + d > t0 && s <= last + 50 && s < cut);
   const busy = lt.reduce((a, [s, d]) => a + d - Math.max(0, t0 - s), 0);
   const settled = Math.max(last, ...lt.map(([s, d]) => s + d));
   const outlet = window.__outlet.filter(c => c > t0);
   const plant = window.__plant.filter(c => c > t0);
   const all = window.__lt.filter(([s, d]) => s + d > t0).map(([s, d]) => s + d)
-    .concat(changes, window.__apart.filter(c => c > t0));
+    .concat(window.__changes.filter(c => c > t0), window.__apart.filter(c => c > t0));
   return [settled, busy, lt.length, outlet.length ? outlet[0] : null, outlet.length, plant.length ? plant[0] : null,
           all.length ? Math.max(...all) : t0];
 }"""
+#: the plant view has all its runs and verdicts (or there is none)
+PLANT_DONE = ("() => { const m = [...Bokeh.documents[0]._all_models.values()].find(m => m.css_classes &&"
+              " m.css_classes.includes('fbr-verdicts-plant')); return !m || !(m.text || '').includes('computing') }")
 VALUE = ("(cls) => { const m = [...Bokeh.documents[0]._all_models.values()]"
          ".find(m => m.css_classes && m.css_classes.includes(cls)); return m ? m.value : null }")
 
@@ -101,7 +110,7 @@ def _quiet(page, t0: float, quiet_ms: float = 1500, timeout_s: float = 120) -> l
     while True:
         figures = page.evaluate(SINCE, t0)
         now = page.evaluate("() => performance.now()")
-        if now - figures[-1] >= quiet_ms or time.monotonic() > deadline:
+        if (now - figures[-1] >= quiet_ms and page.evaluate(PLANT_DONE)) or time.monotonic() > deadline:
             return figures
         page.wait_for_timeout(200)
 

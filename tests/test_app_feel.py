@@ -16,6 +16,11 @@ from fbr_core.experiment.scenarios import SCENARIOS
 
 pytestmark = pytest.mark.browser
 
+#: the plant view has all its runs and verdicts
+PLANT_DONE = ("() => [...Bokeh.documents[0]._all_models.values()].some(m => m.css_classes &&"
+              " m.css_classes.includes('fbr-verdicts-plant') && (m.text || '').includes('faithful plant') &&"
+              " !(m.text || '').includes('computing'))")
+
 #: counts the outlet source's data changes from the moment it is armed
 ARM = ("() => { const o = Bokeh.documents[0].get_model_by_name('outlet'); window.__n = 0;"
        " if (!window.__armed) { window.__armed = true; o.connect(o.properties.data.change, () => window.__n++); } }")
@@ -41,7 +46,7 @@ def _shows_run_of(s, lam: float) -> None:
 def test_the_default_view_shows_each_design_on_the_model_and_on_the_faithful_plant(session):  # noqa: F811
     s = session()
     s.page.wait_for_function(FILLED, arg="outlet_plant", timeout=120000)
-    s.wait_ready(timeout=120000)  # after the plant's runs and verdicts
+    s.page.wait_for_function(PLANT_DONE, timeout=120000)  # the plant's runs and verdicts
     # the adaptive law on the plant, as fbr_core computes it: it breaks down at about 38 h (SPEC section 8)
     plant = _expected(**FAITHFUL_PLANT)
     on_plant = _finite(s.data("outlet_plant", "S_out_adaptive"))
@@ -111,4 +116,43 @@ def test_the_hidden_views_are_built_when_opened_and_render_correctly(session):  
     assert s.data("outlet", "t")[-1] == pytest.approx(cfg.t_end)
     canvases = page.evaluate(BY_CLASS, "fbr-verdicts-closed-loop")
     assert canvases and "minimum phase" in canvases[0]["text"]
+    s.check_clean()
+
+
+#: the page position (px) of the data point (x, y) on the map figure
+MAP_XY = ("([x, y]) => { const m = [...Bokeh.documents[0]._all_models.values()].find(m => m.type === 'Figure' &&"
+          " m.title && (m.title.text || '').includes('stability')); const v = Bokeh.index.find_one(m);"
+          " const r = v.canvas_view.el.getBoundingClientRect();"
+          " return [r.left + v.frame.x_scale.compute(x), r.top + v.frame.y_scale.compute(y)] }")
+
+
+def test_the_map_view_marks_the_point_and_a_click_sets_the_two_controls(session):  # noqa: F811
+    from fbr_core.experiment.verdicts import closed_loop_verdict_of
+
+    s = session("?scenario=fig5&controller=pi&Ts=0.5&Kp=0.00177&Ti=6.26")
+    s.open_tab("Map: closed-loop stability", source="map")
+    cols = {c: s.data("map", c) for c in ("x", "y", "stable", "unstable")}
+    assert len(cols["x"]) == 400
+    assert s.data("map_point", "x") == pytest.approx([0.00177]) and s.data("map_point", "y") == pytest.approx([6.26])
+    assert "of 400 points stable" in s.models("fbr-map-note")[0]["text"]
+    # two cells against the dense eigenvalue verdict computed here, on the same plant
+    base = replace(SCENARIOS["fig5"].settings(), controller="pi", Ts=0.5, **FAITHFUL_PLANT)
+    stable = [i for i, v in enumerate(cols["stable"]) if v == 1.0]
+    unstable = [i for i, v in enumerate(cols["stable"]) if v == 0.0]
+    assert stable and unstable
+    for i in (stable[len(stable) // 2], unstable[len(unstable) // 2]):
+        v = closed_loop_verdict_of(replace(base, Kp=cols["x"][i], Ti=cols["y"][i]))
+        assert v.stable == bool(cols["stable"][i]), (cols["x"][i], cols["y"][i])
+    # a click on an unstable cell takes its two values
+    i = unstable[len(unstable) // 2]
+    x, y = s.page.evaluate(MAP_XY, [cols["x"][i], cols["y"][i]])
+    s.page.mouse.click(x, y)
+    # the controls take the cell's values (to the slider's decimals), the link too, and the marker moves there
+    s.page.wait_for_function("(kp) => { const q = new URLSearchParams(window.location.search);"
+                             " return Math.abs(Number(q.get('Kp')) / kp - 1) < 1e-6 }", arg=cols["x"][i],
+                             timeout=30000)
+    assert s.value("Kp") == pytest.approx(cols["x"][i]) and s.value("Ti") == pytest.approx(cols["y"][i])
+    s.page.wait_for_function("([x, y]) => { const p = Bokeh.documents[0].get_model_by_name('map_point').data;"
+                             " return Math.abs(p.x[0] / x - 1) < 1e-6 && Math.abs(p.y[0] / y - 1) < 1e-6 }",
+                             arg=[cols["x"][i], cols["y"][i]], timeout=30000)
     s.check_clean()

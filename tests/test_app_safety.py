@@ -382,7 +382,11 @@ def test_a_heavy_session_leaves_a_light_one_within_twice_its_idle_figures(browse
     used 0.97 cores; the server's CPU idle 1.7 s after the close; RSS 152 MB at the start, 225 MB at the end.
     With the heavy run in the server's threads instead (FBR_DASHBOARD_CHILDREN=0): 3.98 -> 5.51 s and
     0.48 -> 0.78 s (1.6x), idle 3.3 s after the close."""
-    env = {**os.environ, "MALLOC_ARENA_MAX": "2", "OPENBLAS_NUM_THREADS": "1"}
+    # without the plant view: it gives the light session a heavy stage of its own after every press (in a child
+    # that queues for the one slot behind the heavy session's), so the CPU after the close and the heavy run's end
+    # would measure the light session's own plant runs; with it the key press was 0.25 -> 0.35 s (1.38x) and the
+    # first plot 2.45 -> 3.85 s (1.57x)
+    env = {**os.environ, "MALLOC_ARENA_MAX": "2", "OPENBLAS_NUM_THREADS": "1", "FBR_DASHBOARD_PLANT": "0"}
     with open(tmp_path / "server.log", "w") as fh, served_app(stdout=fh, env=env) as srv:
         m = measure_heavy_beside_light(browser, srv)
         if m["loaded_key_s"] > 2 * m["idle_key_s"] or m["loaded_first_plot_s"] > 2 * m["idle_first_plot_s"]:
@@ -395,8 +399,4 @@ def test_a_heavy_session_leaves_a_light_one_within_twice_its_idle_figures(browse
     assert m["loaded_first_plot_s"] <= 2 * m["idle_first_plot_s"], m
     assert m["cpu_idle_after_close_s"] <= 5.0, m
     assert m["rss_after_close_mb"] - m["rss_baseline_mb"] < 200.0, m
-    if m["loaded_key_s"] > 2 * m["idle_key_s"]:
-        # not met since the GMV and MPC companions came: on the CI machine 0.36 -> 1.14 s (3.2x) over twelve presses
-        # a side; reported, not hidden (issue 16 stays open on this point)
-        pytest.xfail(f"a key press took {m['loaded_key_s']:.2f} s beside the heavy session, "
-                     f"{m['loaded_key_s'] / m['idle_key_s']:.1f}x its idle {m['idle_key_s']:.2f} s (the goal: 2x)")
+    assert m["loaded_key_s"] <= 2 * m["idle_key_s"], m
