@@ -525,10 +525,15 @@ class Dashboard(pn.viewable.Viewer):
                                    stylesheets=[_STATUS_CSS])
         self.cl_verdicts = _TextBox(["fbr-verdicts-closed-loop"])
         self.cl_table = _TextBox(["fbr-table", "fbr-performance"])
-        self.player = pn.widgets.Player(name="time index", start=0, end=1, value=0, interval=120,
-                                        loop_policy="once", show_loop_controls=False, css_classes=["fbr-time"],
-                                        width=420)
+        self.player = pn.widgets.DiscretePlayer(name="time (h)", options=[0.0], value=0.0, interval=120,
+                                                loop_policy="once", show_loop_controls=False,
+                                                css_classes=["fbr-time"], width=420)
         self.player.param.watch(self._on_time, "value")
+        self.overlay_times = pn.widgets.TextInput(name="overlaid instants (h), as in Fig. 6", value="0, 40, 250",
+                                                  css_classes=["fbr-overlay"], width=300)
+        # a text field's change may arrive outside the document's lock: the update goes through the event loop
+        self.overlay_times.param.watch(lambda event: self._to_ui(self._update_overlay), "value")
+        self.overlay_note = _TextBox(["fbr-overlay-note"])
         self.cmp_table = _TextBox(["fbr-table", "fbr-comparison"])
         self.cmp_verdicts = _TextBox(["fbr-verdicts-comparison"])
         cl = P.closed_loop
@@ -553,10 +558,10 @@ class Dashboard(pn.viewable.Viewer):
         self.map_view = None  # app.mapview.MapFigure, made when the view first opens
         self._map_for = None  # (settings without the two mapped keys, keys) of the map on the page
         self._builders[_MAP_TAB] = self._build_map_view
-        self._tab_boxes = {0: [self.cl_verdicts, self.cl_table, self.plant_verdicts],
+        self._tab_boxes = {0: [self.cl_verdicts, self.cl_table, self.plant_verdicts], 1: [self.overlay_note],
                            _COMPARISON_TAB: [self.cmp_table, self.cmp_verdicts], _MAP_TAB: [self.map_note]}
         if self._live():
-            for box in (*self._tab_boxes[_COMPARISON_TAB], *self._tab_boxes[_MAP_TAB]):
+            for box in (*self._tab_boxes[1], *self._tab_boxes[_COMPARISON_TAB], *self._tab_boxes[_MAP_TAB]):
                 box.show(False)
         self.tabs = pn.Tabs(("Closed loop", self.tab_closed), ("Profiles", self.tab_profiles),
                             ("Collocation vs finite differences", self.tab_compare),
@@ -569,7 +574,7 @@ class Dashboard(pn.viewable.Viewer):
     def _build_profiles_view(self):
         pr = self.plots.profiles
         self.tab_profiles.objects = [
-            self.player,
+            pn.Row(self.player, self.overlay_times, self.overlay_note),
             pn.Row(pn.pane.Bokeh(pr["S"], sizing_mode="stretch_width"),
                    pn.pane.Bokeh(pr["X"], sizing_mode="stretch_width"), sizing_mode="stretch_width"),
             pn.pane.Bokeh(pr["heatmap"], sizing_mode="stretch_width")]
@@ -662,9 +667,18 @@ class Dashboard(pn.viewable.Viewer):
         r = self.state.result
         if r is None:
             return
-        k = int(np.clip(event.new, 0, r.t.size - 1))
+        k = time_index(r, float(event.new))
         self._t_view = float(r.t[k])
         self.plots.update_profile(r, k)
+
+    def _update_overlay(self):
+        """The profiles at the overlaid instants of the text field (hours between the run's first and last)."""
+        r = self.state.result
+        if r is None:
+            return
+        times, bad = _overlay_times(self.overlay_times.value, float(r.t[0]), float(r.t[-1]))
+        self.plots.update_overlay(r, times)
+        self.overlay_note.object = html.escape(bad)
 
     def _set_quietly(self, widget, value):
         self._syncing = True
@@ -1017,14 +1031,17 @@ class Dashboard(pn.viewable.Viewer):
         else:
             P.update_outlet(r, s.controller, {})
         P.update_heatmap(r)
-        k = time_index(r, self._t_view if self._t_view is not None else r.t[-1])
+        times = _player_times(r)
+        wanted = self._t_view if self._t_view is not None else float(r.t[-1])
         self._syncing = True
         try:
-            self.player.param.update(end=r.t.size - 1, step=max(1, round((r.t.size - 1) / 250)), value=k)
+            self.player.param.update(options=times, value=min(times, key=lambda t: abs(t - wanted)))
         finally:
             self._syncing = False
+        k = time_index(r, self.player.value)
         self._t_view = float(r.t[k])
         P.update_profile(r, k)
+        self._update_overlay()
 
     def _apply_companions(self, gen, companions, checks, perf):
         if self._stale(gen):
@@ -1053,6 +1070,37 @@ class Dashboard(pn.viewable.Viewer):
             return
         self.plots.update_comparison(cmp_)
         self.cmp_table.object = verdicts.comparison_html(cmp_)
+
+
+#: most instants overlaid on the profiles
+_MAX_OVERLAYS = 6
+
+
+def _player_times(r) -> list:
+    """The player's instants (h): about 250 of the run's output times, the first and the last among them."""
+    step = max(1, round((r.t.size - 1) / 250))
+    idx = sorted({*range(0, r.t.size, step), r.t.size - 1})
+    return [round(float(r.t[i]), 9) for i in idx]
+
+
+def _overlay_times(text: str, first: float, last: float) -> tuple[list, str]:
+    """The instants (h) of the overlay field and a note on what was left out (not a number, outside the run)."""
+    times, bad = [], []
+    for part in (p.strip() for p in text.replace(";", ",").split(",")):
+        if not part:
+            continue
+        try:
+            t = float(part)
+        except ValueError:
+            bad.append(part[:20])
+            continue
+        if math.isfinite(t) and first <= t <= last and len(times) < _MAX_OVERLAYS:
+            times.append(t)
+        else:
+            bad.append(part[:20])
+    note = (f"left out: {', '.join(bad)} (give up to {_MAX_OVERLAYS} times in hours between {first:g} and "
+            f"{last:g}, separated by commas)") if bad else ""
+    return times, note
 
 
 def _on_map(data, point) -> bool:

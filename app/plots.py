@@ -6,7 +6,7 @@ owns the figures and their named ``ColumnDataSource`` objects; updating a
 view only ever assigns ``source.data`` (and a few ranges or spans), never
 a new figure.  Source names the tests read: ``outlet`` (t, S_out, ...), ``outlet_plant`` (the same columns, on the
 faithful plant),
-``profile`` (z, S, X), ``nodes``, ``heatmap``, ``compare``,
+``profile`` (z, S, X), ``profile_overlay`` (one line per overlaid instant), ``nodes``, ``heatmap``, ``compare``,
 ``spectrum_collocation``, ``spectrum_fd``, ``spectrum_zero``.
 """
 
@@ -22,7 +22,7 @@ from bokeh.plotting import figure
 from fbr_core.control.base import CONTROLLERS
 from fbr_core.results import SimulationResult
 
-__all__ = ["CONTROLLER_COLORS", "CONTROLLER_NAMES", "OUTLET_COLUMNS", "Plots", "comparison_data", "display_order",
+__all__ = ["CONTROLLER_COLORS", "CONTROLLER_NAMES", "OUTLET_COLUMNS", "Plots", "comparison_data", "display_order", "overlay_data",
            "heatmap_data", "nodes_data", "outlet_columns", "outlet_data", "profile_data", "spectrum_data"]
 
 
@@ -139,6 +139,27 @@ def profile_data(result: SimulationResult, k: int) -> dict:
     return {"z": result.z_fine, "S": result.flowing_profile[k, 0, :], "X": result.fixed_profile[k, 0, :]}
 
 
+#: colours of the overlaid instants
+_OVERLAY_COLORS = ("#7f7f7f", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22")
+
+
+def overlay_data(result: SimulationResult | None, times) -> dict:
+    """Columns of the ``profile_overlay`` source: one line per instant of ``times`` (h, at the nearest output
+    time): ``zs`` (m), ``S`` and ``X`` (g/l) through the interpolant, ``t`` (h), ``label`` and ``color``."""
+    cols = {"zs": [], "S": [], "X": [], "t": [], "label": [], "color": []}
+    if result is None:
+        return cols
+    for i, t in enumerate(times):
+        k = time_index(result, t)
+        cols["zs"].append(result.z_fine)
+        cols["S"].append(result.flowing_profile[k, 0, :])
+        cols["X"].append(result.fixed_profile[k, 0, :])
+        cols["t"].append(float(result.t[k]))
+        cols["label"].append(f"t = {result.t[k]:.4g} h")
+        cols["color"].append(_OVERLAY_COLORS[i % len(_OVERLAY_COLORS)])
+    return cols
+
+
 def nodes_data(result: SimulationResult, k: int) -> dict:
     """Columns of the ``nodes`` source: the node positions with S (the inlet included) and X (not at z = 0)."""
     S = np.concatenate([[result.inlet[k, 0]], result.xi2[k, 0, :]])
@@ -206,6 +227,8 @@ class Plots:
                                              name="outlet_plant")
         self.profile = ColumnDataSource({"z": np.zeros(0), "S": np.zeros(0), "X": np.zeros(0)}, name="profile")
         self.nodes = ColumnDataSource({"z": np.zeros(0), "S": np.zeros(0), "X": np.zeros(0)}, name="nodes")
+        #: the profiles at the overlaid instants (one line each: z, S, X, t in h, label, colour)
+        self.overlay = ColumnDataSource(overlay_data(None, []), name="profile_overlay")
         self.heatmap = ColumnDataSource({"image": [np.zeros((1, 1))], "x": [0.0], "y": [0.0], "dw": [1.0],
                                          "dh": [1.0]}, name="heatmap")
         self.compare = ColumnDataSource({k: np.zeros(0) for k in ("t", "S_ref", "S_colloc", "S_fd", "err_colloc",
@@ -275,10 +298,14 @@ class Plots:
     def _build_profiles(self):
         fS = _fig("Substrate S(z) at the chosen time", "z (m)", "S (g COD/l)", height=300)
         fS.line("z", "S", source=self.profile, color="#1f77b4", line_width=2, legend_label="Lagrange interpolant")
+        fS.multi_line("zs", "S", source=self.overlay, color="color", line_dash="dashed", line_width=1.5,
+                      legend_field="label")
         fS.scatter("z", "S", source=self.nodes, size=9, color="#ff7f0e", legend_label="nodes")
         _legend(fS)
         fX = _fig("Biomass X(z) at the chosen time", "z (m)", "X (g VSS/l)", x_range=fS.x_range, height=300)
         fX.line("z", "X", source=self.profile, color="#2ca02c", line_width=2, legend_label="interpolant")
+        fX.multi_line("zs", "X", source=self.overlay, color="color", line_dash="dashed", line_width=1.5,
+                      legend_field="label")
         fX.scatter("z", "X", source=self.nodes, size=9, color="#ff7f0e", legend_label="nodes")
         _legend(fX)
         x_range, y_range = self.heatmap_ranges
@@ -350,6 +377,9 @@ class Plots:
         self._profile_titles = (f"Substrate S(z) at t = {t:.4g} h", f"Biomass X(z) at t = {t:.4g} h")
         if self._profiles is not None:
             self._profiles["S"].title.text, self._profiles["X"].title.text = self._profile_titles
+
+    def update_overlay(self, result: SimulationResult, times):
+        self.overlay.data = overlay_data(result, times)
 
     def update_comparison(self, cmp_):
         self.compare.data = comparison_data(cmp_)

@@ -156,3 +156,23 @@ def test_the_map_view_marks_the_point_and_a_click_sets_the_two_controls(session)
                              " return Math.abs(p.x[0] / x - 1) < 1e-6 && Math.abs(p.y[0] / y - 1) < 1e-6 }",
                              arg=[cols["x"][i], cols["y"][i]], timeout=30000)
     s.check_clean()
+
+
+def test_the_profiles_run_in_hours_and_overlay_the_instants_of_fig6(session):  # noqa: F811
+    s = session()
+    s.open_tab("Profiles")
+    s.page.wait_for_function(FILLED, arg="profile_overlay", timeout=30000)
+    assert s.value("time") == pytest.approx(250.0)  # the player's value is the time shown, in hours
+    run = _expected()
+    assert s.data("profile_overlay", "t") == pytest.approx([0.0, 40.0, 250.0])
+    shown = s.page.evaluate("() => Bokeh.documents[0].get_model_by_name('profile_overlay').data.S.map(a => Array.from(a))")
+    for t, S in zip((0.0, 40.0, 250.0), shown):
+        k = int(np.searchsorted(run.t, t))
+        assert np.allclose(S, run.flowing_profile[k, 0, :], rtol=0, atol=1e-9)
+    field = s.page.locator(".fbr-overlay input")
+    field.fill("0, 40, abc")
+    field.press("Enter")
+    s.page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('profile_overlay').data.t.length === 2",
+                             timeout=30000)
+    assert "left out: abc" in s.models("fbr-overlay-note")[0]["text"]
+    s.check_clean()
