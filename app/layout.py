@@ -58,6 +58,7 @@ from .state import (
     THREAD_SECONDS,
     DashboardState,
     available,
+    background,
     compute_companions,
     compute_comparison,
     compute_main,
@@ -820,8 +821,10 @@ class Dashboard(pn.viewable.Viewer):
         """Stage 2b: every controller on the faithful plant, shown as each run comes, then their verdicts."""
         label = plant_label(s)
         self._to_ui(self._apply_plant_note, gen, s, label)
-        runs = compute_plant(s, on_run=lambda so_far: self._to_ui(self._apply_plant, gen, s, label, so_far, None))
-        checks = plant_verdicts(plant_settings(s))
+        with background():
+            runs = compute_plant(s, on_run=lambda so_far: self._to_ui(self._apply_plant, gen, s, label, so_far,
+                                                                      None))
+            checks = plant_verdicts(plant_settings(s))
         checkpoint()
         self._to_ui(self._apply_plant, gen, s, label, runs, checks)
 
@@ -904,7 +907,7 @@ class Dashboard(pn.viewable.Viewer):
                 self._to_ui(self._busy_for, gen, f"stability map: {done} of {total} points ...")
 
         try:
-            with progress_to(progress):
+            with progress_to(progress), background():
                 result = computed(THREAD_SECONDS + 1, mapview.compute_map, s, n, None, 1.0, report_progress)
         except (InputError, SimulationError) as exc:
             self._to_ui(self._apply_map_note, gen, f"No map: {describe_failure(exc)}")

@@ -560,6 +560,9 @@ _context: list = []
 _broken: list = []  # not empty once a child could not be started
 _start_lock = threading.Lock()
 _slots = threading.BoundedSemaphore(MAX_CHILDREN)
+#: the children of the stages behind a view (the plant view, the map) have their own slot: a main run never
+#: waits for them (they run at the lowest priority, so they take what the main work leaves of the cores)
+_background_slots = threading.BoundedSemaphore(1)
 
 
 @contextmanager
@@ -667,13 +670,25 @@ def in_child(fn, *args):
     The child exits by itself when this process dies.  At most
     :data:`MAX_CHILDREN` compute at once; the others wait for a slot.
     """
-    while not _slots.acquire(timeout=0.05):
+    slots = _background_slots if getattr(_job, "background", False) else _slots
+    while not slots.acquire(timeout=0.05):
         if withdrawn():
             raise Cancelled("withdrawn")
     try:
         return _in_child(fn, args)
     finally:
-        _slots.release()
+        slots.release()
+
+
+@contextmanager
+def background():
+    """Within the block, this thread's child computations take the background slot (see :func:`in_child`)."""
+    previous = getattr(_job, "background", False)
+    _job.background = True
+    try:
+        yield
+    finally:
+        _job.background = previous
 
 
 def _in_child(fn, args):
