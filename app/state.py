@@ -587,14 +587,19 @@ _progress_conn: list = []  # in a child: the pipe its progress goes back through
 
 
 @contextmanager
-def progress_to(callback):
-    """Within the block, :func:`report_progress` in this thread (or in a child it starts) calls ``callback``."""
-    previous = getattr(_job, "progress", None)
-    _job.progress = callback
+def _job_setting(name: str, value, default=None):
+    """Within the block, this thread's ``_job.<name>`` is ``value`` (the previous value afterwards)."""
+    previous = getattr(_job, name, default)
+    setattr(_job, name, value)
     try:
         yield
     finally:
-        _job.progress = previous
+        setattr(_job, name, previous)
+
+
+def progress_to(callback):
+    """Within the block, :func:`report_progress` in this thread (or in a child it starts) calls ``callback``."""
+    return _job_setting("progress", callback)
 
 
 def report_progress(done: int, total: int) -> None:
@@ -680,15 +685,9 @@ def in_child(fn, *args):
         slots.release()
 
 
-@contextmanager
 def background():
     """Within the block, this thread's child computations take the background slot (see :func:`in_child`)."""
-    previous = getattr(_job, "background", False)
-    _job.background = True
-    try:
-        yield
-    finally:
-        _job.background = previous
+    return _job_setting("background", True, False)
 
 
 def _in_child(fn, args):
