@@ -45,6 +45,7 @@ from fbr_core.errors import Cancelled, InputError, SimulationError
 from fbr_core.experiment.build import preset_of, state_count, steady_profile_of
 from fbr_core.experiment.scenarios import SCENARIOS
 from fbr_core.experiment.settings import FIELDS
+from fbr_core.results import SimulationResult
 from fbr_core.studies.compare import FD_SCHEMES, REFERENCE_N
 
 from . import state as app_state
@@ -326,6 +327,7 @@ class Dashboard(pn.viewable.Viewer):
         self._workers = {}  # "main": the run the user waits for; "background": the stages behind it (made on use)
         self._syncing = False
         self._t_view = None  # time (h) shown by the profiles view
+        self._plant_result = None  # the plant view's run of the settings' own controller (thinned), if any
         self._compared = 0  # generation whose comparison is on the page
         #: every design is also run on the faithful plant (app.state.plant_settings); off outside a served page,
         #: where tests build dashboards by the dozen
@@ -336,6 +338,7 @@ class Dashboard(pn.viewable.Viewer):
         self._layout = self._build_layout()
         self._queue = collections.deque()
         if not self._live():  # a dashboard outside a served page (the tests) has every view at once
+            self._complete_closed_view()
             for index in list(self._builders):
                 self._open_view(index)
         if self._live():
@@ -361,9 +364,11 @@ class Dashboard(pn.viewable.Viewer):
             pn.state.onload(self.schedule)
 
     def _on_load(self):
-        """The page is up: from now on a lost connection means it was closed; the address bar shows the settings
-        (a change the browser sees: the query of a refused link is replaced)."""
+        """The page is up: the rest of the closed-loop view goes in; from now on a lost connection means it was
+        closed; the address bar shows the settings (a change the browser sees: the query of a refused link is
+        replaced)."""
         self._loaded = True
+        self._complete_closed_view()
         self._update_url()
 
     def _shutdown(self, session_context):
@@ -449,39 +454,45 @@ class Dashboard(pn.viewable.Viewer):
 
     def _build_cards(self):
         """One card per control group (:data:`app.state.GROUPS`): a select per choice, a slider per ``ui``."""
-        self.controls, self.cards, self._card_widgets = {}, [], []
-        for title, keys in GROUPS:
-            ws = []
-            for key in keys:
-                if not available(key) or (SPECS[key].kind != "choice" and key not in CONTROLS):
-                    continue
-                self.controls[key] = self._make_widget(key)
-                ws.append(self.controls[key])
-            if ws:
-                collapsed = title in COLLAPSED_GROUPS
-                # a collapsed card of a served page gets its widgets when first opened: until then they cost the
-                # page nothing
-                lazy = collapsed and self._live()
-                card = pn.Card(*([] if lazy else ws), title=title, collapsed=collapsed, sizing_mode="stretch_width")
-                if lazy:
-                    card.param.watch(partial(self._on_card, card, ws), "collapsed")
-                self.cards.append(card)
-                self._card_widgets.append(ws)
+        self.controls, self.cards, self._card_keys = {}, [], []
         self._preset_keys = model_field_keys()
+        for title, group in GROUPS:
+            keys = [k for k in group if available(k) and (SPECS[k].kind == "choice" or k in CONTROLS)]
+            if not keys:
+                continue
+            collapsed = title in COLLAPSED_GROUPS
+            card = pn.Card(title=title, collapsed=collapsed, sizing_mode="stretch_width")
+            # a collapsed card of a served page gets its widgets when first opened: until then they cost neither
+            # the server nor the page anything
+            if collapsed and self._live():
+                card.param.watch(partial(self._on_card, card, keys), "collapsed")
+            else:
+                self._fill_card(card, keys)
+            self.cards.append(card)
+            self._card_keys.append(keys)
         self._sync_visibility()
 
-    @staticmethod
-    def _on_card(card, widgets, event):
+    def _fill_card(self, card, keys):
+        for key in keys:
+            self.controls[key] = w = self._make_widget(key)
+            w.visible = self._shown(key)
+        card.objects = [self.controls[key] for key in keys]
+
+    def _on_card(self, card, keys, event):
         if not event.new and not card.objects:
-            card.objects = widgets
+            self._fill_card(card, keys)
+
+    def _shown(self, key) -> bool:
+        """Whether ``key``'s control shows: a model preset's field only while that preset is selected."""
+        model = self.state.values.get("model", self.state.settings.model)
+        return key not in self._preset_keys or model in self._preset_keys[key]
 
     def _sync_visibility(self):
         """Show a model preset's fields only while that preset is selected (a card with none shown hides)."""
-        model = self.state.values.get("model", self.state.settings.model)
         for key, w in self.controls.items():
-            w.visible = key not in self._preset_keys or model in self._preset_keys[key]
-        for card, widgets in zip(self.cards, self._card_widgets):
-            card.visible = any(w.visible for w in widgets)
+            w.visible = self._shown(key)
+        for card, keys in zip(self.cards, self._card_keys):
+            card.visible = any(self._shown(k) for k in keys)
 
     def _build_widgets(self):
         self._build_cards()
@@ -535,21 +546,17 @@ class Dashboard(pn.viewable.Viewer):
         # a text field's change may arrive outside the document's lock: the update goes through the event loop
         self.overlay_times.param.watch(lambda event: self._to_ui(self._update_overlay), "value")
         self.overlay_note = _TextBox(["fbr-overlay-note"])
+        self.plant_profile_note = _TextBox(["fbr-plant-profile-note"])
         self.cmp_table = _TextBox(["fbr-table", "fbr-comparison"])
         self.cmp_verdicts = _TextBox(["fbr-verdicts-comparison"])
         cl = P.closed_loop
         self.plant_verdicts = _TextBox(["fbr-verdicts-plant"])
-        self.tab_closed = pn.Column(
-            self.cl_verdicts,
-            pn.Row(pn.pane.Bokeh(cl["S"], sizing_mode="stretch_width"),
-                   pn.pane.Bokeh(cl["S_plant"], sizing_mode="stretch_width"), sizing_mode="stretch_width"),
-            self.plant_verdicts,
-            pn.Row(pn.pane.Bokeh(cl["F"], sizing_mode="stretch_width"),
-                   pn.pane.Bokeh(cl["Sin"], sizing_mode="stretch_width"), sizing_mode="stretch_width"),
-            self.cl_table,
-            pn.Row(pn.pane.Bokeh(cl["rho"], sizing_mode="stretch_width"),
-                   pn.pane.Bokeh(cl["Z"], sizing_mode="stretch_width"), sizing_mode="stretch_width"),
-            sizing_mode="stretch_width", name="Closed loop")
+        # the first screen is the outlet on the model and on the plant; the rest of the view follows once the page
+        # is up (_complete_closed_view), so that the first plot does not wait for it
+        self._outlets = pn.Row(pn.pane.Bokeh(cl["S"], sizing_mode="stretch_width"),
+                               pn.Spacer(sizing_mode="stretch_width", height=cl["S"].height),
+                               sizing_mode="stretch_width")
+        self.tab_closed = pn.Column(self.cl_verdicts, self._outlets, sizing_mode="stretch_width", name="Closed loop")
         # the other views are built when first opened (their sources are kept up to date meanwhile)
         self.tab_profiles = pn.Column(sizing_mode="stretch_width", name="Profiles")
         self.tab_compare = pn.Column(sizing_mode="stretch_width", name="Collocation vs finite differences")
@@ -559,7 +566,8 @@ class Dashboard(pn.viewable.Viewer):
         self.map_view = None  # app.mapview.MapFigure, made when the view first opens
         self._map_for = None  # (settings without the two mapped keys, keys) of the map on the page
         self._builders[_MAP_TAB] = self._build_map_view
-        self._tab_boxes = {0: [self.cl_verdicts, self.cl_table, self.plant_verdicts], 1: [self.overlay_note],
+        self._tab_boxes = {0: [self.cl_verdicts, self.cl_table, self.plant_verdicts],
+                           1: [self.overlay_note, self.plant_profile_note],
                            _COMPARISON_TAB: [self.cmp_table, self.cmp_verdicts], _MAP_TAB: [self.map_note]}
         if self._live():
             for box in (*self._tab_boxes[1], *self._tab_boxes[_COMPARISON_TAB], *self._tab_boxes[_MAP_TAB]):
@@ -572,10 +580,38 @@ class Dashboard(pn.viewable.Viewer):
         # which only that view shows, is computed when it is open
         self.tabs.param.watch(self._on_tab, "active")
 
+    def _complete_closed_view(self):
+        """The closed-loop view beyond the model's outlet: the plant's outlet (in the place kept for it), the plant's
+        verdicts, F(t) and Sin(t), the performance table and the adaptive law's estimates (a card whose figures are
+        made when first opened, on a served page)."""
+        if len(self.tab_closed.objects) > 2:
+            return
+        self._outlets[1] = pn.pane.Bokeh(self.plots.plant_figure(), sizing_mode="stretch_width")
+        sig = self.plots.signals()
+        live = self._live()
+        estimates = pn.Card(title="The adaptive law's estimates: rho_hat(t), and Z_hat(t) against the true Z",
+                            collapsed=live, sizing_mode="stretch_width", css_classes=["fbr-estimates"])
+        if live:
+            estimates.param.watch(partial(self._on_estimates, estimates), "collapsed")
+        else:
+            self._on_estimates(estimates)
+        self.tab_closed.extend([
+            self.plant_verdicts,
+            pn.Row(pn.pane.Bokeh(sig["F"], sizing_mode="stretch_width"),
+                   pn.pane.Bokeh(sig["Sin"], sizing_mode="stretch_width"), sizing_mode="stretch_width"),
+            self.cl_table, estimates])
+
+    def _on_estimates(self, card, event=None):
+        if (event is None or not event.new) and not card.objects:
+            est = self.plots.estimates()
+            card.objects = [pn.Row(pn.pane.Bokeh(est["rho"], sizing_mode="stretch_width"),
+                                   pn.pane.Bokeh(est["Z"], sizing_mode="stretch_width"), sizing_mode="stretch_width")]
+
     def _build_profiles_view(self):
         pr = self.plots.profiles
         self.tab_profiles.objects = [
             pn.Row(self.player, self.overlay_times, self.overlay_note),
+            self.plant_profile_note,
             pn.Row(pn.pane.Bokeh(pr["S"], sizing_mode="stretch_width"),
                    pn.pane.Bokeh(pr["X"], sizing_mode="stretch_width"), sizing_mode="stretch_width"),
             pn.pane.Bokeh(pr["heatmap"], sizing_mode="stretch_width")]
@@ -671,6 +707,12 @@ class Dashboard(pn.viewable.Viewer):
         k = time_index(r, float(event.new))
         self._t_view = float(r.t[k])
         self.plots.update_profile(r, k)
+        self._update_profile_plant()
+
+    def _update_profile_plant(self):
+        """The faithful plant's profile at the profiles view's time, under the settings' own controller."""
+        self.plant_profile_note.object = html.escape(self.plots.update_profile_plant(self._plant_result,
+                                                                                     self._t_view))
 
     def _update_overlay(self):
         """The profiles at the overlaid instants of the text field (hours between the run's first and last)."""
@@ -836,6 +878,9 @@ class Dashboard(pn.viewable.Viewer):
         if self._stale(gen):
             return
         self.plots.update_outlet_plant(runs, s.controller, label)
+        own = runs.get(s.controller)
+        self._plant_result = own if isinstance(own, SimulationResult) else None
+        self._update_profile_plant()
         self.plant_verdicts.object = verdicts.plant_html(plant_settings(s), label, checks, runs)
 
     def _comparison(self, gen, s, fd):
@@ -1044,6 +1089,8 @@ class Dashboard(pn.viewable.Viewer):
         k = time_index(r, self.player.value)
         self._t_view = float(r.t[k])
         P.update_profile(r, k)
+        self._plant_result = None  # the plant's profile comes back with the plant view's run of these settings
+        self._update_profile_plant()
         self._update_overlay()
 
     def _apply_companions(self, gen, companions, checks, perf):

@@ -139,6 +139,9 @@ def profile_data(result: SimulationResult, k: int) -> dict:
     return {"z": result.z_fine, "S": result.flowing_profile[k, 0, :], "X": result.fixed_profile[k, 0, :]}
 
 
+#: colour of the faithful plant's profile
+_PLANT_COLOR = "#d62728"
+
 #: colours of the overlaid instants
 _OVERLAY_COLORS = ("#7f7f7f", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22")
 
@@ -214,8 +217,9 @@ def _legend(f):
 class Plots:
     """Every figure and data source of one session (build once, then update the data).
 
-    The sources are made at once and always hold the newest data; the figures of the profiles and comparison
-    views are built when first asked for (:attr:`profiles`, :attr:`comparison`), i.e. when the view opens.
+    The sources are made at once and always hold the newest data; of the figures only the model's outlet is made
+    at once (the first screen), the others when first asked for (:meth:`plant_figure`, :meth:`signals`,
+    :meth:`estimates`, :attr:`profiles`, :attr:`comparison`), i.e. when the page or the view opens.
     """
 
     def __init__(self):
@@ -227,6 +231,9 @@ class Plots:
                                              name="outlet_plant")
         self.profile = ColumnDataSource({"z": np.zeros(0), "S": np.zeros(0), "X": np.zeros(0)}, name="profile")
         self.nodes = ColumnDataSource({"z": np.zeros(0), "S": np.zeros(0), "X": np.zeros(0)}, name="nodes")
+        #: the faithful plant's profile at the chosen time, under the settings' own controller
+        self.profile_plant = ColumnDataSource({"z": np.zeros(0), "S": np.zeros(0), "X": np.zeros(0)},
+                                              name="profile_plant")
         #: the profiles at the overlaid instants (one line each: z, S, X, t in h, label, colour)
         self.overlay = ColumnDataSource(overlay_data(None, []), name="profile_overlay")
         self.heatmap = ColumnDataSource({"image": [np.zeros((1, 1))], "x": [0.0], "y": [0.0], "dw": [1.0],
@@ -239,6 +246,7 @@ class Plots:
         self.time_marker = Span(location=0.0, dimension="height", line_color="white", line_width=2,
                                 line_dash="dashed")
         self.heatmap_ranges = (Range1d(0, 1), Range1d(0, 1))
+        self._plant_title = "The same designs on the faithful plant"
         self._build_closed_loop()
         self._profiles = self._comparison = None
         self._profile_titles = ("Substrate S(z) at the chosen time", "Biomass X(z) at the chosen time")
@@ -259,6 +267,8 @@ class Plots:
 
     # ---- closed loop
     def _build_closed_loop(self):
+        """The outlet on the model: the first screen's figure (the rest: :meth:`plant_figure`, :meth:`signals`,
+        :meth:`estimates`, built when the page asks for them)."""
         src = self.outlet
         fs = _fig("Outlet substrate S(t) against the setpoint S*", "t (h)", "S_out (g COD/l)", height=300)
         for c in self.controllers:
@@ -268,31 +278,56 @@ class Plots:
         fs.add_tools(HoverTool(tooltips=[("t", "@t{0.00} h"), ("S_out", "@S_out{0.0000}"), ("S*", "@S_star{0.0000}")],
                                mode="vline", renderers=[fs.renderers[0]]))
         _legend(fs)
-        # its own ranges: a plant run arriving must not redraw the model's figures (shared ranges would)
-        fp = _fig("The same designs on the faithful plant", "t (h)", "S_out (g COD/l)", height=300)
-        for c in self.controllers:
-            spec = CONTROLLERS[c]
-            fp.line("t", f"S_out_{c}", source=self.outlet_plant, color=spec.color, line_width=2,
-                    legend_label=spec.label)
-        fp.line("t", "S_star", source=self.outlet_plant, color="black", line_dash="dashed", line_width=1.5,
-                legend_label="S*")
-        _legend(fp)
-        ff = _fig("Flow rate F(t)", "t (h)", "F (m^3/h)", x_range=fs.x_range, height=220)
-        for c in self.controllers:
-            spec = CONTROLLERS[c]
-            ff.line("t", f"F_{c}", source=src, color=spec.color, line_width=2, legend_label=spec.label)
-        _legend(ff)
-        fin = _fig("Inlet substrate Sin(t) (the disturbance)", "t (h)", "Sin (g COD/l)", x_range=fs.x_range, height=180)
-        fin.line("t", "Sin", source=src, color="#2ca02c", line_width=2)
-        frho = _fig("Estimated rho(t) (adaptive)", "t (h)", "rho_hat (l/g/h)", x_range=fs.x_range, height=220)
-        frho.line("t", "rho_hat", source=src, color=_ESTIMATE_COLOR, line_width=2)
-        fz = _fig("Observer: Z_hat(t) against the true Z = S_out + k1 X_out", "t (h)", "Z (g/l)", x_range=fs.x_range,
-                  height=220)
-        fz.line("t", "Z_true", source=src, color="black", line_width=2, legend_label="Z (true)")
-        fz.line("t", "Z_hat", source=src, color=_ESTIMATE_COLOR, line_width=2, line_dash="dashed",
-                legend_label="Z_hat")
-        _legend(fz)
-        self.closed_loop = {"S": fs, "S_plant": fp, "F": ff, "Sin": fin, "rho": frho, "Z": fz}
+        self.closed_loop = {"S": fs}
+
+    def plant_figure(self):
+        """The outlet of the same designs on the faithful plant (built on first call)."""
+        cl = self.closed_loop
+        if "S_plant" not in cl:
+            # its own ranges: a plant run arriving must not redraw the model's figures (shared ranges would)
+            fp = _fig(self._plant_title, "t (h)", "S_out (g COD/l)", height=300)
+            for c in self.controllers:
+                spec = CONTROLLERS[c]
+                fp.line("t", f"S_out_{c}", source=self.outlet_plant, color=spec.color, line_width=2,
+                        legend_label=spec.label)
+            fp.line("t", "S_star", source=self.outlet_plant, color="black", line_dash="dashed", line_width=1.5,
+                    legend_label="S*")
+            _legend(fp)
+            cl["S_plant"] = fp
+        return cl["S_plant"]
+
+    def signals(self) -> dict:
+        """The flow rate F(t) and the disturbance Sin(t), on the outlet's time axis (built on first call)."""
+        cl = self.closed_loop
+        if "F" not in cl:
+            x_range = cl["S"].x_range
+            ff = _fig("Flow rate F(t)", "t (h)", "F (m^3/h)", x_range=x_range, height=220)
+            for c in self.controllers:
+                spec = CONTROLLERS[c]
+                ff.line("t", f"F_{c}", source=self.outlet, color=spec.color, line_width=2, legend_label=spec.label)
+            _legend(ff)
+            fin = _fig("Inlet substrate Sin(t) (the disturbance)", "t (h)", "Sin (g COD/l)", x_range=x_range,
+                       height=180)
+            fin.line("t", "Sin", source=self.outlet, color="#2ca02c", line_width=2)
+            cl.update(F=ff, Sin=fin)
+        return {k: cl[k] for k in ("F", "Sin")}
+
+    def estimates(self) -> dict:
+        """The adaptive law's estimate rho_hat(t) and its observer's Z_hat(t) against the true Z (built on first
+        call)."""
+        cl = self.closed_loop
+        if "rho" not in cl:
+            x_range = cl["S"].x_range
+            frho = _fig("Estimated rho(t) (adaptive)", "t (h)", "rho_hat (l/g/h)", x_range=x_range, height=220)
+            frho.line("t", "rho_hat", source=self.outlet, color=_ESTIMATE_COLOR, line_width=2)
+            fz = _fig("Observer: Z_hat(t) against the true Z = S_out + k1 X_out", "t (h)", "Z (g/l)",
+                      x_range=x_range, height=220)
+            fz.line("t", "Z_true", source=self.outlet, color="black", line_width=2, legend_label="Z (true)")
+            fz.line("t", "Z_hat", source=self.outlet, color=_ESTIMATE_COLOR, line_width=2, line_dash="dashed",
+                    legend_label="Z_hat")
+            _legend(fz)
+            cl.update(rho=frho, Z=fz)
+        return {k: cl[k] for k in ("rho", "Z")}
 
     # ---- profiles
     def _build_profiles(self):
@@ -301,12 +336,16 @@ class Plots:
         fS.multi_line("zs", "S", source=self.overlay, color="color", line_dash="dashed", line_width=1.5,
                       legend_field="label")
         fS.scatter("z", "S", source=self.nodes, size=9, color="#ff7f0e", legend_label="nodes")
+        fS.line("z", "S", source=self.profile_plant, color=_PLANT_COLOR, line_width=2, line_dash="dotdash",
+                legend_label="faithful plant")
         _legend(fS)
         fX = _fig("Biomass X(z) at the chosen time", "z (m)", "X (g VSS/l)", x_range=fS.x_range, height=300)
         fX.line("z", "X", source=self.profile, color="#2ca02c", line_width=2, legend_label="interpolant")
         fX.multi_line("zs", "X", source=self.overlay, color="color", line_dash="dashed", line_width=1.5,
                       legend_field="label")
         fX.scatter("z", "X", source=self.nodes, size=9, color="#ff7f0e", legend_label="nodes")
+        fX.line("z", "X", source=self.profile_plant, color=_PLANT_COLOR, line_width=2, line_dash="dotdash",
+                legend_label="faithful plant")
         _legend(fX)
         x_range, y_range = self.heatmap_ranges
         fH = _fig("S(t, z) (g COD/l)", "t (h)", "z (m)", height=300, x_range=x_range, y_range=y_range)
@@ -357,7 +396,9 @@ class Plots:
             data = outlet_data(results[first], first, results, self.controllers)
             data["S_out"], data["F"] = _nan(data["t"].size), _nan(data["t"].size)
         self.outlet_plant.data = data
-        self.closed_loop["S_plant"].title.text = f"The same designs on the faithful plant ({label})"
+        self._plant_title = f"The same designs on the faithful plant ({label})"
+        if "S_plant" in self.closed_loop:
+            self.closed_loop["S_plant"].title.text = self._plant_title
 
     def update_heatmap(self, result: SimulationResult):
         data = heatmap_data(result)
@@ -377,6 +418,19 @@ class Plots:
         self._profile_titles = (f"Substrate S(z) at t = {t:.4g} h", f"Biomass X(z) at t = {t:.4g} h")
         if self._profiles is not None:
             self._profiles["S"].title.text, self._profiles["X"].title.text = self._profile_titles
+
+    def update_profile_plant(self, result: SimulationResult | None, t: float | None) -> str:
+        """The plant's profile at its output time nearest to ``t`` (h); empty without a plant run, or after the
+        end of a run that broke down, which the returned text says (else "")."""
+        empty = {"z": np.zeros(0), "S": np.zeros(0), "X": np.zeros(0)}
+        if result is None or t is None:
+            self.profile_plant.data = empty
+            return ""
+        if t > result.t[-1] + 1e-9 * (1.0 + abs(t)):
+            self.profile_plant.data = empty
+            return f"The plant's run ends at t = {result.t[-1]:.4g} h: no plant profile at t = {t:.4g} h."
+        self.profile_plant.data = profile_data(result, time_index(result, t))
+        return ""
 
     def update_overlay(self, result: SimulationResult, times):
         self.overlay.data = overlay_data(result, times)

@@ -878,8 +878,8 @@ class ResultCache:
 #: the server-wide caches (72 MB at most together).  Cached results are compacted (node values at about 101
 #: nodes: fbr_core.results.compacted), so the default view's reference (250 h on 400 cells) holds 8 MB.
 RUNS = ResultCache(24e6, 32)
-#: the plant view's runs, outlet only (app.state.outlet_only)
-PLANT_RUNS = ResultCache(16e6, 64)
+#: the plant view's runs, thinned (app.state.thinned: the outlet, and the profiles at 41 points of z)
+PLANT_RUNS = ResultCache(24e6, 64)
 REFERENCES = ResultCache(20e6, 8)
 #: one scheme of the comparison view measured against the reference (a SchemeError), keyed by its run_key
 SCHEMES = ResultCache(28e6, 32)
@@ -1001,6 +1001,8 @@ def compute_plant(s: Settings, on_run=None) -> dict:
     for c in order:
         try:
             sc = replace(sp, controller=c)
+            if not CONTROLLERS[c].closed_loop:  # the open loop runs the model: here, the plant's
+                sc = build.plant_as_model(sc)
         except Cancelled:
             raise
         except _FAILURES as exc:
@@ -1013,19 +1015,25 @@ def compute_plant(s: Settings, on_run=None) -> dict:
     return out
 
 
-def outlet_only(res: SimulationResult) -> SimulationResult:
-    """A copy of ``res`` that keeps the outlet node only (and the profiles at z = 0 and H): what the plant view
-    draws, in a few hundred kB where a 400-cell run compacted to 101 nodes holds 8 MB."""
-    ends = [0, res.z_fine.size - 1]
-    pair = (res.fixed_profile[:, :, ends].copy(), res.flowing_profile[:, :, ends].copy())
+#: points of z at which the plant view keeps its runs' profiles (evenly spaced, both ends included)
+PLANT_PROFILE_POINTS = 41
+
+
+def thinned(res: SimulationResult, points: int = PLANT_PROFILE_POINTS) -> SimulationResult:
+    """A copy of ``res`` that keeps the outlet node and the profiles at ``points`` evenly spaced points of its
+    fine grid (both ends included): what the plant view draws, in under a MB where a 400-cell run compacted to 101
+    nodes holds 8 MB."""
+    keep = np.unique(np.round(np.linspace(0, res.z_fine.size - 1, min(points, res.z_fine.size))).astype(int))
+    pair = (res.fixed_profile[:, :, keep].copy(), res.flowing_profile[:, :, keep].copy())
     return replace(res, xi1=res.xi1[:, :, -1:].copy(), xi2=res.xi2[:, :, -1:].copy(),
-                   nodes=np.r_[res.nodes[0], res.nodes[-1]], z_fine=res.z_fine[ends].copy(),
+                   nodes=np.r_[res.nodes[0], res.nodes[-1]], z_fine=res.z_fine[keep].copy(),
                    profiles=lambda: pair, signals=dict(res.signals),
-                   info={**res.info, "nodes_kept": f"the outlet of {res.xi2.shape[2]}"})
+                   info={**res.info, "nodes_kept": f"the outlet of {res.xi2.shape[2]}",
+                         "profile_points": f"{keep.size} of {res.z_fine.size}"})
 
 
 def _plant_run_uncached(key: Settings) -> SimulationResult:
-    return outlet_only(_run_uncached(key))
+    return thinned(_run_uncached(key))
 
 
 _PLANT_FAILED: collections.OrderedDict = collections.OrderedDict()  # run key -> the exception it raised (64 last)
@@ -1033,7 +1041,7 @@ _PLANT_LOCK = threading.Lock()
 
 
 def plant_run(s: Settings) -> SimulationResult:
-    """A run of the plant view: ``run(s)`` through its own cache (:data:`PLANT_RUNS`), outlet only; a run that
+    """A run of the plant view: ``run(s)`` through its own cache (:data:`PLANT_RUNS`), thinned; a run that
     failed fails again at once (a design unstable on the plant can take seconds to drive S negative)."""
     key = run_key(s)
     with _PLANT_LOCK:

@@ -11,7 +11,7 @@ import pytest
 from test_app_browser import BY_CLASS, FILLED, HAS_SOURCE, browser, server, session  # noqa: F401
 
 from app.state import FAITHFUL_PLANT, run_key
-from fbr_core.experiment.runner import run_closed_loop
+from fbr_core.experiment.runner import run, run_closed_loop
 from fbr_core.experiment.scenarios import SCENARIOS
 
 pytestmark = pytest.mark.browser
@@ -175,4 +175,41 @@ def test_the_profiles_run_in_hours_and_overlay_the_instants_of_fig6(session):  #
     s.page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('profile_overlay').data.t.length === 2",
                              timeout=30000)
     assert "left out: abc" in s.models("fbr-overlay-note")[0]["text"]
+    s.check_clean()
+
+
+def test_the_plant_profile_is_overlaid_on_the_models_and_ends_where_the_plant_run_does(session):  # noqa: F811
+    # the open loop runs to the end on the plant: its profile at the player's time (250 h) is overlaid
+    s = session("?scenario=fig5&controller=open")
+    s.page.wait_for_function(PLANT_DONE, timeout=120000)
+    s.open_tab("Profiles")
+    s.page.wait_for_function(FILLED, arg="profile_plant", timeout=30000)
+    fig5 = SCENARIOS["fig5"].settings()
+    assert FAITHFUL_PLANT == {"plant": "upwind2", "plant_N": 400}
+    plant = run(run_key(replace(fig5, controller="open", method="upwind2", N=400)))  # the open loop of the plant
+    z, S, X = (np.array(s.data("profile_plant", c)) for c in ("z", "S", "X"))
+    assert z[0] == 0.0 and z[-1] == pytest.approx(plant.z_fine[-1]) and 20 <= z.size <= 41
+    # at the outlet: the plant run's own outlet at 250 h; inside: fbr_core's profile of the plant at those z
+    assert S[-1] == pytest.approx(plant.S_out[-1], abs=1e-9)
+    k = np.searchsorted(plant.z_fine, z)
+    assert np.allclose(plant.z_fine[k], z, rtol=0, atol=1e-12)
+    assert np.allclose(S, plant.flowing_profile[-1, 0, k], rtol=0, atol=1e-9)
+    assert np.allclose(X, plant.fixed_profile[-1, 0, k], rtol=0, atol=1e-9)
+    # and it is the plant's, not the model's (they differ by 1.2 %), in the plant's outlet too
+    model = run(run_key(replace(fig5, controller="open")))
+    assert abs(S[-1] - model.S_out[-1]) > 1e-3
+    assert np.allclose(_finite(s.data("outlet_plant", "S_out_open")), plant.S_out, rtol=0, atol=1e-9)
+    assert s.models("fbr-plant-profile-note")[0]["text"] == ""
+    s.check_clean()
+
+
+def test_after_a_plant_run_breaks_down_its_profile_is_absent_and_the_page_says_until_when(session):  # noqa: F811
+    s = session()  # the adaptive law breaks down on the plant at about 38 h; the player shows 250 h
+    s.page.wait_for_function(PLANT_DONE, timeout=120000)
+    s.open_tab("Profiles")
+    s.page.wait_for_function("() => ([...Bokeh.documents[0]._all_models.values()].find(m => m.css_classes &&"
+                             " m.css_classes.includes('fbr-plant-profile-note')) || {}).text", timeout=30000)
+    end = _expected(**FAITHFUL_PLANT).t[-1]
+    assert f"ends at t = {end:.4g} h" in s.models("fbr-plant-profile-note")[0]["text"]
+    assert len(s.data("profile_plant", "z")) == 0
     s.check_clean()

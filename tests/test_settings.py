@@ -62,3 +62,18 @@ def test_json_round_trip_and_malformed_json_position():
         settings_from_json('{"p": 4,\n "alpha": }')
     with pytest.raises(InputError, match="JSON object"):
         settings_from_json("[1, 2]")
+
+
+def test_plant_as_model_puts_the_plant_scheme_its_fields_and_its_dispersion_in_the_models_place():
+    from fbr_core.experiment.build import plant_as_model
+    from fbr_core.experiment.scenarios import SCENARIOS
+
+    replace = dataclasses.replace
+    s = SCENARIOS["fig5"].settings()
+    assert plant_as_model(s) is s  # plant = same: the model is the plant
+    on = plant_as_model(replace(s, plant="collocation", plant_p=7, plant_alpha=1.0, plant_beta=1.0))
+    assert (on.method, on.p, on.alpha, on.beta, on.plant, on.Dax) == ("collocation", 7, 1.0, 1.0, "same", 0.0)
+    assert plant_as_model(replace(s, method="upwind1", Dax=0.01, plant="upwind2")).Dax == 0.01  # auto: the bed's
+    up = plant_as_model(replace(s, plant="upwind2", plant_N=400, plant_Dax=0.05, N=20))
+    assert (up.method, up.N, up.Dax) == ("upwind2", 400, 0.05)
+    assert (up.p, up.alpha, up.beta) == (s.p, s.alpha, s.beta)  # the model's own fields stay (unused)

@@ -73,6 +73,16 @@ def system_of(s: Settings, method: str | None = None, **params) -> DiscreteSyste
     return DiscreteSystem(network_of(s), scheme_of(s, method, **params))
 
 
+def plant_as_model(s: Settings) -> Settings:
+    """The settings whose model is ``s``'s plant: its scheme, its fields and its dispersion (``plant = same``:
+    ``s`` itself).  A run without a controller (the open loop) simulates the model; this is that run on the plant.
+    """
+    if s.plant == "same":
+        return s
+    return dataclasses.replace(s, method=s.plant, plant="same", Dax=plant_dispersion(s),
+                               **SCHEMES[s.plant].params(s, PLANT_PREFIX))
+
+
 def plant_of(s: Settings) -> DiscreteSystem:
     """The plant's discretisation (``plant = same``: the controller's model)."""
     if s.plant == "same":
