@@ -70,6 +70,7 @@ from .state import (
     controllers,
     describe_failure,
     model_field_keys,
+    peclet_note,
     plant_label,
     plant_settings,
     plant_verdicts,
@@ -95,6 +96,10 @@ _ALERT_CSS = """
 .fbr-alert-warning { color: #664d03; background: #fff3cd; border-color: #ffe69c; }
 .fbr-alert-info { color: #055160; background: #cff4fc; border-color: #9eeaf9; }
 """
+
+
+#: the Péclet number under the dispersion sliders
+_PE_CSS = ":host { font-size: 12px; color: #555; margin-top: -6px; }"
 
 
 #: the status line and its busy mark (a CSS animation: no model changes while it spins)
@@ -142,6 +147,9 @@ def _quick(s, seconds: float) -> bool:
 
 #: the control groups shown collapsed when the page opens
 COLLAPSED_GROUPS = ("Model", "Plant", "Run", "GMV (discrete)", "MPC", "Digital implementation and flow bounds")
+
+#: the dispersion coefficients whose Péclet number shows beside their slider
+_PECLET_KEYS = ("Dax", "plant_Dax")
 
 #: index of the comparison view among the tabs
 _COMPARISON_TAB = 2
@@ -454,7 +462,7 @@ class Dashboard(pn.viewable.Viewer):
 
     def _build_cards(self):
         """One card per control group (:data:`app.state.GROUPS`): a select per choice, a slider per ``ui``."""
-        self.controls, self.cards, self._card_keys = {}, [], []
+        self.controls, self.cards, self._card_keys, self._peclet = {}, [], [], {}
         self._preset_keys = model_field_keys()
         for title, group in GROUPS:
             keys = [k for k in group if available(k) and (SPECS[k].kind == "choice" or k in CONTROLS)]
@@ -473,10 +481,22 @@ class Dashboard(pn.viewable.Viewer):
         self._sync_visibility()
 
     def _fill_card(self, card, keys):
+        objects = []
         for key in keys:
             self.controls[key] = w = self._make_widget(key)
             w.visible = self._shown(key)
-        card.objects = [self.controls[key] for key in keys]
+            objects.append(w)
+            if key in _PECLET_KEYS:  # the Péclet number the dispersion coefficient makes, beside its slider
+                self._peclet[key] = pn.pane.HTML(html.escape(peclet_note(self.state.settings, key)),
+                                                 css_classes=[f"fbr-pe-{key}"], sizing_mode="stretch_width",
+                                                 stylesheets=[_PE_CSS])
+                objects.append(self._peclet[key])
+        card.objects = objects
+
+    def _update_peclet(self):
+        s = self.state.settings
+        for key, pane in self._peclet.items():
+            pane.object = html.escape(peclet_note(s, key))
 
     def _on_card(self, card, keys, event):
         if not event.new and not card.objects:
@@ -758,6 +778,7 @@ class Dashboard(pn.viewable.Viewer):
             self._token = token = CancelToken()
         s, fd = self.state.settings, self.state.fd_scheme
         self._update_url()
+        self._update_peclet()
         text = self._busy_text(s)
         if self._live():
             # a text change re-lays the page out in the browser (100-300 ms): only say "busy" when it is

@@ -263,7 +263,8 @@ def plant_label(s: Settings) -> str:
 
 
 def cell_color(stable: float, unstable: float) -> str:
-    """The colour of one cell: :data:`STABLE_COLOR`, a red of :data:`UNSTABLE_COLORS` by count, or :data:`FAILED_COLOR`."""
+    """The colour of one cell: :data:`STABLE_COLOR`, a red of :data:`UNSTABLE_COLORS` by count, or
+    :data:`FAILED_COLOR`."""
     if not (np.isfinite(stable) and np.isfinite(unstable)):
         return FAILED_COLOR
     if stable:

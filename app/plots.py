@@ -22,7 +22,8 @@ from bokeh.plotting import figure
 from fbr_core.control.base import CONTROLLERS
 from fbr_core.results import SimulationResult
 
-__all__ = ["CONTROLLER_COLORS", "CONTROLLER_NAMES", "OUTLET_COLUMNS", "Plots", "comparison_data", "display_order", "overlay_data",
+__all__ = ["CONTROLLER_COLORS", "CONTROLLER_NAMES", "OUTLET_COLUMNS", "Plots", "comparison_data", "display_order",
+           "overlay_data",
            "heatmap_data", "nodes_data", "outlet_columns", "outlet_data", "profile_data", "spectrum_data"]
 
 

@@ -68,8 +68,9 @@ from fbr_core.experiment import verdicts as core_verdicts
 from fbr_core.experiment.budget import Budget, check_budget, estimate
 from fbr_core.experiment.runner import run, run_closed_loop, spectrum_of
 from fbr_core.experiment.scenarios import SCENARIOS
-from fbr_core.experiment.settings import FIELDS, GROUP_ORDER, PLANT_PREFIX, Settings
+from fbr_core.experiment.settings import FIELDS, GROUP_ORDER, PLANT_PREFIX, Settings, plant_dispersion
 from fbr_core.model.base import MODELS
+from fbr_core.model.dispersion import peclet
 from fbr_core.results import SimulationResult, compacted
 from fbr_core.spatial.base import SCHEMES as SCHEME_REGISTRY
 from fbr_core.studies.compare import (
@@ -919,7 +920,8 @@ def compute_main(s: Settings) -> MainOutcome:
         failure = (f"The closed loop broke down at t = {res.t[-1]:.4g} h: {failure}. The plots show the run up to "
                    "the failure: this is not a working design.")
     notes = tuple(n for n in (thinning_note(s),) if n)
-    return MainOutcome(s, res, spec, error="", warnings=notes + _bound_warnings(s, res), elapsed=time.perf_counter() - start,
+    return MainOutcome(s, res, spec, error="", warnings=notes + _bound_warnings(s, res),
+                       elapsed=time.perf_counter() - start,
                        failure=failure)
 
 
@@ -978,6 +980,18 @@ FAITHFUL_PLANT = {"plant": "upwind2", "plant_N": 400}
 def plant_settings(s: Settings) -> Settings:
     """The settings of the plant view: ``s`` on :data:`FAITHFUL_PLANT`, or ``s`` itself when it names a plant."""
     return s if s.plant != "same" else replace(s, **FAITHFUL_PLANT)
+
+
+def peclet_note(s: Settings, key: str = "Dax") -> str:
+    """The Péclet number ``Pe = (F0/A) H / Dax`` of the bed (``key="Dax"``) or of the plant (``"plant_Dax"``), at
+    the nominal flow F0, as the text shown beside that slider."""
+    plant = key == PLANT_PREFIX + "Dax"
+    Dax = plant_dispersion(s) if plant else s.Dax
+    whose = "plant: " if plant else ""
+    auto = " (auto: the Dax of the bed)" if plant and s.plant_Dax is None else ""
+    if Dax == 0:
+        return f"{whose}Pe = inf: plug flow, as in the paper{auto}"
+    return f"{whose}Pe = (F0/A) H / Dax = {peclet(s.F0, s.A, s.H, Dax):.4g} at F0{auto}"
 
 
 def plant_label(s: Settings) -> str:

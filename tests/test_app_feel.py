@@ -165,7 +165,8 @@ def test_the_profiles_run_in_hours_and_overlay_the_instants_of_fig6(session):  #
     assert s.value("time") == pytest.approx(250.0)  # the player's value is the time shown, in hours
     run = _expected()
     assert s.data("profile_overlay", "t") == pytest.approx([0.0, 40.0, 250.0])
-    shown = s.page.evaluate("() => Bokeh.documents[0].get_model_by_name('profile_overlay').data.S.map(a => Array.from(a))")
+    shown = s.page.evaluate("() => Bokeh.documents[0].get_model_by_name('profile_overlay').data.S"
+                            ".map(a => Array.from(a))")
     for t, S in zip((0.0, 40.0, 250.0), shown):
         k = int(np.searchsorted(run.t, t))
         assert np.allclose(S, run.flowing_profile[k, 0, :], rtol=0, atol=1e-9)
@@ -212,4 +213,19 @@ def test_after_a_plant_run_breaks_down_its_profile_is_absent_and_the_page_says_u
     end = _expected(**FAITHFUL_PLANT).t[-1]
     assert f"ends at t = {end:.4g} h" in s.models("fbr-plant-profile-note")[0]["text"]
     assert len(s.data("profile_plant", "z")) == 0
+    s.check_clean()
+
+
+def test_the_peclet_number_shows_beside_the_dispersion_slider_and_follows_it(session):  # noqa: F811
+    s = session("?scenario=fig5&method=upwind2&Dax=0.01")
+    s.open_cards()
+    # F0/A = 0.002/0.02 = 0.1 m/h, H = 1 m: Pe = 0.1 / 0.01 = 10
+    assert "Pe = (F0/A) H / Dax = 10 at F0" in s.models("fbr-pe-Dax")[0]["text"]
+    assert "plant: Pe = (F0/A) H / Dax = 10 at F0 (auto: the Dax of the bed)" in s.models("fbr-pe-plant_Dax")[0]["text"]
+    s.press("Dax")  # one step of 0.001 m^2/h: Pe = 0.1 / 0.011
+    s.page.wait_for_function("() => window.location.search.includes('Dax=0.011')", timeout=30000)
+    s.page.wait_for_function("() => [...Bokeh.documents[0]._all_models.values()].some(m => m.css_classes &&"
+                             " m.css_classes.includes('fbr-pe-Dax') && (m.text || '').includes('9.091'))",
+                             timeout=30000)
+    s.wait_ready(timeout=120000)
     s.check_clean()

@@ -312,3 +312,16 @@ def test_the_plant_view_runs_on_the_faithful_plant_unless_the_settings_name_one(
     assert plant_label(s) == "upwind2 N=400"
     named = replace(s, plant="upwind1", plant_N=200)
     assert plant_settings(named) is named and plant_label(named) == "upwind1 N=200"
+
+
+def test_the_peclet_number_beside_the_dispersion_sliders():
+    from app.state import peclet_note
+
+    s = SCENARIOS["fig5"].settings()
+    assert "Pe = inf: plug flow" in peclet_note(s) and "auto" in peclet_note(s, "plant_Dax")
+    # F0 = 0.002 m^3/h on A = 0.02 m^2 is 0.1 m/h; H = 1 m; Dax = 0.01 m^2/h: Pe = 0.1 * 1 / 0.01 = 10
+    d = replace(s, method="upwind2", Dax=0.01)
+    assert "Pe = (F0/A) H / Dax = 10 at F0" in peclet_note(d)
+    assert "plant: Pe = (F0/A) H / Dax = 10 at F0 (auto" in peclet_note(d, "plant_Dax")
+    own = replace(d, plant="upwind2", plant_Dax=0.002)
+    assert "plant: Pe = (F0/A) H / Dax = 50 at F0" in peclet_note(own, "plant_Dax")

@@ -30,7 +30,7 @@ from fbr_core.system import DiscreteSystem
 
 __all__ = ["preset_of", "digester_of", "network_of", "scheme_of", "system_of", "plant_of", "grid_of", "inlet_of",
            "inputs_of", "inlet_at_rest", "steady_profile_of", "initial_state", "newton_start", "setpoint_of",
-           "controller_of", "digital_of", "state_count", "simulated_system_spec"]
+           "controller_of", "digital_of", "state_count", "simulated_system_spec", "plant_as_model"]
 
 
 def preset_of(s: Settings):
@@ -177,7 +177,8 @@ def digital_of(s: Settings) -> Digital:
 
 
 def simulated_system_spec(s: Settings) -> tuple:
-    """(scheme spec, its field values) of the system a run of ``s`` integrates: the plant of a closed loop, else the model."""
+    """(scheme spec, its field values) of the system a run of ``s`` integrates: the plant of a closed loop, else
+    the model."""
     if CONTROLLERS[s.controller].closed_loop and s.plant != "same":
         spec = SCHEMES[s.plant]
         return spec, spec.params(s, PLANT_PREFIX)
