@@ -15,7 +15,8 @@ and measures, all on the page's ``performance.now()`` clock:
   the number of times the ``outlet`` data changed between the press of the button and its release, and the
   final value of the slider is checked against the settings of the run on the page.
 * **a burst**: ten presses 150 ms apart; *settled* is counted from the last press.
-* **page load**: navigation to the first plot with data, long tasks until then, and the document's models.
+* **page load** (``--loads``, 5 by default; ``--loads-only``): navigation to the first plot with data, long tasks
+  until then, and the document's models; the first load also fills the server's caches of the scenario.
 
 Run from the repository root::
 
@@ -123,15 +124,15 @@ def _new_page(browser, url):
     return page
 
 
-def measure(url: str, samples: int, key: str, drag_px: int) -> dict:
+def measure(url: str, samples: int, key: str, drag_px: int, loads_n: int = 5, loads_only: bool = False) -> dict:
     from playwright.sync_api import sync_playwright
 
     out: dict = {}
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=ARGS)
-        # page load, three times (the first also warms the server's caches of this scenario)
+        # page load, loads_n times (the first also warms the server's caches of this scenario)
         loads = []
-        for _ in range(3):
+        for _ in range(loads_n):
             page = _new_page(browser, url)
             first = page.evaluate("() => performance.now()")
             busy = page.evaluate(f"() => window.__lt.filter(([s, d]) => s < {first}).reduce((a, [s, d]) => a + d, 0)")
@@ -142,6 +143,9 @@ def measure(url: str, samples: int, key: str, drag_px: int) -> dict:
                           "settled_ms": last})
             page.close()
         out["load"] = loads
+        if loads_only:
+            browser.close()
+            return out
 
         page = _new_page(browser, url)
         page.wait_for_function(READY, timeout=120000)
@@ -199,6 +203,8 @@ def main(argv=None) -> int:
     ap.add_argument("--drag-px", type=int, default=120, help="pixels the drag moves the handle")
     ap.add_argument("--url", default=None, help="measure an already served dashboard at this address instead")
     ap.add_argument("--json", default=None, help="also write the figures to this file")
+    ap.add_argument("--loads", type=int, default=5, help="page loads (the first warms the server's caches)")
+    ap.add_argument("--loads-only", action="store_true", help="measure the page loads only")
     args = ap.parse_args(argv)
     proc = None
     if args.url is None:
@@ -218,14 +224,13 @@ def main(argv=None) -> int:
     else:
         url = args.url + args.query
     try:
-        r = measure(url, max(10, args.samples), args.key, args.drag_px)
+        r = measure(url, max(10, args.samples), args.key, args.drag_px, max(2, args.loads), args.loads_only)
     finally:
         if proc is not None:
             os.killpg(proc.pid, signal.SIGTERM)
             proc.wait(timeout=20)
     r["load_average"] = os.getloadavg()
     r["cores"] = os.cpu_count()
-    st = r["steps"]
 
     def _each(rows, k):
         return " ".join(f"{x[k]:.0f}" for x in rows)
@@ -234,21 +239,25 @@ def main(argv=None) -> int:
         vals = [x[k] for x in rows if x[k] is not None]
         return statistics.median(vals) if vals else float("nan")
 
-    print(f"slider step on {args.key} ({len(st)} isolated presses): busy median {med(st, 'busy_ms'):.0f} ms "
-          f"(each: {_each(st, 'busy_ms')}), data {med(st, 'data_ms'):.0f} ms, "
-          f"settled median {med(st, 'settled_ms'):.0f} ms (each: {_each(st, 'settled_ms')}); the plant's first "
-          f"curve after {med(st, 'plant_ms'):.0f} ms")
-    d = r["drag"]
-    print(f"2-s drag over {args.drag_px} px: {d['frames_during']} outlet updates during the drag, settled "
-          f"{d['settled_after_release_ms']:.0f} ms after release; slider {d['released_value']}, address {d['url']}")
-    b = r["burst"]
-    print(f"ten presses 150 ms apart: settled {b['settled_after_last_press_ms']:.0f} ms after the last, "
-          f"{b['outlet_changes']} outlet updates after it; slider {b['value']}, address {b['url']}")
+    if "steps" in r:
+        st = r["steps"]
+        print(f"slider step on {args.key} ({len(st)} isolated presses): busy median {med(st, 'busy_ms'):.0f} ms "
+              f"(each: {_each(st, 'busy_ms')}), data {med(st, 'data_ms'):.0f} ms, "
+              f"settled median {med(st, 'settled_ms'):.0f} ms (each: {_each(st, 'settled_ms')}); the plant's first "
+              f"curve after {med(st, 'plant_ms'):.0f} ms")
+        d = r["drag"]
+        print(f"2-s drag over {args.drag_px} px: {d['frames_during']} outlet updates during the drag, settled "
+              f"{d['settled_after_release_ms']:.0f} ms after release; slider {d['released_value']}, "
+              f"address {d['url']}")
+        b = r["burst"]
+        print(f"ten presses 150 ms apart: settled {b['settled_after_last_press_ms']:.0f} ms after the last, "
+              f"{b['outlet_changes']} outlet updates after it; slider {b['value']}, address {b['url']}")
     ld = r["load"]
-    print(f"page load: first plot with data median {med(ld, 'first_plot_ms'):.0f} ms "
-          f"({_each(ld, 'first_plot_ms')}), long tasks before it "
-          f"{med(ld, 'busy_before_first_plot_ms'):.0f} ms, {ld[-1]['models']} Bokeh models, settled "
-          f"{med(ld, 'settled_ms'):.0f} ms")
+    print(f"page load: first plot with data median {med(ld, 'first_plot_ms'):.0f} ms over {len(ld)} loads, "
+          f"{med(ld[1:], 'first_plot_ms'):.0f} ms over the {len(ld) - 1} after the first "
+          f"({_each(ld, 'first_plot_ms')}),"
+          f" long tasks before it {med(ld, 'busy_before_first_plot_ms'):.0f} ms, {ld[-1]['models']} Bokeh models at "
+          f"first plot, settled {med(ld, 'settled_ms'):.0f} ms")
     la = r["load_average"]
     print(f"load average (1, 5, 15 min): {la[0]:.2f} {la[1]:.2f} {la[2]:.2f} on {r['cores']} cores")
     if args.json:

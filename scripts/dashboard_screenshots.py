@@ -20,6 +20,10 @@ ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-f
 READY = ("() => window.Bokeh && Bokeh.documents[0] && [...Bokeh.documents[0]._all_models.values()].some("
          "m => m.css_classes && m.css_classes.includes('fbr-status') && (m.text || '').includes('ready'))")
 
+#: the plant view has all its runs and verdicts (or there is none)
+PLANT_DONE = ("() => { const m = [...Bokeh.documents[0]._all_models.values()].find(m => m.css_classes &&"
+              " m.css_classes.includes('fbr-verdicts-plant')); return !!m && !!m.text && !m.text.includes('computing') }")
+
 #: (file, query, tab, what to do before the shot)
 SHOTS = (
     ("dashboard_closed_loop.png", "?scenario=fig8", "Closed loop", None),
@@ -66,6 +70,9 @@ def main() -> int:
                     handle.press("ArrowRight")
                     page.wait_for_function("() => window.location.search.includes('p=10')", timeout=60000)
                     page.wait_for_function(READY, timeout=120000)
+                if tab in ("Closed loop", "Profiles"):
+                    # the plant view's runs and verdicts (the first screen's point): wait until they are all in
+                    page.wait_for_function(PLANT_DONE, timeout=900000)
                 page.get_by_text(tab, exact=True).first.click()
                 if action == "t40":
                     # the Fig. 6 instant t = 40 h: step the player back from the end
