@@ -87,3 +87,27 @@ def test_no_stable_tuning_exits_3_naming_the_grid(capsys):
     assert main(argv) == 3
     err = capsys.readouterr().err
     assert "4-point grid" in err and "stable" in err
+
+
+def test_gmv_and_mpc_name_their_tuned_keys_and_their_grid_spans_the_sliders():
+    from fbr_core.control.base import CONTROLLERS
+    from fbr_core.experiment.settings import FIELDS
+
+    for name, keys in (("gmv", ("q", "lam")), ("mpc", ("move_penalty", "horizon"))):
+        assert CONTROLLERS[name].tuned == keys  # more than three tunable fields: the spec names the two to tune
+        axes = default_axes(name, 4)
+        assert tuple(a.key for a in axes) == keys
+        for a in axes:
+            start, end = FIELDS.spec(a.key).ui[:2]
+            assert a.log and len(a.values) == 4 and a.values[-1] == pytest.approx(end)
+            assert a.values[0] == pytest.approx(start if start > 0 else end * 1e-4)
+            assert np.allclose(np.diff(np.log(a.values)), np.log(a.values[1] / a.values[0]))
+
+
+def test_gmv_tunes_with_its_default_grid_and_the_best_is_stable_everywhere():
+    base = Settings.from_mapping({"controller": "gmv"}, base=BASE)
+    found = tune(base, n=3, refine=0, workers=1)
+    assert found.grid_points == 9 and found.best is not None and set(found.best) == {"q", "lam"}
+    assert _stable_everywhere(Settings.from_mapping(found.best, base=base))
+    grid = found.table.iloc[: found.stable_points]
+    assert found.iae_after == pytest.approx(float(np.nanmin(grid.iae_after.astype(float))))

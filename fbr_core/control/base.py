@@ -174,6 +174,9 @@ class ControllerSpec:
         True for a law that inverts the outlet dynamics (the linearizing
         law): on a model that is not minimum phase it drives the remaining
         states unstable, and the verdicts say so beside it.
+    tuned : tuple of str
+        The keys ``fbr tune`` varies by default (its grid: :func:`fbr_core.studies.tune.default_axes`); empty:
+        every numeric field with a slider, when there are at most three.
     """
 
     name: str
@@ -187,6 +190,7 @@ class ControllerSpec:
     slower: Callable[[Mapping, float], str] = lambda params, Ts: "a gentler tuning"
     truth: Callable | None = None
     needs_minimum_phase: bool = False
+    tuned: tuple[str, ...] = ()
 
     @property
     def closed_loop(self) -> bool:

@@ -259,6 +259,7 @@ CONTROLLERS.register(ControllerSpec(
     linearised=_linearised,
     verdict_label=lambda v: f"GMV linearised (adaptation frozen, q = {v['q']:g})",
     slower=lambda v, Ts: "a larger q",
+    tuned=("q", "lam"),
     truth=lambda preset, X_out, S_out: preset.outlet_truth(X_out, S_out),
     needs_minimum_phase=False,
 ))

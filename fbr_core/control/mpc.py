@@ -474,4 +474,5 @@ CONTROLLERS.register(ControllerSpec(
     linearised=_linearised,
     verdict_label=lambda v: f"MPC linearised (horizon = {v['horizon']:g} h, move_penalty = {v['move_penalty']:g})",
     slower=lambda v, Ts: "a larger move_penalty",
+    tuned=("move_penalty", "horizon"),
 ))

@@ -86,15 +86,19 @@ class TuneResult:
 
 
 def _tunable(name: str) -> list[str]:
-    return [f.key for f in CONTROLLERS[name].fields if f.ui is not None and f.kind in ("float", "int")]
+    """The keys tuned by default: the controller's ``tuned``, else its numeric fields with a slider."""
+    spec = CONTROLLERS[name]
+    return list(spec.tuned) or [f.key for f in spec.fields if f.ui is not None and f.kind in ("float", "int")]
 
 
 def default_axes(controller: str, n: int = 8) -> list[Axis]:
-    """The grid of a controller's tunable fields: ``n`` log-spaced values over a wide span of each slider.
+    """The grid of a controller's tuned keys: ``n`` log-spaced values over a wide span of each slider.
 
-    From the slider's start (or its end / 10^4 when it starts at 0) to ten
-    times its end, within the field's range.  InputError when the controller
-    has no such field or more than :data:`MAX_TUNED_KEYS` (name them then).
+    From the slider's start (or its end / 10^4 when it starts at 0) to the
+    slider's end for the keys the controller names in its ``tuned``, to ten
+    times the end for its numeric fields with a slider otherwise, within the
+    field's range.  InputError when the controller has no such field or more
+    than :data:`MAX_TUNED_KEYS` (name them then).
     """
     keys = _tunable(controller)
     if not keys:
@@ -104,11 +108,12 @@ def default_axes(controller: str, n: int = 8) -> list[Axis]:
         raise InputError("--vary", "(none)", f"the keys to tune, e.g. --vary {keys[0]}=a:b:{n}:log (the "
                          f"controller's: {', '.join(keys)})")
     axes = []
+    beyond = 1.0 if CONTROLLERS[controller].tuned else 10.0
     for key in keys:
         spec = FIELDS.spec(key)
         start, end = float(spec.ui[0]), float(spec.ui[1])
         lo = start if start > 0 else end * 1e-4
-        hi = end * 10 if spec.hi is None else min(end * 10, float(spec.hi))
+        hi = end * beyond if spec.hi is None else min(end * beyond, float(spec.hi))
         axes.append(parse_spec(key, f"{lo:g}:{hi:g}:{n}:log"))
     return axes
 
