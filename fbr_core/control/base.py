@@ -39,8 +39,13 @@ nodes, the last being the outlet; ``xc`` the controller's states):
    exactly for held inputs.  A controller that overrides it
    (:func:`updates_at_samples`) runs sampled only; its linearised verdict
    is the sampled-data one (:mod:`fbr_core.analysis.loop_spectrum`).
+10. ``switching(Fmin, Fmax)`` -> None, or the modes of a saturated
+   integrator (:class:`~fbr_core.control.switching.IntegralAntiWindup`):
+   a continuous loop whose integration fails where the law chatters along a
+   bound is integrated again mode by mode, with the switches located
+   (:mod:`fbr_core.solvers.switched`).
 
-:class:`ControllerBase` supplies rules 6-9 for a controller that needs none of them.
+:class:`ControllerBase` supplies rules 6-10 for a controller that needs none of them.
 """
 
 from __future__ import annotations
@@ -79,7 +84,8 @@ class Controller(Protocol):
 
 
 class ControllerBase:
-    """Defaults for rules 6-9 of the contract: no signals, no guard, no fast path, no state updated at samples."""
+    """Defaults for rules 6-10 of the contract: no signals, no guard, no fast path, no state updated at samples, no
+    switching."""
 
     label = "controller"
     guard = None
@@ -96,6 +102,10 @@ class ControllerBase:
     def update(self, t, xc, m, r, F):
         """Rule 9: the states after sample t (h) with applied flow F (m^3/h); the default keeps ``xc``."""
         return xc
+
+    def switching(self, Fmin: float, Fmax: float):
+        """Rule 10: the modes of a saturated integrator between the bounds (m^3/h); the default has none."""
+        return None
 
 
 def updates_at_samples(controller) -> bool:

@@ -15,6 +15,7 @@ import numpy as np
 
 from fbr_core.control.base import CONTROLLERS, ControllerBase, ControllerSpec
 from fbr_core.control.kernel import ScalarKernel
+from fbr_core.control.switching import IntegralAntiWindup
 from fbr_core.fields import number
 
 __all__ = ["PIController"]
@@ -82,6 +83,12 @@ class PIController(ControllerBase):
 
     def signals(self, xc, m, r) -> dict:
         return {"I": xc[0], "e": r - m[-1]}
+
+    def switching(self, Fmin: float, Fmax: float):
+        """The anti-windup's modes (free, frozen, sliding on a bound) between the bounds Fmin, Fmax (m^3/h)."""
+        if not self.anti_windup or self.Kp == 0:
+            return None
+        return IntegralAntiWindup(self.Kp, self.Ti, Fmin, Fmax)
 
     def equilibrium(self, F: float) -> np.ndarray:
         """Integral state holding flow F (m^3/h) at zero error."""

@@ -51,6 +51,7 @@ from fbr_core.inputs import Inputs
 from fbr_core.results import SimulationResult
 from fbr_core.cancel import checkpoint
 from fbr_core.solvers.kernels import fused_rhs
+from fbr_core.solvers.switched import integrate_switched
 from fbr_core.solvers.open_loop import (
     DEFAULT_ATOL,
     DEFAULT_RTOL,
@@ -328,7 +329,17 @@ class ClosedLoop:
                     fun = make_fused([segment_input(u, a, b)[0] for u in self.inputs.inlet], setpoint)
                 else:
                     fun = self._loop_rhs(segment_inlet(self.inputs, a, b), setpoint)
-                self.y, _ = self._integrate(fun, a, b, use_events=self.event is not None)
+                y_a = self.y
+                try:
+                    self.y, _ = self._integrate(fun, a, b, use_events=self.event is not None)
+                except SimulationError:
+                    switching = self.controller.switching(self.digital.Fmin, self.digital.Fmax)
+                    if switching is None:
+                        raise
+                    # the saturated integrator chatters along a bound: the segment again, mode by mode
+                    self.y = y_a
+                    self.out.filled[(self.out.t > a) & (self.out.t <= b)] = False
+                    self.y = integrate_switched(self, switching, segment_inlet(self.inputs, a, b), setpoint, a, b)
 
     def _loop_rhs(self, inlet, setpoint):
         """fun(t, y) of the continuous loop on one segment, assembled from the objects.

@@ -1,0 +1,77 @@
+"""A continuous PI whose anti-windup chatters along a flow bound: integrated mode by mode (issue 11's switched loop).
+
+The switched integration is checked against plain BDF where BDF copes (a coarser plant), and on the issue's case,
+where BDF alone gave up, it ends in a periodic limit cycle between the bounds.
+"""
+
+import io
+
+import numpy as np
+import pytest
+
+import fbr_core.solvers.closed_loop as closed_loop
+from fbr_core.cli import main
+from fbr_core.control.switching import FREE, FROZEN, SLIDE, IntegralAntiWindup
+from fbr_core.errors import SimulationError
+from fbr_core.experiment.runner import run_closed_loop
+from fbr_core.experiment.settings import Settings
+
+#: the issue's command: Fig. 8's PI, continuous, on a 400-cell upwind1 plant
+ISSUE = dict(method="collocation", p=4, alpha=0.0, beta=4.0, init="discrete", controller="pi", F0=0.002, Sin0=5.0,
+             Sin1=6.0, Sin_t0=39.0, Sin_t1=40.0, t_end=250.0, dt_out=0.5, Kp=0.1, Ti=2.0, Ts=0.0, plant="upwind1",
+             plant_N=400)
+
+
+def test_the_modes_of_the_anti_windup_at_the_upper_and_the_lower_bound():
+    aw = IntegralAntiWindup(Kp=0.1, Ti=2.0, Fmin=0.0, Fmax=0.01)
+    assert aw.mode(0.01, 0.0, 0.005).name == FREE  # inside the bounds
+    assert aw.mode(0.01, 0.0, 0.012) == type(aw.mode(0, 0, 0))(FROZEN, 0.01)  # beyond, the error pushes further
+    assert aw.mode(-0.01, 0.0, 0.012).name == FREE  # beyond, the error pulls back: the integral runs
+    # on the bound, error pushing out: free integration would push out (de + e/Ti > 0) and freezing pulls in
+    # (de < 0): the sliding motion, dI/dt = -Ti de, which keeps F_law on the bound
+    slide = aw.mode(0.01, -0.004, 0.01)
+    assert slide.name == SLIDE and slide.bound == 0.01 and aw.rate(slide, 0.01, -0.004) == pytest.approx(0.008)
+    assert aw.flow(slide, 0.01 + 1e-12) == 0.01
+    assert aw.mode(0.01, 0.001, 0.01).name == FROZEN  # even frozen the law moves out
+    assert aw.mode(0.01, -0.01, 0.01).name == FREE  # even free the law moves back in (de + e/Ti < 0)
+    # the lower bound is the mirror image
+    assert aw.mode(-0.01, 0.004, 0.0).name == SLIDE and aw.mode(-0.01, 0.0, -0.001).name == FROZEN
+    assert aw.rate(aw.mode(-0.01, 0.0, -0.001), -0.01, 0.0) == 0.0
+
+
+def test_mode_by_mode_integration_agrees_with_plain_bdf_where_that_one_copes(monkeypatch):
+    # a coarser plant and a low Fmax: the flow saturates 13 % of the time and BDF alone gets through
+    s = Settings.from_mapping(dict(ISSUE, plant_N=100, Fmax=0.003, t_end=160.0))
+    plain = run_closed_loop(s)
+    assert np.mean(plain.F >= 0.003 - 1e-12) > 0.1
+
+    def give_up(self, fun, a, b, dense=False, use_events=False):
+        raise SimulationError("forced: every segment goes mode by mode")
+
+    monkeypatch.setattr(closed_loop.ClosedLoop, "_integrate", give_up)
+    switched = run_closed_loop(s)
+    assert np.max(np.abs(switched.S_out - plain.S_out)) < 5e-5  # measured 6.5e-6 g/l
+    assert np.max(np.abs(switched.F - plain.F)) < 1e-6  # measured 8.6e-8 m^3/h
+
+
+def test_the_saturating_continuous_pi_of_the_issue_ends_in_a_limit_cycle(capsys):
+    argv = ["simulate"] + [a for k, v in ISSUE.items() for a in ("--set", f"{k}={v}")]
+    assert main(argv) == 0  # it exited 3 ("the integrator (BDF) gave up") before
+    d = np.genfromtxt(io.StringIO(capsys.readouterr().out), delimiter=",", names=True)
+    t, S, F = d["t"], d["S_out"], d["F"]
+    assert t[-1] == 250.0 and np.all(np.isfinite(S))
+    late = t >= 120
+    assert F[late].max() == pytest.approx(0.01) and F[late].min() > 0  # bang on the upper bound, never at 0
+    x = S[late] - S[late].mean()
+    ups = t[late][1:][(x[:-1] < 0) & (x[1:] >= 0)]
+    periods = np.diff(ups)
+    assert periods.size >= 8 and np.ptp(periods) <= 1.0 and 10.0 < periods.mean() < 13.0  # about 11.4 h each
+    assert 0.12 < S[late].min() and S[late].max() < 0.30  # bounded: a limit cycle, not a blow-up
+
+
+def test_a_genuine_failure_still_exits_3(capsys):
+    # the same loop on upwind2 (not positivity-preserving) drives S negative: refused with the reason
+    argv = ["simulate"] + [a for k, v in dict(ISSUE, plant="upwind2").items() for a in ("--set", f"{k}={v}")]
+    assert main(argv) == 3
+    err = capsys.readouterr().err
+    assert "negative concentration" in err and len(err.strip().splitlines()) == 1
