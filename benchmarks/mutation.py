@@ -8,14 +8,17 @@ a scratch directory, the one file is changed there, the tests run with that copy
 they pass; a substitution that no longer matches the source is reported as *stale* (update the list).
 With ``--auto`` it also generates a mutant from every operator (``+ - * / ** < <= > >= == !=``
 swapped) and every number (int + 1, float x 1.1, 0.0 -> 1.0) inside the function bodies of the four
-numerical modules of :data:`AUTO` (about 280 mutants, 20-30 minutes on two cores).  mutmut (a
-maintained tool) was not tried yet; this planter needs nothing outside the standard library.
+numerical modules of :data:`AUTO` (369 mutants with the hand list: 13.8 minutes with ``--jobs 2`` on two
+cores).  Each survivor is explained in :data:`EXPLAINED` (its report says NOT EXPLAINED otherwise).  This
+planter needs nothing outside the standard library; mutmut 3.10 (a maintained tool, see :data:`MUTMUT`) was
+compared on performance.py.
 
 Usage::
 
     .venv/bin/python benchmarks/mutation.py            # hand-planted list, writes benchmarks/results/mutation.md
     .venv/bin/python benchmarks/mutation.py --auto     # + the generated mutants
     .venv/bin/python benchmarks/mutation.py --module performance --auto-only --out /tmp/perf.md
+    .venv/bin/python benchmarks/mutation.py --auto --jobs 2   # two scratch copies in parallel
 """
 
 from __future__ import annotations
@@ -24,12 +27,14 @@ import argparse
 import ast
 import io
 import os
+import queue
 import shutil
 import subprocess
 import sys
 import tempfile
 import time
 import tokenize
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -66,13 +71,14 @@ _STRANG = """        xi1, xi2 = _react(network, xi1, xi2, 0.5 * dt)
 
 #: the tests run against each module's mutants
 TESTS = {
-    "performance": ["tests/test_independent_performance.py", "tests/test_controllers.py"],
-    "kinetics": ["tests/test_independent_kinetics.py"],
-    "finite_differences": ["tests/test_independent_schemes.py", "tests/test_convergence.py"],
-    "characteristics": ["tests/test_independent_reference.py", "tests/test_convergence.py"],
+    "performance": ["tests/test_independent_performance.py", "tests/test_mutation_kills.py", "tests/test_controllers.py"],
+    "kinetics": ["tests/test_independent_kinetics.py", "tests/test_mutation_kills.py"],
+    "finite_differences": ["tests/test_independent_schemes.py", "tests/test_convergence.py", "tests/test_dispersion.py"],
+    "characteristics": ["tests/test_independent_reference.py", "tests/test_mutation_kills.py",
+                        "tests/test_convergence.py"],
     "digester_jacobian": ["tests/test_independent_kinetics.py"],
     "bench_reference": ["tests/test_independent_bench.py"],
-    "zero_dynamics": ["tests/test_independent_zero_dynamics.py"],
+    "zero_dynamics": ["tests/test_independent_zero_dynamics.py", "tests/test_mutation_kills.py"],
     "collocation": ["tests/test_independent_steady_bias.py"],
 }
 
@@ -97,13 +103,13 @@ MUTANTS = [
            "Haldane derivative sign"),
     Mutant("kinetics", KIN, "den = Kc * X + S\n    # den", "den = Kc * X + 1.01 * S\n    # den",
            "Contois denominator 1 % off"),
-    Mutant("kinetics", KIN, "dX = np.where(den > 0, -mumax * Kc * S / safe**2, 0.0)\n    return dS, dX\n\n\ndef monod",
-           "dX = np.where(den > 0, -1.05 * mumax * Kc * S / safe**2, 0.0)\n    return dS, dX\n\n\ndef monod",
+    Mutant("kinetics", KIN, "dX = np.where(den > 0, -mumax * Kc * S / safe / safe, 0.0)\n    return dS, dX\n\n\ndef monod",
+           "dX = np.where(den > 0, -1.05 * mumax * Kc * S / safe / safe, 0.0)\n    return dS, dX\n\n\ndef monod",
            "Contois dmu/dX 5 % off"),
-    Mutant("kinetics", KIN, "dS = np.where(den > 0, mumax * Kc * X / safe**2, 0.0)",
-           "dS = np.where(den > 0, mumax * X / safe**2, 0.0)", "Contois dmu/dS without Kc"),
-    Mutant("kinetics", KIN, "dS = np.where(den > 0, mumax * (Kc * X - S * S / Ki) / safe**2, 0.0)",
-           "dS = np.where(den > 0, mumax * (Kc * X + S * S / Ki) / safe**2, 0.0)", "Haldane-Contois dmu/dS sign"),
+    Mutant("kinetics", KIN, "dS = np.where(den > 0, mumax * Kc * X / safe / safe, 0.0)",
+           "dS = np.where(den > 0, mumax * X / safe / safe, 0.0)", "Contois dmu/dS without Kc"),
+    Mutant("kinetics", KIN, "dS = np.where(den > 0, mumax * (Kc * X - S * S / Ki) / safe / safe, 0.0)",
+           "dS = np.where(den > 0, mumax * (Kc * X + S * S / Ki) / safe / safe, 0.0)", "Haldane-Contois dmu/dS sign"),
     Mutant("kinetics", KIN, "return np.where(den > 0, mumax * S / safe, 0.0)",
            "return np.where(den > 0, mumax * X / safe, 0.0)", "Haldane-Contois numerator X"),
     Mutant("kinetics", KIN, "def _pos(a):\n    return np.maximum(a, 0.0)", "def _pos(a):\n    return np.asarray(a)",
@@ -112,13 +118,14 @@ MUTANTS = [
            "digester d(mu X)/dX: 5 % error in dmu/dX"),
     Mutant("digester_jacobian", PRESET, "J2 = np.stack([dS * X,", "J2 = np.stack([dS,",
            "digester d(mu X)/dS without X"),
-    Mutant("finite_differences", FD, 'if self.scheme == "upwind1" or i == 1:', 'if self.scheme == "upwind1" or i <= 2:',
-           "upwind2 closure on two rows"),
-    Mutant("finite_differences", FD, "vals += [1.5 / h, -2.0 / h, 0.5 / h]", "vals += [1.5 / h, -2.0 / h, 0.45 / h]",
+    Mutant("finite_differences", FD, 'else np.array([1])  # two-point rows\n        wide = np.arange(2, N + 1)',
+           'else np.array([1, 2])  # two-point rows\n        wide = np.arange(3, N + 1)', "upwind2 closure on two rows"),
+    Mutant("finite_differences", FD, "np.full(wide.size, 0.5 / h)", "np.full(wide.size, 0.45 / h)",
            "upwind2 coefficient"),
-    Mutant("finite_differences", FD, "vals += [1.0 / h, -1.0 / h]", "vals += [1.0 / h, -0.99 / h]",
+    Mutant("finite_differences", FD, "np.full(first.size, -1.0 / h)", "np.full(first.size, -0.99 / h)",
            "first-order row not consistent"),
-    Mutant("finite_differences", FD, "cols += [i, i - 1, i - 2]", "cols += [i, i - 2, i - 1]", "upwind2 columns swapped"),
+    Mutant("finite_differences", FD, "cols = np.concatenate([first, first - 1, wide, wide - 1, wide - 2])",
+           "cols = np.concatenate([first, first - 1, wide, wide - 2, wide - 1])", "upwind2 columns swapped"),
     Mutant("finite_differences", FD, "return np.linspace(0.0, self.H, self.N + 1)",
            "return np.linspace(0.0, self.H, self.N + 1) ** 1.0001", "non-uniform nodes"),
     Mutant("finite_differences", FD, "vals = np.column_stack([1.0 - frac, frac]).ravel()",
@@ -143,8 +150,9 @@ MUTANTS = [
            "barycentric weights inverted"),
     Mutant("collocation", COLL, "np.fill_diagonal(D, -D.sum(axis=1))", "np.fill_diagonal(D, -D.sum(axis=0))",
            "diagonal from the column sums"),
-    Mutant("finite_differences", FD, 'if self.scheme == "upwind1" or i == 1:', 'if self.scheme == "upwind1":',
-           "upwind2 without its first-row closure (reads a ghost column)"),
+    Mutant("finite_differences", FD, 'else np.array([1])  # two-point rows\n        wide = np.arange(2, N + 1)',
+           'else np.array([1])  # two-point rows\n        wide = np.arange(1, N + 1)',
+           "upwind2 without its first-row closure (row 1 reads a ghost column)"),
     Mutant("bench_reference", BENCH, "REFERENCE_ERROR = 1.3e-7", "REFERENCE_ERROR = 1.3e-8",
            "reference error stated 10x too small"),
     Mutant("bench_reference", BENCH, "return t, 2.0 * fine - coarse", "return t, fine", "no Richardson step"),
@@ -155,6 +163,40 @@ MUTANTS = [
     Mutant("characteristics", CHAR, "w = (t_out[k_out] - t) / dt", "w = 1.0", "output not interpolated"),
     Mutant("characteristics", CHAR, "dt = dz * network.A / F", "dt = 0.999 * dz * network.A / F",
            "Courant number not 1"),
+]
+
+
+#: why a mutant that survives may survive: ``(module, text of its source line, change, verdict, reason)``;
+#: a survivor matches when its module is ``module``, its line contains the text and its description the change
+EXPLAINED = [
+    ("kinetics", "safe = np.where(den > 0, den, 1.0)", "`1.0` -> `1.1`", "equivalent",
+     "the placeholder divides only where den = 0, and np.where discards those values"),
+    ("kinetics", "np.where(den > 0, mumax", "`>` -> `>=`", "equivalent",
+     "at den = 0 (S = X = 0; Kc > 0) the selected value is 0 / 1 = 0 either way"),
+    ("kinetics", "np.where(den > 0, -mumax", "`>` -> `>=`", "equivalent",
+     "at den = 0 (S = X = 0; Kc > 0) the selected value is -0 / 1 = -0.0 == 0.0 either way"),
+    ("performance", "if t.size > 1 else 0.0", "`>` -> `>=`", "equivalent",
+     "for one point the sum of the empty trapezoids is 0.0 too"),
+    ("performance", "if t.size > 1 else 0.0", "`0.0` -> `1.0`", "equivalent (unreachable)",
+     "indices() refuses a window of fewer than two times before any _trapz call"),
+    ("performance", "* np.ones_like(t)", "`*` -> `/`", "equivalent", "x / 1.0 == x * 1.0 exactly in IEEE arithmetic"),
+    ("characteristics", "if n % 64 == 0:", "`64` -> `65`", "equivalent",
+     ("how often the cancellation token is polled (every 64 or 65 steps): no result changes, and a run "
+      "withdrawn before its first step is still refused at step 0")),
+    ("characteristics", "if k_out < t_out.size and t_out[k_out] <= t_new + 1e-9 * dt", "`<` -> `<=`",
+     "equivalent", ("k_out reaches t_out.size only at the last step (the step count and the output test share "
+                    "the slack 1e-9 dt), so t_out[t_out.size] is never read")),
+    ("characteristics", "t_out[k_out] <= t_new + 1e-9 * dt", "`<=` -> `<`", "equivalent",
+     ("differs only for an output time exactly t_step + 1e-9 dt (a floating-point coincidence): it is then "
+      "interpolated in the next step's interval with w = 1e-9 instead of in this one's with w = 1 + 1e-9, "
+      "the same value to 1e-9 of one step's second difference")),
+    ("characteristics", "while k_out < t_out.size and t_out[k_out] <= t_new + 1e-9 * dt", "`1e-9` -> `1.1",
+     "equivalent in effect", ("an output time 1e-9 to 1.1e-9 dt after a step (and only one opened by the test "
+                              "above) is extrapolated from that step with w <= 1 + 1.1e-9 instead of interpolated "
+                              "in the next: the values differ by about 1e-9 of one step's second difference")),
+    ("characteristics", "if k_out < t_out.size and t_out[k_out] <= t_new + 1e-9 * dt", "`1e-9` -> `1.1",
+     "equivalent", ("this test only opens the while loop below, which writes with the slack 1e-9 dt: opened "
+                    "early, it writes nothing (the finiteness check runs a step early on the same state)")),
 ]
 
 
@@ -237,33 +279,49 @@ def _run_tests(work: Path, tests: list[str], timeout: float) -> tuple[bool, floa
     return passed, time.perf_counter() - start
 
 
-def run(modules: set[str] | None, timeout: float, mutants=None) -> list[tuple[Mutant, str, float]]:
-    """Plant each mutant of ``modules`` (all when None); ``[(mutant, 'killed'|'survived'|'stale', s)]``."""
-    out = []
-    mutants = MUTANTS if mutants is None else mutants
+def _plant(work: Path, m: Mutant, timeout: float) -> tuple[Mutant, str, float]:
+    """Plant ``m`` in the scratch copy ``work``, run its module's tests, restore the file."""
+    target = work / m.path
+    source = target.read_text()
+    if source.count(m.old) != 1:
+        return m, "stale", 0.0
+    target.write_text(source.replace(m.old, m.new))
+    try:
+        passed, secs = _run_tests(work, TESTS[m.module], timeout)
+    finally:
+        target.write_text(source)
+    print(f"{m.module:20s} {'survived' if passed else 'killed':9s} {secs:6.1f} s  {m.what}", flush=True)
+    return m, "survived" if passed else "killed", secs
+
+
+def run(modules: set[str] | None, timeout: float, mutants=None, jobs: int = 1) -> list[tuple[Mutant, str, float]]:
+    """Plant each mutant of ``modules`` (all when None); ``[(mutant, 'killed'|'survived'|'stale', s)]``.
+
+    ``jobs`` scratch copies are planted in parallel (one mutant at a time in each); the results keep
+    the order of ``mutants``.
+    """
+    mutants = [m for m in (MUTANTS if mutants is None else mutants) if not modules or m.module in modules]
     with tempfile.TemporaryDirectory(prefix="fbr-mutation-") as tmp:
-        work = Path(tmp)
-        _copy_tree(work)
-        for mod in sorted({m.module for m in mutants if not modules or m.module in modules}):
-            passed, _ = _run_tests(work, TESTS[mod], timeout)
+        works = [Path(tmp) / f"w{k}" for k in range(max(1, jobs))]
+        for work in works:
+            _copy_tree(work)
+        for mod in sorted({m.module for m in mutants}):
+            passed, _ = _run_tests(works[0], TESTS[mod], timeout)
             if not passed:
                 raise SystemExit(f"the unmutated tests of {mod} fail: fix them before planting mutants")
-        for m in mutants:
-            if modules and m.module not in modules:
-                continue
-            target = work / m.path
-            source = target.read_text()
-            if source.count(m.old) != 1:
-                out.append((m, "stale", 0.0))
-                continue
-            target.write_text(source.replace(m.old, m.new))
+        free: queue.Queue[Path] = queue.Queue()
+        for work in works:
+            free.put(work)
+
+        def one(m: Mutant):
+            work = free.get()
             try:
-                passed, secs = _run_tests(work, TESTS[m.module], timeout)
+                return _plant(work, m, timeout)
             finally:
-                target.write_text(source)
-            out.append((m, "survived" if passed else "killed", secs))
-            print(f"{m.module:20s} {out[-1][1]:9s} {secs:6.1f} s  {m.what}", flush=True)
-    return out
+                free.put(work)
+
+        with ThreadPoolExecutor(max_workers=len(works)) as pool:
+            return list(pool.map(one, mutants))
 
 
 def report(results, title="Hand-planted mutants") -> str:
@@ -279,7 +337,80 @@ def report(results, title="Hand-planted mutants") -> str:
         score = f"{100 * killed / len(fates):.0f} %" if fates else "-"
         lines.append(f"| {mod} | {killed} | {len(fates)} | {score} |")
     lines += ["", "| module | mutant | fate | tests (s) |", "| --- | --- | --- | --- |"]
-    lines += [f"| {m.module} | {m.what.replace('|', chr(92) + '|')} | {f} | {s:.1f} |" for m, f, s in results]
+    lines += [f"| {m.module} | {_cell(m.what)} | {f} | {s:.1f} |" for m, f, s in results]
+    return "\n".join(lines) + "\n"
+
+
+#: the scores of the partial run before issue 15's last part (2026-12-15, same planter, older tests)
+BEFORE = """## Before
+
+The partial run before this pass (the hand list in full; generated mutants of characteristics 62 of 102):
+
+| module | hand-planted | generated |
+| --- | --- | --- |
+| performance | 9 / 9 | 23 / 30 (77 %) |
+| kinetics | 10 / 10 | 66 / 75 (88 %) |
+| finite_differences | 10 / 10 | 53 / 58 (91 %) |
+| characteristics | 6 / 6 | 81 / 93 (87 %) |
+| zero_dynamics | 2 / 3 | - |
+| digester_jacobian, collocation, bench_reference | 6 / 6 | - |
+"""
+
+
+#: mutmut compared on one module (2026-12-15); not re-run by this script
+MUTMUT = """## mutmut on performance.py
+
+mutmut 3.10.0 (`pip install mutmut` into .venv; not a project dependency), run in a scratch copy with a
+setup.cfg `[mutmut]` section: `source_paths=fbr_core/`, `only_mutate=fbr_core/analysis/performance.py`, the
+tests test_independent_performance.py, test_mutation_kills.py and test_controllers.py; `mutmut run
+--max-children 1`.  It makes 141 mutants of performance.py (the planter: 39), also of argument checks, error
+messages, keyword arguments and defaults, dtype arguments and constants the planter skips.
+
+* with the planter's kill tests only (a two-point window, the band edge): 114 killed, 26 survived, 1 not
+  covered (81 %), 44.6 s wall (first run, with its test-coverage pass);
+* with the tests its survivors prompted (scalar and float32 inputs, the reported window and band, the
+  messages, performance() defaults): 130 killed, 11 survived (92 %), 15.8 s wall, both with the planter's
+  two jobs running alongside (the planter: 39 mutants of this module in about 2 min on one core).  The 11 are equivalent: `t.size > 1` -> `(t.size > 1) or True` / `>= 1`
+  (the empty sum is 0.0), `else 0.0` -> `else 1.0` (unreachable), `np.asarray(y, float)` -> `np.asarray(y)`
+  or `dtype=None` for y, r and F (r and F are multiplied by the float64 `np.ones_like(t)` and e = y - r is
+  float64 either way), and `* np.ones_like(t)` -> `/` for r and F (x / 1 == x).
+"""
+
+
+def scores(results) -> str:
+    """Markdown: killed / planted per module over hand-planted and generated mutants together."""
+    lines = ["## Score per module (this run)", "", "| module | killed | planted | score |", "| --- | --- | --- | --- |"]
+    for mod in sorted({m.module for m, _, _ in results}):
+        fates = [f for m, f, _ in results if m.module == mod and f != "stale"]
+        killed = fates.count("killed")
+        lines.append(f"| {mod} | {killed} | {len(fates)} | {100 * killed / max(1, len(fates)):.0f} % |")
+    fates = [f for _, f, _ in results if f != "stale"]
+    lines.append(f"| **all** | {fates.count('killed')} | {len(fates)} | "
+                 f"{100 * fates.count('killed') / max(1, len(fates)):.0f} % |")
+    return "\n".join(lines) + "\n"
+
+
+def _cell(text: str) -> str:
+    return text.replace("|", chr(92) + "|")
+
+
+def explain(m: Mutant) -> tuple[str, str]:
+    """``(verdict, reason)`` of a survivor from :data:`EXPLAINED`, or ``('NOT EXPLAINED', '')``."""
+    line = m.old.rstrip("\n").splitlines()[-1]  # the mutated line (a mutant may carry the line before)
+    for module, text, change, verdict, reason in EXPLAINED:
+        if m.module == module and text in line and change in m.what:
+            return verdict, reason
+    return "NOT EXPLAINED", ""
+
+
+def survivors(results) -> str:
+    """Markdown: every survivor with its source line, its verdict and the reason."""
+    rows = [(m, *explain(m)) for m, f, _ in results if f == "survived"]
+    lines = ["## Survivors", "", f"{len(rows)} mutants survived; each with why (`EXPLAINED` in benchmarks/mutation.py).",
+             "", "| module | mutant | line | verdict | why |", "| --- | --- | --- | --- | --- |"]
+    for m, verdict, reason in rows:
+        src = m.old.strip().splitlines()[-1].strip()
+        lines.append(f"| {m.module} | {_cell(m.what)} | `{_cell(src)}` | {verdict} | {_cell(reason)} |")
     return "\n".join(lines) + "\n"
 
 
@@ -290,15 +421,26 @@ def main(argv=None) -> int:
     ap.add_argument("--auto", action="store_true",
                     help="also every operator and number of the function bodies of " + ", ".join(sorted(AUTO)))
     ap.add_argument("--auto-only", action="store_true", help="only the generated mutants")
+    ap.add_argument("--jobs", type=int, default=1, help="scratch copies planted in parallel (default 1)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "mutation.md"))
     args = ap.parse_args(argv)
     modules = set(args.module) if args.module else None
-    text = "# Mutation score of the numerical core\n\n"
+    start = time.perf_counter()
+    hand, auto = [], []
     if not args.auto_only:
-        text += report(run(modules, args.timeout))
+        hand = run(modules, args.timeout, jobs=args.jobs)
     if args.auto or args.auto_only:
-        auto = [m for mod in sorted(AUTO) if not modules or mod in modules for m in generated(mod)]
-        text += "\n" + report(run(modules, args.timeout, auto), "Generated mutants (every operator and number)")
+        planted = [m for mod in sorted(AUTO) if not modules or mod in modules for m in generated(mod)]
+        auto = run(modules, args.timeout, planted, jobs=args.jobs)
+    text = (f"# Mutation score of the numerical core\n\nRun of {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}: "
+            f"`{' '.join(['benchmarks/mutation.py', *(argv if argv is not None else sys.argv[1:])])}`, "
+            f"{len(hand) + len(auto)} mutants in {(time.perf_counter() - start) / 60:.1f} min "
+            f"({args.jobs} scratch copies in parallel).\n\n" + BEFORE + "\n" + scores(hand + auto) + "\n")
+    if hand:
+        text += report(hand) + "\n"
+    if auto:
+        text += report(auto, "Generated mutants (every operator and number)") + "\n"
+    text += survivors(hand + auto) + "\n" + MUTMUT
     if not args.module or args.out != ap.get_default("out"):
         Path(args.out).write_text(text)
     print(text)

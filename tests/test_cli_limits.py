@@ -94,7 +94,10 @@ def test_a_valid_setting_whose_computation_fails_is_exit_3_with_a_reason():
     code, _, err = _cli("simulate", "--set", "k1=2", "--set", "kd=0.125", "--set", "mumax=1.125", "--set", "Kc=0.125",
                         "--set", "F0=5e-4", "--set", "Sin0=1", "--set", "Sin1=0", "--set", "method=collocation",
                         "--set", "p=1", "--set", "alpha=0", "--set", "beta=0", "--out", "-")
-    assert code == 3 and "steady state" in err and len(err.splitlines()) == 1
+    # since the Contois partials stopped underflowing (den**2 for den < 1e-154, issue 15's property tests), the
+    # discrete steady state is found; it is negative at the outlet, which collocation p = 1 does not prevent
+    assert code == 3 and len(err.splitlines()) == 1 and err.startswith("fbr: numerical failure:")
+    assert "negative concentration" in err and "t = 0 h" in err
 
 
 def test_a_reference_solver_has_no_spectrum_named_as_bad_input():

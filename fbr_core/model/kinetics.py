@@ -59,8 +59,10 @@ def contois_partials(S, X, mumax, Kc):
     X = _pos(np.asarray(X, dtype=float))
     den = Kc * X + S
     safe = np.where(den > 0, den, 1.0)
-    dS = np.where(den > 0, mumax * Kc * X / safe**2, 0.0)
-    dX = np.where(den > 0, -mumax * Kc * S / safe**2, 0.0)
+    # divided twice, not by den**2: den**2 underflows to 0 for den < 1e-154 (a washed-out bed), which gave
+    # inf, or nan = 0/0 where X = 0, for partials that are finite
+    dS = np.where(den > 0, mumax * Kc * X / safe / safe, 0.0)
+    dX = np.where(den > 0, -mumax * Kc * S / safe / safe, 0.0)
     return dS, dX
 
 
@@ -144,6 +146,7 @@ def haldane_contois_partials(S, X, mumax, Kc, Ki):
     X = _pos(np.asarray(X, dtype=float))
     den = Kc * X + S + S * S / Ki
     safe = np.where(den > 0, den, 1.0)
-    dS = np.where(den > 0, mumax * (Kc * X - S * S / Ki) / safe**2, 0.0)
-    dX = np.where(den > 0, -mumax * Kc * S / safe**2, 0.0)
+    # divided twice, not by den**2 (which underflows for den < 1e-154): see contois_partials
+    dS = np.where(den > 0, mumax * (Kc * X - S * S / Ki) / safe / safe, 0.0)
+    dX = np.where(den > 0, -mumax * Kc * S / safe / safe, 0.0)
     return dS, dX
