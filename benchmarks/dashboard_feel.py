@@ -59,12 +59,14 @@ window.__hook = () => {
   // settled: they are timed apart
   const plant = (m) => !!m && (m.name === 'outlet_plant' || (m.css_classes || []).includes('fbr-verdicts-plant'));
   const apart = (m) => !!m && (m.css_classes || []).includes('fbr-status');
-  d.on_change((e) => { const t = performance.now();
+  // the plant's figure joins the page after the first plot: its source is hooked when it is there
+  const hookPlant = () => { if (window.__plantHooked) return; const p = d.get_model_by_name('outlet_plant');
+    if (p) { window.__plantHooked = true; p.connect(p.properties.data.change, () => window.__plant.push(performance.now())); } };
+  d.on_change((e) => { const t = performance.now(); hookPlant();
     for (const x of (e.events || [e])) {
       if (plant(x.model)) window.__plantv.push(t);
       (plant(x.model) || apart(x.model) ? window.__apart : window.__changes).push(t); } }, true);
-  const p = d.get_model_by_name('outlet_plant');
-  if (p) p.connect(p.properties.data.change, () => window.__plant.push(performance.now()));
+  hookPlant();
   o.connect(o.properties.data.change, () => window.__outlet.push(performance.now()));
   return true;
 };
