@@ -424,7 +424,28 @@ class ClosedLoop:
             return np.concatenate([plant.rhs(t, y[:n], F, inlet_at(t)),
                                    controller.derivative(t, y[n:], m, r, F, F_law)])
 
+        if plant.scheme.sparse:
+            fun.jac = self._held_jacobian(m, r, F, F_law)
         return fun
+
+    def _held_jacobian(self, m: np.ndarray, r: float, F: float, F_law: float):
+        """jac(t, y) of the held loop on a sparse plant: the plant's analytic Jacobian beside the controller's
+        own block (by differences on its few states; plant and controller are not coupled while m and F are
+        held), in place of SciPy's finite differences over the whole pattern (a quarter of the run's time)."""
+        plant, controller, n, nc = self.plant, self.controller, self.n, self.nc
+
+        def jac(t, y):
+            xc = y[n:]
+            d0 = controller.derivative(t, xc, m, r, F, F_law)
+            Jc = np.zeros((nc, nc))
+            for j in range(nc):
+                h = 1e-7 * max(1.0, abs(xc[j]))
+                xp = xc.copy()
+                xp[j] += h
+                Jc[:, j] = (controller.derivative(t, xp, m, r, F, F_law) - d0) / h
+            return sp.block_diag([plant.jacobian(y[:n], F), sp.csr_matrix(Jc)], format="csc")
+
+        return jac
 
     def _hold(self, fun, a: float, b: float) -> None:
         """Integrate the held loop over [a, b], keeping the dense solution when the analyser has a delay."""
@@ -485,8 +506,11 @@ class ClosedLoop:
         """:func:`solve_ivp` over [a, b]; raises :class:`SimulationError` where the loop fails."""
         opts, n = self.options, self.n
         idx, t_eval = self.out.pending(a, b)
+        kwargs = self.ivp_kwargs
+        if getattr(fun, "jac", None) is not None and self.ivp_method in ("BDF", "Radau"):
+            kwargs = {**kwargs, "jac": fun.jac}
         sol = solve_ivp(fun, (a, b), self.y, method=self.ivp_method, t_eval=t_eval, rtol=opts.rtol, atol=opts.atol,
-                        dense_output=dense, events=self.event if use_events else None, **self.ivp_kwargs)
+                        dense_output=dense, events=self.event if use_events else None, **kwargs)
         self._count(sol.nfev, sol.njev, sol.nlu)
         self.out.store(idx[: sol.y.shape[1]], sol.y.T)
         if sol.status == 1:  # the guard's event: the controller raises its own error
