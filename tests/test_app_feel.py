@@ -4,6 +4,7 @@ Each curve the page shows is compared with the same run computed here by fbr_cor
 page's own numbers.  The latency figures themselves are measured by benchmarks/dashboard_feel.py (not timed here).
 """
 
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -37,9 +38,16 @@ def _expected(**changes):
     return run_closed_loop(run_key(replace(SCENARIOS["fig5"].settings(), **changes)), on_failure="truncate")
 
 
-def _shows_run_of(s, lam: float) -> None:
-    got = _finite(s.data("outlet", "S_out"))
+def _shows_run_of(s, lam: float, timeout_s: float = 30.0) -> None:
+    """The page's outlet becomes the run of ``lam`` (a quick run keeps the status at "ready" while it computes,
+    so the last value's curve may land a few ms after the address bar shows it)."""
     want = _expected(lam=lam).S_out
+    deadline = time.monotonic() + timeout_s
+    while True:
+        got = _finite(s.data("outlet", "S_out"))
+        if (got.size == want.size and np.allclose(got, want, rtol=0, atol=1e-9)) or time.monotonic() > deadline:
+            break
+        s.page.wait_for_timeout(100)
     assert got.size == want.size and np.allclose(got, want, rtol=0, atol=1e-9)
 
 
