@@ -32,7 +32,6 @@ import weakref
 from dataclasses import replace
 from functools import partial
 
-import numpy as np
 import panel as pn
 import param
 from panel.io.document import hold
@@ -577,6 +576,7 @@ class Dashboard(pn.viewable.Viewer):
                                pn.Spacer(sizing_mode="stretch_width", height=cl["S"].height),
                                sizing_mode="stretch_width")
         self.tab_closed = pn.Column(self.cl_verdicts, self._outlets, sizing_mode="stretch_width", name="Closed loop")
+        self._closed_complete = False
         # the other views are built when first opened (their sources are kept up to date meanwhile)
         self.tab_profiles = pn.Column(sizing_mode="stretch_width", name="Profiles")
         self.tab_compare = pn.Column(sizing_mode="stretch_width", name="Collocation vs finite differences")
@@ -604,8 +604,9 @@ class Dashboard(pn.viewable.Viewer):
         """The closed-loop view beyond the model's outlet: the plant's outlet (in the place kept for it), the plant's
         verdicts, F(t) and Sin(t), the performance table and the adaptive law's estimates (a card whose figures are
         made when first opened, on a served page)."""
-        if len(self.tab_closed.objects) > 2:
+        if self._closed_complete:
             return
+        self._closed_complete = True
         self._outlets[1] = pn.pane.Bokeh(self.plots.plant_figure(), sizing_mode="stretch_width")
         sig = self.plots.signals()
         live = self._live()
@@ -959,8 +960,7 @@ class Dashboard(pn.viewable.Viewer):
             return
         base = (replace(s, **{k: FIELDS.spec(k).default for k in keys}), keys)
         point = tuple(getattr(s, k) for k in keys)
-        data = self.map_view.data if self.map_view is not None else None
-        if base == self._map_for and data is not None and _on_map(data, point):
+        if base == self._map_for and self.map_view is not None and self.map_view.contains(*point):
             self._to_ui(self._mark_map, gen, point)
             return
         n = _MAP_N.get(s.controller, _MAP_N_DEFAULT)
@@ -986,7 +986,9 @@ class Dashboard(pn.viewable.Viewer):
             return
         self._map_for = base
         self.map_view.update(data)
-        self.map_note.object = html.escape(_map_note(data))
+        from .mapview import map_note
+
+        self.map_note.object = html.escape(map_note(data))
 
     def _apply_map_note(self, gen, text):
         if not self._stale(gen):
@@ -1172,21 +1174,6 @@ def _overlay_times(text: str, first: float, last: float) -> tuple[list, str]:
     note = (f"left out: {', '.join(bad)} (give up to {_MAX_OVERLAYS} times in hours between {first:g} and "
             f"{last:g}, separated by commas)") if bad else ""
     return times, note
-
-
-def _on_map(data, point) -> bool:
-    """Whether ``point`` lies inside the cells of the map ``data``."""
-    cols = data.columns
-    x, y = point
-    return (x is not None and y is not None and len(cols["x"]) > 0
-            and float(np.min(cols["left"])) <= x <= float(np.max(cols["right"]))
-            and float(np.min(cols["bottom"])) <= y <= float(np.max(cols["top"])))
-
-
-def _map_note(data) -> str:
-    from .mapview import map_note
-
-    return map_note(data)
 
 
 def _status_html(text: str, busy: bool) -> str:

@@ -523,14 +523,17 @@ class MapFigure:
         """Call ``callback(x, y)`` with the grid point nearest (in log space) to a click inside the map."""
         self._callbacks.append(callback)
 
+    def contains(self, x: float, y: float) -> bool:
+        """Whether the point (x, y), in the two keys' units, lies inside the map's cells (False without a map)."""
+        if self.data is None or not len(self.data.columns["x"]) or x is None or y is None:
+            return False
+        cols = self.data.columns
+        return bool(np.min(cols["left"]) <= x <= np.max(cols["right"])
+                    and np.min(cols["bottom"]) <= y <= np.max(cols["top"]))
+
     def pick(self, x: float, y: float):
         """The grid point (x, y) a click at data coordinates (x, y) picks, or None (no map, or outside it)."""
-        if self.data is None or not len(self.data.columns["x"]) or x is None or y is None:
-            return None
-        cols = self.data.columns
-        inside = (np.min(cols["left"]) <= x <= np.max(cols["right"])
-                  and np.min(cols["bottom"]) <= y <= np.max(cols["top"]))
-        if not inside:
+        if not self.contains(x, y):
             return None
         return tuple(_typed(k, snap(axis, v)) for k, axis, v in zip(self.data.keys, self._axes, (x, y)))
 

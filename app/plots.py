@@ -423,15 +423,19 @@ class Plots:
     def update_profile_plant(self, result: SimulationResult | None, t: float | None) -> str:
         """The plant's profile at its output time nearest to ``t`` (h); empty without a plant run, or after the
         end of a run that broke down, which the returned text says (else "")."""
-        empty = {"z": np.zeros(0), "S": np.zeros(0), "X": np.zeros(0)}
         if result is None or t is None:
-            self.profile_plant.data = empty
+            self._clear_profile_plant()
             return ""
         if t > result.t[-1] + 1e-9 * (1.0 + abs(t)):
-            self.profile_plant.data = empty
+            self._clear_profile_plant()
             return f"The plant's run ends at t = {result.t[-1]:.4g} h: no plant profile at t = {t:.4g} h."
         self.profile_plant.data = profile_data(result, time_index(result, t))
         return ""
+
+    def _clear_profile_plant(self):
+        """Empty the plant's profile; an empty source is left alone (a drag step must not send it again)."""
+        if len(self.profile_plant.data["z"]):
+            self.profile_plant.data = {"z": np.zeros(0), "S": np.zeros(0), "X": np.zeros(0)}
 
     def update_overlay(self, result: SimulationResult, times):
         self.overlay.data = overlay_data(result, times)

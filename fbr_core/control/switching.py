@@ -88,6 +88,10 @@ class IntegralAntiWindup:
         """The applied flow in ``mode``, m^3/h: the bound while sliding (F_law sits there), else F_law clipped."""
         if mode.name == SLIDE:
             return mode.bound
+        return self.clip(F_law)
+
+    def clip(self, F_law: float) -> float:
+        """F_law within [Fmin, Fmax], m^3/h."""
         return min(max(F_law, self.Fmin), self.Fmax)
 
     def surfaces(self, mode: Mode, e: float, de: float, F_law: float) -> np.ndarray:

@@ -43,12 +43,13 @@ def _point(loop, switching, inlet, setpoint, a: float, b: float):
         r = float(setpoint(t))
         F_law = float(ctrl.law(t, xc, m, r))
         e = r - float(m[-1])
-        dx = plant.rhs(t, x, min(max(F_law, switching.Fmin), switching.Fmax), x_in)
+        clipped = switching.clip(F_law)
+        dx = plant.rhs(t, x, clipped, x_in)
         de = setpoint_rate(t) - float(c_out @ dx)
         if mode is None:
             return F_law, e, de, None
         F = switching.flow(mode, F_law)
-        if F != min(max(F_law, switching.Fmin), switching.Fmax):
+        if F != clipped:  # sliding: the flow is the bound itself
             dx = plant.rhs(t, x, F, x_in)
         return F_law, e, de, np.concatenate([dx, [switching.rate(mode, e, de)]])
 
