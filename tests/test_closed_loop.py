@@ -148,10 +148,15 @@ def test_faithful_plant_failure_is_raised_by_run():
 
 
 def test_fig8_pi_drives_the_upwind2_plant_below_zero_and_says_so():
-    """Bang-bang flow makes sharp fronts; upwind2 is not positivity-preserving: the run is refused, not shown."""
+    """Bang-bang flow makes sharp fronts; upwind2 is not positivity-preserving: the run is refused, not shown.
+
+    The cycle is irregular after the ramp (two tolerances part by O(1) g/l within tens of hours), so the first
+    negative value comes at 92-114 h depending on the integrator and its tolerance (rtol 1e-9 to 1e-6); 150 h
+    reaches it with all of them.
+    """
     from fbr_core.errors import SimulationError
 
-    s = scenario_settings("fig8", {"plant": "upwind2", "plant_N": 400, "t_end": 100.0})
+    s = scenario_settings("fig8", {"plant": "upwind2", "plant_N": 400, "t_end": 150.0})
     with pytest.raises(SimulationError, match="negative concentration"):
         run(s)
 

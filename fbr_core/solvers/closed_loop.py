@@ -20,7 +20,12 @@ controller's own nodes (see :class:`~fbr_core.control.sensor.Sensor`).
   noise and delay), F_k is computed, clipped and held; over [t_k, t_k+1) the
   plant and the controller's own states are integrated together with the
   measurements held (the controller's ODEs are thus discretised exactly for
-  held inputs, and the loop tends to the continuous one as Ts -> 0).  A
+  held inputs, and the loop tends to the continuous one as Ts -> 0).  On a
+  finite-difference plant (banded in node-major order) the held segments are
+  integrated by :class:`~fbr_core.solvers.radau.BandedRadau`, which keeps its
+  step size from one sample to the next (BDF would restart at order 1 at
+  every sample: about 25 steps per 0.5-h sample on 400 cells); a segment it
+  cannot do is redone by BDF.  A
   discrete-time controller (rule 9 of :mod:`fbr_core.control.base`,
   ``update``) has its states updated at each sample once F_k is known
   (e.g. F_{k-1} := F_k, the flow applied); it runs sampled only.
@@ -51,6 +56,7 @@ from fbr_core.inputs import Inputs
 from fbr_core.results import SimulationResult
 from fbr_core.cancel import checkpoint
 from fbr_core.solvers.kernels import fused_rhs
+from fbr_core.solvers.radau import BandedRadau
 from fbr_core.solvers.switched import integrate_switched
 from fbr_core.solvers.open_loop import (
     DEFAULT_ATOL,
@@ -81,7 +87,9 @@ class SolverOptions:
         concentrations; the controller's states in their own units).
     method : str
         "auto" (LSODA through :func:`scipy.integrate.odeint` for a dense
-        plant, BDF for a sparse one), "LSODA", or a :func:`solve_ivp` method.
+        plant, BDF for a sparse one; a sampled loop on a banded plant: banded
+        Radau with its step carried across samples), "LSODA", or a
+        :func:`solve_ivp` method.
     nz : int
         Points of the fine profile grid of the result, 0 <= z <= H.
     """
@@ -257,6 +265,8 @@ class ClosedLoop:
         self.samples: _Samples | None = None
         self.rng: np.random.Generator | None = None
         self.history: tuple[list, list] = ([], [])
+        self.seen: dict[int, np.ndarray] = {}
+        self.radau = self._banded_radau()
 
     @property
     def label(self) -> str:
@@ -386,22 +396,26 @@ class ClosedLoop:
         self.samples = _Samples(K, self.sensor.n)
         self.rng = self.digital.rng()
         self.history = ([], [])  # start times and dense solutions of the segments, for the analyser delay
-        k, fun = -1, None
+        self.seen = {}  # the banded path: the plant state the analyser reads at sample k (with a delay)
+        self.t_seen = t_samp - self.digital.delay
+        if self.radau is not None:
+            self.radau = self._banded_radau()
+        k, held = -1, None
         for a, b in itertools.pairwise(edges):
             if k + 1 < K and abs(a - t_samp[k + 1]) <= 1e-9 * max(1.0, Ts):
                 k += 1
-                fun = self._sample(k, a)
+                held = self._sample(k, a)
             if b > a:
-                self._hold(fun, a, b)
+                self._hold(held, a, b)
 
     def _sample(self, k: int, a: float):
-        """Sample k at t = a h: read the sensor, apply the law and the bounds; the held loop's fun(t, y).
+        """Sample k at t = a h: read the sensor, apply the law and the bounds; what is held: (m, r, F, F_law).
 
         A discrete-time controller's ``update`` is applied here; an output row at t = a keeps the states just before it.
         """
         digital, controller, n = self.digital, self.controller, self.n
         tau = a - digital.delay
-        x_seen = self.y[:n] if digital.delay == 0 else self._plant_at(tau)
+        x_seen = self.y[:n] if digital.delay == 0 else self._plant_at(k, tau)
         m = self._measure(x_seen, max(tau, 0.0))
         if digital.noise > 0:
             m = np.maximum(m + self.rng.normal(0.0, digital.noise, m.shape), 0.0)
@@ -413,7 +427,7 @@ class ClosedLoop:
         self.samples.record(k, m, F, r, F <= digital.Fmin or F >= digital.Fmax)
         if self.discrete:
             self.y = np.concatenate([self.y[:n], controller.update(a, self.y[n:], m, r, F)])
-        return self._held_rhs(m, r, F, F_law)
+        return m, r, F, F_law
 
     def _held_rhs(self, m: np.ndarray, r: float, F: float, F_law: float):
         """fun(t, y) of plant and controller with the measurements ``m``, setpoint ``r`` and flow ``F`` held."""
@@ -447,19 +461,95 @@ class ClosedLoop:
 
         return jac
 
-    def _hold(self, fun, a: float, b: float) -> None:
-        """Integrate the held loop over [a, b], keeping the dense solution when the analyser has a delay."""
+    def _hold(self, held, a: float, b: float) -> None:
+        """Integrate the held loop over [a, b], keeping what the analyser reads later when it has a delay.
+
+        ``held`` is :meth:`_sample`'s (m, r, F, F_law).  On a banded plant the
+        step size is carried over from the previous sample (:meth:`_hold_banded`);
+        a segment it cannot do is done again by :meth:`_integrate`.
+        """
+        if self.radau is not None:
+            try:
+                self._hold_banded(held, a, b)
+                return
+            except (SimulationError, np.linalg.LinAlgError):
+                self.radau = self._banded_radau()
         dense = self.digital.delay > 0
         if dense:
             self.history[0].append(a)
-        self.y, sol = self._integrate(fun, a, b, dense=dense)
+        self.y, sol = self._integrate(self._held_rhs(*held), a, b, dense=dense)
         if dense:
             self.history[1].append(sol.sol)
 
-    def _plant_at(self, tau: float) -> np.ndarray:
-        """The plant state at time ``tau`` h already integrated (the initial state before t = 0)."""
+    def _banded_radau(self) -> BandedRadau | None:
+        """The sampled loop's integrator on a banded plant ("auto" method), or None (then :meth:`_integrate`)."""
+        bands = self.plant.band_widths
+        if not self.digital.sampled or bands is None or self.options.method != "auto":
+            return None
+        reach = max(self.nc - 1, 0)
+        return BandedRadau(max(bands[0], reach), max(bands[1], reach), self.options.rtol, self.options.atol)
+
+    def _hold_banded(self, held, a: float, b: float) -> None:
+        """:meth:`_hold` on a banded plant: plant (node-major) and controller states, Radau from the last step size.
+
+        Plant and controller do not interact while m and F are held, so the
+        joint Jacobian is the plant's band beside the controller's block (by
+        differences on its few states).
+        """
+        m, r, F, F_law = held
+        plant, controller, n, nc, radau = self.plant, self.controller, self.n, self.nc, self.radau
+        perm, inlet = plant.node_order, segment_inlet(self.inputs, a, b)
+        ml, mu = plant.band_widths
+
+        def fun(t, y):
+            checkpoint()
+            return np.concatenate([plant.rhs_node_major(y[:n], F, inlet(t)),
+                                   controller.derivative(t, y[n:], m, r, F, F_law)])
+
+        def jac(t, y):
+            J = np.zeros((radau.ml + radau.mu + 1, n + nc))
+            J[radau.mu - mu: radau.mu + ml + 1, :n] = plant.jacobian_banded(y[:n], F)
+            xc = y[n:]
+            d0 = controller.derivative(t, xc, m, r, F, F_law)
+            for j in range(nc):
+                h = 1e-7 * max(1.0, abs(xc[j]))
+                xp = xc.copy()
+                xp[j] += h
+                J[radau.mu - j + np.arange(nc), n + j] = (controller.derivative(t, xp, m, r, F, F_law) - d0) / h
+            return J
+
+        idx, t_eval = self.out.pending(a, b)
+        ks = np.nonzero((self.t_seen > a) & (self.t_seen <= b))[0] if self.digital.delay > 0 else np.array([], int)
+        rows = np.empty((t_eval.size, n + nc))
+        inv = np.argsort(perm)
+        counts = (radau.nfev, radau.njev, radau.nlu)
+        radau.restart(fun, jac, a, np.concatenate([self.y[:n][perm], self.y[n:]]), b)
+        i = j = 0
+        while i < t_eval.size:
+            radau.step()
+            if not np.all(np.isfinite(radau.y)):
+                raise SimulationError(f"{self.label}: the closed loop became non-finite before t = {b:g} h")
+            stop = np.searchsorted(t_eval, radau.t, side="right")
+            if stop > i:
+                rows[i:stop] = radau.dense(t_eval[i:stop])
+                i = stop
+            stop = np.searchsorted(self.t_seen[ks], radau.t, side="right") if ks.size else 0
+            if stop > j:
+                for k, x in zip(ks[j:stop], radau.dense(self.t_seen[ks[j:stop]])):
+                    self.seen[int(k)] = x[:n][inv]
+                j = stop
+        rows[-1] = radau.y
+        rows = np.concatenate([rows[:, :n][:, inv], rows[:, n:]], axis=1)
+        self.out.store(idx, rows)
+        self._count(radau.nfev - counts[0], radau.njev - counts[1], radau.nlu - counts[2])
+        self.y = rows[-1]
+
+    def _plant_at(self, k: int, tau: float) -> np.ndarray:
+        """The plant state the analyser reads at sample k, at time ``tau`` h (the initial state before t = 0)."""
         if tau <= 0.0:
             return self.x0
+        if k in self.seen:
+            return self.seen.pop(k)
         starts, sols = self.history
         j = bisect.bisect_right(starts, tau) - 1
         return sols[j](tau)[: self.n]
@@ -551,7 +641,8 @@ class ClosedLoop:
         sig = {"S_star": R}
         for key, val in self.controller.signals(Xc.T, M, R).items():
             sig[key] = np.asarray(val, float) * np.ones(t_out.size)
-        info = {"wall_time": wall, "method": self.method, "rtol": opts.rtol, "atol": opts.atol, "Ts": self.digital.Ts,
+        method = self.method if self.radau is None else "Radau (banded)"
+        info = {"wall_time": wall, "method": method, "rtol": opts.rtol, "atol": opts.atol, "Ts": self.digital.Ts,
                 "samples": n_samples, "samples_at_bound": n_bound, "failure": failure, **self.stats}
         res = build_result(self.plant, self.inputs, t_out, Y[:, : self.n], nz=opts.nz, F_values=F_out, extra=sig,
                            info=info)
