@@ -198,7 +198,7 @@ def test_Ts_0_is_refused_naming_Ts():
 
 @pytest.mark.parametrize("key, value", [("horizon", 0.0), ("horizon", float("nan")), ("move_penalty", -1.0),
                                         ("mpc_N", 2), ("mpc_N", 2.5), ("mpc_method", "collocation"),
-                                        ("kd_ctrl", -0.1)])
+                                        ("kd_ctrl", -0.1), ("mpc_drift", 0.0), ("mpc_drift", 2.0)])
 def test_a_bad_value_is_refused_naming_its_key(key, value):
     with pytest.raises(InputError) as exc:
         Settings(controller="mpc", Ts=0.5, **{key: value})
@@ -219,3 +219,31 @@ def test_a_run_against_the_upper_flow_bound_keeps_it_and_settles():
     e = np.abs(res.S_out - res.signals["S_star"])
     assert not res.info["failure"] and res.info["samples_at_bound"] > 0
     assert res.F.max() == pytest.approx(0.00205, rel=1e-12) and e[-1] < 1e-3
+
+
+@pytest.mark.parametrize("noise, drift", [(0.002, 1e-7), (0.002, 1e-6), (0.0, 1e-7)])
+def test_the_filter_gain_on_the_disturbance_is_the_random_walk_closed_form(noise, drift):
+    """Without process noise on x its covariance vanishes: d^'s gain is that of a scalar random walk seen in
+    white noise, L = P / (P + R) with P^2 - q P - q R = 0 (q = drift Ts, R = noise^2, QUIET_NOISE^2 if 0)."""
+    from fbr_core.control.mpc import QUIET_NOISE
+
+    ctrl, _, _, s = _started(noise=noise, mpc_drift=drift)
+    plan = ctrl.plan
+    n = plan.model.n
+    q, R = drift * s.Ts, max(noise, QUIET_NOISE) ** 2
+    P = 0.5 * (q + np.sqrt(q * q + 4 * q * R))
+    assert plan.ca[n] == 1.0
+    assert plan.L[n] == pytest.approx(P / (P + R), rel=1e-6)
+    assert np.max(np.abs(plan.L[:n])) < 1e-6 * plan.L[n]
+
+
+def test_a_smaller_drift_lets_the_analyser_noise_move_the_outlet_less():
+    """Fig. 5 at Ts = 0.5 h on upwind2 N = 200 with noise 0.002 g/l: the IAE after the ramp falls with mpc_drift."""
+    iae = {}
+    for drift in (1e-6, 1e-7):
+        s = _settings(noise=0.002, mpc_drift=drift, plant="upwind2", plant_N=200)
+        res = run(s)
+        from fbr_core.experiment.verdicts import performance_of
+
+        iae[drift] = performance_of(s, res).IAE
+    assert iae[1e-7] < iae[1e-6] - 0.005

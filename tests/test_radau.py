@@ -100,3 +100,14 @@ def test_sampled_loop_on_a_banded_plant_agrees_with_bdf(extra):
     assert auto.info["method"] == "Radau (banded)" and bdf.info["method"] == "BDF"
     assert np.max(np.abs(auto.S_out - bdf.S_out)) < 2e-5  # measured 7.3e-6 to 7.5e-6 g/l
     assert np.max(np.abs(auto.F - bdf.F)) < 4e-8  # measured 1.0e-8 to 1.2e-8 m^3/h
+
+
+@pytest.mark.parametrize("controller, ds, dF", [("gmv", 6e-5, 4e-8), ("mpc", 1.2e-4, 6e-7)])
+def test_gmv_and_mpc_loops_agree_with_bdf(controller, ds, dF):
+    """GMV's continuous estimator states (integrated apart, by LSODA) and MPC's discrete ones (held) on upwind2."""
+    s = scenario_settings("fig5", {"plant": "upwind2", "plant_N": 100, "t_end": 130.0, "Ts": 0.5,
+                                   "controller": controller})
+    auto, bdf = _with_method("auto", s), _with_method("BDF", s)
+    assert auto.info["method"] == "Radau (banded)"
+    assert np.max(np.abs(auto.S_out - bdf.S_out)) < ds  # measured 2.2e-5 (gmv), 4.0e-5 (mpc) g/l
+    assert np.max(np.abs(auto.F - bdf.F)) < dF  # measured 9.9e-9, 1.6e-7 m^3/h

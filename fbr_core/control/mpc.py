@@ -27,7 +27,7 @@ Estimator and target
 --------------------
 A steady-state Kalman filter (:func:`scipy.linalg.solve_discrete_are`) on
 [x, d]: no process noise on x, a random walk on d of variance
-``DIST_VARIANCE`` Ts per sample, measurement variance ``noise``^2 (the loop's
+``mpc_drift`` Ts per sample, measurement variance ``noise``^2 (the loop's
 setting; ``QUIET_NOISE``^2 when it is 0).  At sample k the prior estimate is
 corrected with the measured outlet m[-1]; the target (x_s, F_s) is the
 model's steady state with outlet S* given the disturbance estimate and the
@@ -87,8 +87,12 @@ __all__ = ["LinearModel", "MPCController", "prediction_model"]
 
 #: most flow values over the horizon (the horizon is cut into this many blocks at most)
 MAX_MOVES = 30
-#: variance of the output disturbance's random walk per hour, (g/l)^2 / h
-DIST_VARIANCE = 1e-6
+#: default variance of the output disturbance's random walk per hour, (g/l)^2 / h (key ``mpc_drift``).  It
+#: sets how far the filter trusts one noisy sample: on Fig. 5 at Ts = 0.5 h on upwind2 N = 400 with analyser
+#: noise 0.002 g/l the IAE after the ramp was 0.278 g h/l at 1e-6 (the estimate d^ then wanders with the
+#: noise and the law follows it), 0.272 at 3e-7 and 0.265 at 1e-7; without noise (the filter then assumes
+#: QUIET_NOISE) and with kd 20 % wrong or a 0.5-h delay the three give the same IAE to 1e-3 g h/l.
+DIST_VARIANCE = 1e-7
 #: standard deviation of the measurement the filter assumes when the loop has no noise, g/l
 QUIET_NOISE = 1e-4
 
@@ -200,10 +204,11 @@ def _augmented(lm: LinearModel, lag: int):
     return Aa, np.concatenate([lm.bF, pad]), np.concatenate([lm.bS, pad]), ca
 
 
-def _filter_gain(Aa: np.ndarray, ca: np.ndarray, n: int, Ts: float, noise: float) -> np.ndarray:
+def _filter_gain(Aa: np.ndarray, ca: np.ndarray, n: int, Ts: float, noise: float,
+                 drift: float = DIST_VARIANCE) -> np.ndarray:
     """The steady Kalman gain of the posterior x+ = x- + L (y - ca x-), the disturbance d at index ``n``."""
     Q = np.zeros_like(Aa)
-    Q[n, n] = DIST_VARIANCE * Ts
+    Q[n, n] = drift * Ts
     R = np.array([[max(noise, QUIET_NOISE) ** 2]])
     Pm = sla.solve_discrete_are(Aa.T, ca[:, None], Q, R)
     return (Pm @ ca) / (ca @ Pm @ ca + R[0, 0])
@@ -242,14 +247,16 @@ def _horizon_matrices(lm: LinearModel, Np: int, q: float, scale: float):
     return Phi, G.sum(axis=1), M, np.linalg.pinv(M)
 
 
-def design(lm: LinearModel, Ts: float, horizon: float, move_penalty: float, noise: float, lag: int = 0) -> _Design:
+def design(lm: LinearModel, Ts: float, horizon: float, move_penalty: float, noise: float, lag: int = 0,
+           drift: float = DIST_VARIANCE) -> _Design:
     """Everything the MPC law precomputes for the linear model ``lm`` (see the module docstring).
 
-    ``lag``: the analyser delay in samples, modelled in the estimator.
+    ``lag``: the analyser delay in samples, modelled in the estimator; ``drift``: the output disturbance's
+    random-walk variance, (g/l)^2 / h.
     """
     Np = max(1, round(horizon / Ts))
     Aa, bFa, bSa, ca = _augmented(lm, lag)
-    L = _filter_gain(Aa, ca, lm.n, Ts, noise)
+    L = _filter_gain(Aa, ca, lm.n, Ts, noise, drift)
     t_r, t_s, t_d, X_u, X_s = _target_gains(lm)
     scale = abs(lm.F_lin) if lm.F_lin != 0 else 1.0
     Phi, g1, M, P = _horizon_matrices(lm, Np, move_penalty, scale)
@@ -280,15 +287,18 @@ class MPCController(ControllerBase):
         Measurement standard deviation the filter assumes, g/l (0: ``QUIET_NOISE``).
     delay : float
         Analyser delay, h, modelled in the estimator rounded to whole samples.
+    drift : float
+        Variance of the output disturbance's random walk the filter assumes, (g/l)^2 / h (> 0).
     """
 
     def __init__(self, system: DiscreteSystem, inlet, F0: float, Ts: float, horizon: float, move_penalty: float,
-                 Fmin: float = 0.0, Fmax: float = np.inf, noise: float = 0.0, delay: float = 0.0):
+                 Fmin: float = 0.0, Fmax: float = np.inf, noise: float = 0.0, delay: float = 0.0,
+                 drift: float = DIST_VARIANCE):
         if not (np.isfinite(Ts) and Ts > 0):
             raise ValueError(f"Ts must be a finite number > 0 h for a discrete-time law, got {Ts!r}")
         self.system, self.inlet, self.F0, self.Ts = system, inlet, float(F0), float(Ts)
         self.horizon, self.move_penalty = float(horizon), float(move_penalty)
-        self.Fmin, self.Fmax, self.noise = float(Fmin), float(Fmax), float(noise)
+        self.Fmin, self.Fmax, self.noise, self.drift = float(Fmin), float(Fmax), float(noise), float(drift)
         self.lag = round(delay / self.Ts)
         self.n_states = system.n + 2 + self.lag
         self.state_names = (tuple(f"x_hat{i}" for i in range(system.n)) + ("d_hat",)
@@ -307,7 +317,7 @@ class MPCController(ControllerBase):
         point = (float(Sin), float(S_out))
         if self.point != point:
             lm = prediction_model(self.system, point[1], point[0], self.inlet(point[0]), self.F0, self.Ts)
-            self.plan = design(lm, self.Ts, self.horizon, self.move_penalty, self.noise, self.lag)
+            self.plan = design(lm, self.Ts, self.horizon, self.move_penalty, self.noise, self.lag, self.drift)
             self.point = point
         return self.plan
 
@@ -433,7 +443,7 @@ def _build(ctx) -> MPCController:
     bounds = (0.0, np.inf) if digital is None else (digital.Fmin, digital.Fmax)
     return MPCController(_prediction_system(ctx), inlet, ctx.F0, _sampling(ctx), v["horizon"], v["move_penalty"],
                          *bounds, noise=0.0 if digital is None else digital.noise,
-                         delay=0.0 if digital is None else digital.delay)
+                         delay=0.0 if digital is None else digital.delay, drift=v["mpc_drift"])
 
 
 def _linearised(ctx, m_op, F_op):
@@ -468,6 +478,9 @@ CONTROLLERS.register(ControllerSpec(
         integer("mpc_N", 40, "", "cells of the MPC's prediction model", 4, 400, group=_G, ui=(10, 200, 10)),
         choice("mpc_method", "upwind2", _finite_difference_schemes(), "scheme of the MPC's prediction model",
                group=_G),
+        number("mpc_drift", DIST_VARIANCE, "(g COD/l)^2/h", "variance rate of the output disturbance the MPC's "
+               "filter assumes (smaller: a noisy analyser moves the estimate less)", 0, 1.0, lo_open=True, group=_G,
+               ui=(1e-8, 1e-5, 1e-8)),
         next(f for f in CONTROLLERS["adaptive"].fields if f.key == "kd_ctrl"),
     ),
     build=_build,

@@ -39,6 +39,7 @@ builds it and runs it.  The linearised verdict of the same loop is
 from __future__ import annotations
 
 import bisect
+import functools
 import itertools
 import time
 import warnings
@@ -481,49 +482,41 @@ class ClosedLoop:
         if dense:
             self.history[1].append(sol.sol)
 
+    @functools.cached_property
+    def inverse_order(self) -> np.ndarray:
+        """The permutation from the plant's node-major order back to its component-major one."""
+        return np.argsort(self.plant.node_order)
+
     def _banded_radau(self) -> BandedRadau | None:
-        """The sampled loop's integrator on a banded plant ("auto" method), or None (then :meth:`_integrate`)."""
+        """The sampled loop's plant integrator on a banded plant ("auto" method), or None (then :meth:`_integrate`)."""
         bands = self.plant.band_widths
         if not self.digital.sampled or bands is None or self.options.method != "auto":
             return None
-        reach = max(self.nc - 1, 0)
-        return BandedRadau(max(bands[0], reach), max(bands[1], reach), self.options.rtol, self.options.atol)
+        return BandedRadau(bands[0], bands[1], self.options.rtol, self.options.atol)
 
     def _hold_banded(self, held, a: float, b: float) -> None:
-        """:meth:`_hold` on a banded plant: plant (node-major) and controller states, Radau from the last step size.
+        """:meth:`_hold` on a banded plant: the plant (node-major) by Radau from the last step size.
 
-        Plant and controller do not interact while m and F are held, so the
-        joint Jacobian is the plant's band beside the controller's block (by
-        differences on its few states).
+        Plant and controller do not interact while m and F are held: the
+        controller's own states (if any move) are integrated apart, by LSODA.
         """
         m, r, F, F_law = held
-        plant, controller, n, nc, radau = self.plant, self.controller, self.n, self.nc, self.radau
+        plant, n, radau = self.plant, self.n, self.radau
         perm, inlet = plant.node_order, segment_inlet(self.inputs, a, b)
-        ml, mu = plant.band_widths
 
         def fun(t, y):
             checkpoint()
-            return np.concatenate([plant.rhs_node_major(y[:n], F, inlet(t)),
-                                   controller.derivative(t, y[n:], m, r, F, F_law)])
+            return plant.rhs_node_major(y, F, inlet(t))
 
         def jac(t, y):
-            J = np.zeros((radau.ml + radau.mu + 1, n + nc))
-            J[radau.mu - mu: radau.mu + ml + 1, :n] = plant.jacobian_banded(y[:n], F)
-            xc = y[n:]
-            d0 = controller.derivative(t, xc, m, r, F, F_law)
-            for j in range(nc):
-                h = 1e-7 * max(1.0, abs(xc[j]))
-                xp = xc.copy()
-                xp[j] += h
-                J[radau.mu - j + np.arange(nc), n + j] = (controller.derivative(t, xp, m, r, F, F_law) - d0) / h
-            return J
+            return plant.jacobian_banded(y, F)
 
         idx, t_eval = self.out.pending(a, b)
         ks = np.nonzero((self.t_seen > a) & (self.t_seen <= b))[0] if self.digital.delay > 0 else np.array([], int)
-        rows = np.empty((t_eval.size, n + nc))
-        inv = np.argsort(perm)
+        rows = np.empty((t_eval.size, n + self.nc))
+        inv = self.inverse_order
         counts = (radau.nfev, radau.njev, radau.nlu)
-        radau.restart(fun, jac, a, np.concatenate([self.y[:n][perm], self.y[n:]]), b)
+        radau.restart(fun, jac, a, self.y[:n][perm], b)
         i = j = 0
         while i < t_eval.size:
             radau.step()
@@ -531,18 +524,36 @@ class ClosedLoop:
                 raise SimulationError(f"{self.label}: the closed loop became non-finite before t = {b:g} h")
             stop = np.searchsorted(t_eval, radau.t, side="right")
             if stop > i:
-                rows[i:stop] = radau.dense(t_eval[i:stop])
+                rows[i:stop, :n] = radau.dense(t_eval[i:stop])[:, inv]
                 i = stop
             stop = np.searchsorted(self.t_seen[ks], radau.t, side="right") if ks.size else 0
             if stop > j:
                 for k, x in zip(ks[j:stop], radau.dense(self.t_seen[ks[j:stop]])):
-                    self.seen[int(k)] = x[:n][inv]
+                    self.seen[int(k)] = x[inv]
                 j = stop
-        rows[-1] = radau.y
-        rows = np.concatenate([rows[:, :n][:, inv], rows[:, n:]], axis=1)
-        self.out.store(idx, rows)
+        rows[-1, :n] = radau.y[inv]
         self._count(radau.nfev - counts[0], radau.njev - counts[1], radau.nlu - counts[2])
+        rows[:, n:] = self._controller_held(held, a, t_eval)
+        self.out.store(idx, rows)
         self.y = rows[-1]
+
+    def _controller_held(self, held, a: float, t_eval: np.ndarray) -> np.ndarray:
+        """The controller's states at ``t_eval`` under the held (m, r, F, F_law), from ``self.y`` at t = a."""
+        m, r, F, F_law = held
+        controller, xc = self.controller, self.y[self.n:]
+        if self.nc == 0:
+            return np.empty((t_eval.size, 0))
+        if not np.any(controller.derivative(a, xc, m, r, F, F_law)) and self.discrete:
+            return np.broadcast_to(xc, (t_eval.size, self.nc))  # a discrete-time law's states move at samples only
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ODEintWarning)
+            rows, info = odeint(lambda t, x: controller.derivative(t, x, m, r, F, F_law), xc,
+                                np.concatenate(([a], t_eval)), rtol=self.options.rtol, atol=self.options.atol,
+                                full_output=True, tfirst=True, mxstep=50000)
+        if info["message"] != "Integration successful." or not np.all(np.isfinite(rows)):
+            raise SimulationError(f"{self.label}: the controller's states could not be integrated after t = {a:g} h")
+        self._count(int(info["nfe"][-1]), int(info["nje"][-1]), int(info["nje"][-1]))
+        return rows[1:]
 
     def _plant_at(self, k: int, tau: float) -> np.ndarray:
         """The plant state the analyser reads at sample k, at time ``tau`` h (the initial state before t = 0)."""
