@@ -266,6 +266,19 @@ class DiscreteSystem:
         """:attr:`linear_terms` assembled (see :class:`LinearTransport`)."""
         return LinearTransport(self.linear_terms, self.network.A)
 
+    @cached_property
+    def inlet_side_weights(self) -> np.ndarray | None:
+        """w (M,) with ``xi2(0+) = xi2 @ w`` inside the bed (dimensionless), or None when it is the feed.
+
+        None for plug flow (``Dax = 0``, the value at z = 0 is the feed) and for a
+        scheme without rule 10 of the contract; else the scheme's F-independent
+        weights (Danckwerts' inlet jump, collocation).
+        """
+        make = getattr(self.scheme, "dispersive_inlet_weights", None)
+        if self.network.Dax == 0 or not callable(make):
+            return None
+        return np.asarray(make(), float)
+
     def transport(self, xi2: np.ndarray, xi2_in: np.ndarray) -> np.ndarray:
         """The flow-scaled terms without their factor ``-(F/A)``: discrete ``d xi2/dz``, shape (n2, M), g/l/m."""
         return self.transport_operator.flow.apply(xi2, xi2_in)
@@ -406,7 +419,28 @@ class DiscreteSystem:
         return sp.bmat(blocks, format="csr")
 
     # --- evaluation along the bed ---
-    def profile(self, values: np.ndarray, inlet_values: np.ndarray | None, z_eval: np.ndarray) -> np.ndarray:
+    def inlet_side(self, values: np.ndarray, inlet_values: np.ndarray, F=None) -> np.ndarray:
+        """Value of a flowing field inside the bed at z = 0+, g/l, shape ``values.shape[:-1]``.
+
+        The feed ``inlet_values`` in plug flow (and for a scheme without rule 10).
+        With dispersion, at flow F (m^3/h, scalar or shape ``values.shape[:-2]``)
+        Danckwerts' ``v (u0 - u_in) = Dax (a0 u0 + a @ u)`` solved for u0 with the
+        interpolant's inlet slope (``v - Dax a0 > 0``: a0 < 0 for increasing nodes);
+        without F the F-independent :attr:`inlet_side_weights`.
+        """
+        inlet_values = np.asarray(inlet_values, float)
+        slope = getattr(self.scheme, "inlet_slope_weights", None)
+        if self.inlet_side_weights is None or not callable(slope):
+            return inlet_values
+        if F is None:
+            return values @ self.inlet_side_weights
+        a0, a = slope()
+        Dax = self.network.Dax
+        v = np.asarray(F, float) / self.network.A
+        v = v.reshape(v.shape + (1,) * (inlet_values.ndim - v.ndim))
+        return (v * inlet_values + Dax * (values @ a)) / (v - Dax * a0)
+
+    def profile(self, values: np.ndarray, inlet_values: np.ndarray | None, z_eval: np.ndarray, F=None) -> np.ndarray:
         """Continuous profile through the scheme's interpolant.
 
         Parameters
@@ -414,8 +448,13 @@ class DiscreteSystem:
         values : ndarray, shape (..., M)
             Values at the state nodes.
         inlet_values : ndarray, shape (...) or None
-            Values at z = 0.  None for a fixed component, whose inlet value is
-            extrapolated from the interpolant of the state nodes.
+            Values at z = 0 (the feed of a flowing component).  None for a fixed
+            component, whose inlet value is extrapolated from the interpolant of
+            the state nodes.  With :attr:`inlet_side_weights` (dispersion) the
+            interpolant reads the value inside the bed at 0+ instead (:meth:`inlet_side`).
+        F : float or ndarray or None
+            Flow rate(s), m^3/h (scalar, or shape ``values.shape[:-2]``): with
+            dispersion, the inlet-side value from Danckwerts' condition.
         z_eval : ndarray, shape (nz,)
             Positions, m.
 
@@ -426,6 +465,8 @@ class DiscreteSystem:
         values = np.asarray(values, float)
         if inlet_values is None:
             inlet_values = self.extrapolate_inlet(values)
+        else:
+            inlet_values = self.inlet_side(values, inlet_values, F)
         full = np.concatenate([np.asarray(inlet_values, float)[..., None], values], axis=-1)
         L = self.scheme.interpolation_matrix(z_eval)
         flat = full.reshape(-1, full.shape[-1])

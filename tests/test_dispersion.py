@@ -230,7 +230,8 @@ def test_dax_is_a_model_key_with_a_slider():
     f = spec_of("Dax")
     assert f.default == 0.0 and f.unit == "m^2/h" and f.group == "Model" and f.ui[0] == 0.0
     assert "Dax" in model_keys(Settings())
-    assert {"upwind1", "upwind2"} <= set(dispersive_methods()) and "characteristics" not in dispersive_methods()
+    assert {"upwind1", "upwind2", "collocation"} <= set(dispersive_methods())
+    assert "characteristics" not in dispersive_methods()
     a = run(Settings(method="upwind1", N=50, Dax=0.01, t_end=10.0)).S_out[0]
     b = run(Settings(method="upwind1", N=50, Dax=0.02, t_end=10.0)).S_out[0]
     assert abs(a - b) > 1e-3  # caches key on Dax
@@ -240,9 +241,8 @@ def test_dax_is_a_model_key_with_a_slider():
     (dict(Dax=-0.1), "Dax"),
     (dict(Dax=1e6), "Dax"),
     (dict(Dax=0.01, method="characteristics"), "method"),
-    (dict(Dax=0.01, method="collocation"), "method"),
     (dict(Dax=0.01, method="upwind1", N=3), "N"),
-    (dict(Dax=0.01, method="upwind2", controller="pi", plant="collocation"), "plant"),
+    (dict(Dax=0.01, method="upwind2", controller="pi", plant="upwind1", plant_N=3), "plant_N"),
 ])
 def test_settings_refuse_what_cannot_disperse(values, key):
     with pytest.raises(InputError) as exc:
@@ -277,7 +277,7 @@ def test_cli_simulate_starts_at_the_exact_dispersive_steady_state():
     (["Dax=-0.01"], "Dax"),
     (["Dax=1e6"], "Dax"),
     (["Dax=0.01", "method=characteristics"], "method"),
-    (["Dax=0.01", "method=collocation"], "method"),
+    (["Dax=0.01", "method=upwind1", "N=3"], "N"),
 ])
 def test_cli_refusals_exit_2_with_one_line_naming_the_key(assignment, key):
     args = [a for kv in assignment for a in ("--set", kv)]
@@ -300,8 +300,8 @@ def test_plant_dax_twin_defaults_to_the_model_and_can_differ():
     assert system_of(s).network.Dax == 0 and plant_of(s).network.Dax == 0.02
     assert plant_of(Settings(**base, Dax=0.01, plant_Dax=0.0)).network.Dax == 0
     with pytest.raises(InputError) as exc:
-        Settings(**{**base, "plant": "collocation"}, plant_Dax=0.01)
-    assert exc.value.key == "plant"
+        Settings(**{**base, "plant": "upwind1", "plant_N": 3}, plant_Dax=0.01)
+    assert exc.value.key == "plant_N"
 
 
 def test_closed_loop_on_a_dispersive_plant_starts_at_its_dispersive_steady_state():

@@ -7,6 +7,10 @@ nodes and at the outlet whatever the plant's discretisation is.  The sensor
 is linear in the plant state and the inlet, ``m = P @ [S_in, S(plant nodes)]``;
 :meth:`Sensor.profile_matrix` gives P and :meth:`Sensor.state_matrix`
 d m / d x_plant, for the linearised loop and the fused right-hand side.
+On a dispersive plant whose scheme gives the value inside the bed at z = 0+
+(rule 10 of :mod:`fbr_core.spatial.base`, collocation) the interpolant reads
+that value, F-independent, at the inlet node instead of the feed (Danckwerts'
+jump); ``m[0]`` stays the feed.
 
 How the controller runs (sampling, noise, delay, flow bounds) is
 :class:`~fbr_core.control.digital.Digital`.
@@ -69,6 +73,10 @@ class Sensor:
         self.identity = bool(same)
         L = plant.scheme.interpolation_matrix(pts)
         L = L.toarray() if sp.issparse(L) else np.asarray(L, float)
+        w = plant.inlet_side_weights
+        if w is not None:  # the plant's interpolant reads the value inside the bed at 0+; m[0] stays the feed
+            L[1:, 1:] += np.outer(L[1:, 0], w)
+            L[1:, 0] = 0.0
         L[np.abs(L) < 1e-14] = 0.0
         self.L = L
         self.n = pts.size

@@ -293,7 +293,7 @@ def build_result(system: DiscreteSystem, inputs: Inputs, t_out: np.ndarray, X: n
     z_fine = np.linspace(0.0, net.H, nz)
 
     def profiles():
-        return system.profile(xi1, None, z_fine), system.profile(xi2, inlet, z_fine)
+        return system.profile(xi1, None, z_fine), system.profile(xi2, inlet, z_fine, F)
 
     sig = {}
     for key, f in (signals or {}).items():

@@ -32,6 +32,17 @@ The contract, rule by rule:
    ``xi'(H) = 0``, at every F.  The inlet's F-coupled part stays in the
    advection (``d0 xi_in``), so F enters only through ``-(F/A)``.  A scheme
    without it is refused for ``Dax > 0`` (:func:`dispersion_operator`).
+   Finite differences (:mod:`~fbr_core.spatial.finite_differences`) and
+   collocation, global and on elements (:mod:`~fbr_core.spatial.collocation_dispersion`),
+   give it; both keep the outlet a state node.
+10. Optional, with rule 9, for the value inside the bed at z = 0+ (Danckwerts'
+   jump), which the interpolant (rule 4) then reads at the inlet node instead
+   of the feed: ``inlet_slope_weights()`` -> ``(a0, a)``, 1/m, the interpolant's
+   slope at z = 0 ``a0 xi(0) + a @ xi`` (a profile at a known F solves Danckwerts'
+   condition with it), and ``dispersive_inlet_weights()`` -> w (M,), an
+   F-independent ``xi(0+) = w @ xi`` (the sensor's, a constant linear map).
+   Without them the interpolant reads the feed there (the upwind schemes: the
+   error stays in the first cell).
 """
 
 from __future__ import annotations

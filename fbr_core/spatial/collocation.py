@@ -11,6 +11,10 @@ derivative of a constant is exactly zero.
 With ``elements = E > 1`` (:class:`ElementCollocation`) the bed is cut into
 E equal elements, each an instance of that global scheme on its own length,
 chained by continuity: each element's inlet is the upstream element's outlet.
+
+Both give the axial-dispersion operator of the scheme contract's rule 9
+(``dispersion()``, Danckwerts conditions, F-independent, the outlet still a
+state): :mod:`fbr_core.spatial.collocation_dispersion` says how and why.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from scipy.special import roots_jacobi
 from fbr_core.errors import InputError
 from fbr_core.fields import integer, number
 from fbr_core.spatial.base import SCHEMES, SchemeSpec
+from fbr_core.spatial.collocation_dispersion import dispersion_matrices, inlet_side_weights
 
 __all__ = [
     "jacobi_roots",
@@ -234,6 +239,22 @@ class Collocation:
         """Value at z = 0 of the polynomial through the state nodes' ``values`` (..., p+1)."""
         return np.asarray(values, float) @ self._inlet_weights
 
+    def dispersion(self):
+        """``(D2, d20)`` of contract rule 9 (1/m^2): :func:`~fbr_core.spatial.collocation_dispersion.dispersion_matrices`."""
+        return self._dispersion
+
+    @cached_property
+    def _dispersion(self):
+        return dispersion_matrices(self.full_matrix, self.nodes, self.d0, 1, False)
+
+    def dispersive_inlet_weights(self) -> np.ndarray:
+        """Contract rule 10: w (p+1,) with ``u(0+) = w @ u`` under dispersion (dimensionless)."""
+        return inlet_side_weights(self.full_matrix, self.nodes, 1)
+
+    def inlet_slope_weights(self):
+        """Contract rule 10: ``(a0, a)``, 1/m, the interpolant's slope at z = 0 is ``a0 u(0) + a @ u``."""
+        return float(self.full_matrix[0, 0]), self.full_matrix[0, 1:].copy()
+
 
 @dataclass(frozen=True)
 class ElementCollocation:
@@ -247,6 +268,8 @@ class ElementCollocation:
     element upstream, so the state nodes are the p interior nodes of every
     element followed by its right end, M = E (p + 1) per component, and
     ``D`` is block lower bidiagonal.  E = 1 is :class:`Collocation`, to the bit.
+    With dispersion the states stay these; value and slope are continuous
+    across each interface (:meth:`dispersion`).
 
     Parameters
     ----------
@@ -397,6 +420,26 @@ class ElementCollocation:
     def extrapolate_inlet(self, values: np.ndarray) -> np.ndarray:
         """Value at z = 0 of the first element's polynomial through its p + 1 state nodes' ``values`` (..., M)."""
         return np.asarray(values, float)[..., :self.p + 1] @ self._inlet_weights
+
+    def dispersion(self):
+        """``(D2, d20)`` of contract rule 9 (1/m^2), CSR when :attr:`sparse`: value and slope continuous at the
+        interfaces (:func:`~fbr_core.spatial.collocation_dispersion.dispersion_matrices`)."""
+        return self._dispersion
+
+    @cached_property
+    def _dispersion(self):
+        return dispersion_matrices(self.element.full_matrix, self.element.nodes, self.d0, self.elements, self.sparse)
+
+    def dispersive_inlet_weights(self) -> np.ndarray:
+        """Contract rule 10: w (M,) with ``u(0+) = w @ u`` under dispersion (dimensionless)."""
+        return inlet_side_weights(self.element.full_matrix, self.element.nodes, self.elements)
+
+    def inlet_slope_weights(self):
+        """Contract rule 10: ``(a0, a)``, 1/m, the interpolant's slope at z = 0 is ``a0 u(0) + a @ u``."""
+        A = self.element.full_matrix
+        a = np.zeros(self.elements * (self.p + 1))
+        a[:self.p + 1] = A[0, 1:]
+        return float(A[0, 0]), a
 
 
 @functools.lru_cache(maxsize=256)
