@@ -24,6 +24,7 @@ from fbr_core.analysis.zero_dynamics import zero_dynamics
 from fbr_core.control.digital import Digital
 from fbr_core.control.pi import PIController
 from fbr_core.control.sensor import Sensor
+from fbr_core.errors import ControlLawError
 from fbr_core.experiment.runner import run
 from fbr_core.experiment.settings import Settings
 from fbr_core.inputs import Constant, Inputs, Step
@@ -301,6 +302,15 @@ def test_closed_loop_with_a_dispersive_collocation_model_on_a_fine_upwind2_plant
     res = run(s)
     assert np.all(np.isfinite(res.S_out)) and np.all(np.isfinite(res.F))
     assert res.S_out[-1] == pytest.approx(float(res.signals["S_star"][-1]), abs=0.02)
+
+
+@pytest.mark.parametrize("scheme", [dict(p=4), dict(p=3, elements=4)])
+def test_the_adaptive_law_on_its_own_dispersive_collocation_bed_stops_cleanly(scheme):
+    # the law's outlet equation has no dispersion term, and the gradient it divides by tends to zero as the scheme
+    # resolves S'(H) = 0 (the flow-derivative test): on the model itself G climbs to the guard within the first hour
+    # (measured t = 0.40 h for p = 4, 0.22 h for p = 3, E = 4), refused by name, as with upwind2 (24.3 h, N = 100)
+    with pytest.raises(ControlLawError, match="outlet gradient G"):
+        run(Settings(controller="adaptive", method="collocation", Dax=0.01, t_end=10.0, **scheme))
 
 
 def fbr(*args):

@@ -428,7 +428,9 @@ class ElementCollocation:
 
     @cached_property
     def _dispersion(self):
-        return dispersion_matrices(self.element.full_matrix, self.element.nodes, self.d0, self.elements, self.sparse)
+        d0 = np.zeros(self.elements * (self.p + 1))
+        d0[:self.p + 1] = self.element.B[:, 0]  # = self.d0, without the dense M x (M + 1) matrix behind it
+        return dispersion_matrices(self.element.full_matrix, self.element.nodes, d0, self.elements, self.sparse)
 
     def dispersive_inlet_weights(self) -> np.ndarray:
         """Contract rule 10: w (M,) with ``u(0+) = w @ u`` under dispersion (dimensionless)."""

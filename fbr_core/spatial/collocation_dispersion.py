@@ -126,20 +126,21 @@ def dispersion_matrices(A: np.ndarray, x: np.ndarray, d0: np.ndarray, elements: 
     rows, cols, vals = [], [], []
 
     def put(r0, c0, block):
+        """``block`` at rows ``r0 + i``, columns ``c0 + j`` for every offset in ``r0``, ``c0`` (arrays alike)."""
         block = np.atleast_2d(block)
-        rr, cc = np.meshgrid(np.arange(block.shape[0]) + r0, np.arange(block.shape[1]) + c0, indexing="ij")
-        rows.append(rr.ravel()), cols.append(cc.ravel()), vals.append(block.ravel())
+        r0, c0 = np.atleast_1d(r0)[:, None, None], np.atleast_1d(c0)[:, None, None]
+        i, j = np.indices(block.shape)
+        rr, cc = np.broadcast_arrays(r0 + i, c0 + j)
+        rows.append(rr.ravel()), cols.append(cc.ravel()), vals.append(np.broadcast_to(block, rr.shape).ravel())
 
-    def put_slope(r0, weights, e):
-        """``weights (K,) x g_e``, g_e the slope of element e + 1's plug-flow interpolant at its left end."""
-        if e < E - 1:
-            put(r0, (e + 1) * K - 1, np.outer(weights, blk["slope_left"]))
-
+    later = np.arange(1, E)  # elements after the first
     put(0, 0, blk["first"])
-    put_slope(0, blk["first_g"], 0)
-    for e in range(1, E):
-        put(e * K, e * K - 1, blk["middle"])
-        put_slope(e * K, blk["middle_g"], e)
+    put(later * K, later * K - 1, blk["middle"])
+    # the end slope g_e of elements e < E - 1: the slope of element e + 1's plug-flow interpolant at its left end
+    inner = np.arange(1, E - 1)
+    if E > 1:
+        put(0, K - 1, np.outer(blk["first_g"], blk["slope_left"]))
+        put(inner * K, (inner + 1) * K - 1, np.outer(blk["middle_g"], blk["slope_left"]))
     # the Danckwerts jump the advection rows leave: -d0 u'(0+), u'(0+) = first_slope u + first_slope_g g_0
     slope0 = np.zeros(min(2 * K, M))
     slope0[:K] = blk["first_slope"]
