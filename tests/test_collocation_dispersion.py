@@ -17,7 +17,7 @@ import sys
 import numpy as np
 import pytest
 
-from fbr_core.analysis.balance import boundary_fluxes, flowing_balance
+from fbr_core.analysis.balance import balance_weights, boundary_fluxes, flowing_balance
 from fbr_core.analysis.stability import eigenvalues_at, spectrum
 from fbr_core.analysis.steady import discrete_steady_state
 from fbr_core.analysis.zero_dynamics import zero_dynamics
@@ -160,10 +160,14 @@ def test_tiny_dispersion_recovers_plug_flow_collocation(scheme):
     xin = np.array([SIN])
     plug, tiny = _system(0.0, **scheme), _system(1e-9, **scheme)
     x0, x1 = discrete_steady_state(plug, F0, xin), discrete_steady_state(tiny, F0, xin)
-    np.testing.assert_allclose(x1, x0, rtol=1e-6, atol=0)  # measured 2e-8
+    np.testing.assert_allclose(x1, x0, rtol=1e-6, atol=0)  # measured 3.4e-7 and 3.0e-7
     inputs = Inputs(F=Constant(F0), inlet=(Step(SIN, 6.0, 5.0),))
     r0, r1 = simulate(plug, inputs, x0, 30.0, 0.5), simulate(tiny, inputs, x1, 30.0, 0.5)
-    np.testing.assert_allclose(r1.S_out, r0.S_out, rtol=1e-6, atol=0)
+    np.testing.assert_allclose(r1.S_out, r0.S_out, rtol=1e-6, atol=0)  # measured 3.2e-7 and 4.4e-7
+    # first order in Dax: a thousand times the dispersion, a thousand times the difference
+    x2 = discrete_steady_state(_system(1e-6, **scheme), F0, xin)
+    ratio = np.abs(x2 / x0 - 1).max() / np.abs(x1 / x0 - 1).max()
+    assert 900 < ratio < 1100
 
 
 # --- mass balance with the boundary fluxes ---
@@ -187,6 +191,9 @@ def test_the_dispersive_flux_through_the_ends_is_zero_globally_and_of_order_p_on
         return abs(boundary_fluxes(sy, discrete_steady_state(sy, F0, xin), F0, xin)["dispersion"][0])
 
     assert max(flux(p=p) for p in (4, 8, 12)) < 1e-10
+    for scheme in (Collocation(p=4), Collocation(p=7, alpha=1.0, beta=1.0)):  # an identity of the operator
+        D2 = dispersion_operator(scheme)[0]
+        assert np.abs(balance_weights(scheme) @ D2).max() < 1e-13 * np.abs(D2).max()
     f = np.array([flux(p=3, elements=E) for E in (4, 8, 16)])  # measured 7.3e-4, 8.9e-5, 1.0e-5
     assert f[0] < 1.5e-3 and np.all(np.log2(f[:-1] / f[1:]) > 2.7)
 

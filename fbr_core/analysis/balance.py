@@ -22,7 +22,10 @@ ends) plus ``Dax xi2'(0+) = (F/A) (xi2(0+) - xi2_in)`` (the Danckwerts jump the
 advection rows, which read ``xi2_in``, leave to the dispersion rows): zero,
 since ``xi2'(H) = 0`` and the total flux entering is ``(F/A) xi2_in``.  On the
 grid it is the scheme's boundary error, of its order (the tests measure it),
-and it closes the discrete balance to rounding.
+and it closes the discrete balance to rounding.  Global collocation has none:
+its weights integrate the dispersion polynomial's ``u''`` (degree p - 1) exactly,
+``c^T D2 u = (q'(H) - q'(0+)) + q'(0+) = 0``; on elements it is the interface
+error (falling as E^-3 for p = 3, ``tests/test_collocation_dispersion.py``).
 """
 
 from __future__ import annotations
