@@ -279,6 +279,21 @@ class DiscreteSystem:
             return None
         return np.asarray(make(), float)
 
+    @cached_property
+    def fixed_outlet_weights(self) -> np.ndarray | None:
+        """w (1 + M,) with the F-independent linear terms at the outlet ``= w @ [xi2_in, xi2]`` (1/h), or None.
+
+        The outlet row of the non-flow-scaled group of :attr:`transport_operator`
+        (axial dispersion: ``Dax [d20[-1], D2[-1, :]]``), the term the outlet's
+        balance adds to ``-(F/A) G`` and the kinetics; None in plug flow (no such term).
+        """
+        fixed = self.transport_operator.fixed
+        if fixed is None:
+            return None
+        D = fixed.D
+        row = np.asarray(D[[-1]].toarray()).ravel() if sp.issparse(D) else np.asarray(D, float)[-1]
+        return np.concatenate([[float(fixed.d0[-1])], row])
+
     def transport(self, xi2: np.ndarray, xi2_in: np.ndarray) -> np.ndarray:
         """The flow-scaled terms without their factor ``-(F/A)``: discrete ``d xi2/dz``, shape (n2, M), g/l/m."""
         return self.transport_operator.flow.apply(xi2, xi2_in)

@@ -311,13 +311,24 @@ def test_closed_loop_with_a_dispersive_collocation_model_on_a_fine_upwind2_plant
     assert res.S_out[-1] == pytest.approx(float(res.signals["S_star"][-1]), abs=0.02)
 
 
-@pytest.mark.parametrize("scheme", [dict(p=4), dict(p=3, elements=4)])
-def test_the_adaptive_law_on_its_own_dispersive_collocation_bed_stops_cleanly(scheme):
-    # the law's outlet equation has no dispersion term, and the gradient it divides by tends to zero as the scheme
-    # resolves S'(H) = 0 (the flow-derivative test): on the model itself G climbs to the guard within the first hour
-    # (measured t = 0.40 h for p = 4, 0.22 h for p = 3, E = 4), refused by name, as with upwind2 (24.3 h, N = 100)
+def test_the_adaptive_law_on_its_own_dispersive_global_collocation_bed_holds():
+    # the law's outlet equation carries the dispersion term (tests/test_dispersive_law.py): on the p = 4 model
+    # itself, from the paper's initial estimates (off for Pe = 10: F first sits at Fmin = 0), the outlet stays
+    # within 0.0134 g/l of S* over 80 h (plug flow: 0.0064); without the term G reached the guard at 0.40 h
+    res = run(Settings(controller="adaptive", method="collocation", Dax=0.01, t_end=80.0, p=4))
+    assert not res.info["failure"]
+    assert np.max(np.abs(res.signals["S_star"] - res.S_out)) < 0.015
+
+
+def test_the_adaptive_law_on_its_own_dispersive_element_bed_stops_cleanly():
+    # on E = 4 elements the scheme resolves S'(H) = 0 much better: the outlet gradient the law divides by is
+    # -0.0023 g/l/m at rest (global p = 4: -0.034; plug flow: -37), so the paper's 10 %-off estimates ask for a
+    # flow out of the bounds at once and G climbs to the guard at t = 0.0018 h (0.22 h without the term),
+    # refused by name.  dt_out = 0.0005 h: a failure before a segment's first output time trips
+    # fbr_core.solvers.closed_loop._integrate_ivp (solve_ivp then returns an empty list for y: an AttributeError)
     with pytest.raises(ControlLawError, match="outlet gradient G"):
-        run(Settings(controller="adaptive", method="collocation", Dax=0.01, t_end=10.0, **scheme))
+        run(Settings(controller="adaptive", method="collocation", Dax=0.01, t_end=1.0, dt_out=0.0005, p=3,
+                     elements=4))
 
 
 def fbr(*args):

@@ -59,6 +59,10 @@ CASES = {
     "fig7 (kd error in the controller)": scenario_settings("fig7"),
     "adaptive on a p = 6 plant (interpolating sensor)": scenario_settings("fig5", {"plant": "collocation", "plant_p": 6,
                                                                                     "plant_alpha": 1.0, "plant_beta": 1.0}),
+    "adaptive on its own dispersive model (the law's D term)": scenario_settings("fig5", {"method": "collocation",
+                                                                                         "Dax": 0.01}),
+    "adaptive on dispersive elements": scenario_settings("fig5", {"method": "collocation", "Dax": 0.01, "p": 3,
+                                                                  "elements": 4, "alpha": 1.0, "beta": 0.0}),
     "continuous PI": scenario_settings("fig9", {"Ts": 0.0}),
     "continuous PI, tight bounds": scenario_settings("fig9", {"Ts": 0.0, "Fmin": 0.0019, "Fmax": 0.0021}),
 }

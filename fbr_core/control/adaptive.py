@@ -7,20 +7,23 @@ With the outlet gradient of the controller's model
 
 (for any scheme: ``G = d0[-1] S_in + D[-1, :] S``) the output obeys
 
-    dY/dt = -(F/A) G + theta^T phi                      (eq 15)
+    dY/dt = -(F/A) G + D + theta^T phi                  (eq 15)
 
-with unknown parameters theta and a regressor phi built from measured and
+with D the F-independent linear terms of the model's outlet row (axial
+dispersion, SPEC section 10: ``D = Dax (d20[-1] S_in + D2[-1, :] S)``, from
+:attr:`~fbr_core.system.DiscreteSystem.fixed_outlet_weights`; D = 0 in the
+paper's plug flow), unknown parameters theta and a regressor phi built from measured and
 estimated quantities.  The paper's case study has one parameter: writing
 mu_out = rho S_out and Z = S_out + k1 X_out, theta = [rho] and
 phi = [-Y (Z - Y)] (eq 22).  Z is reconstructed by the asymptotic observer
 
-    dZ^/dt = -(F/A) G - kd (Z^ - Y)                     (eq 24)
+    dZ^/dt = -(F/A) G + D - kd (Z^ - Y)                 (eq 24)
 
 which needs no kinetics (its error decays like exp(-kd t)); theta by least
 squares with forgetting on the filtered output equation (eq 18a-d):
 
     dPsi/dt   = -omega Psi + phi
-    dPsi0/dt  = -omega Psi0 + omega Y - (F/A) G
+    dPsi0/dt  = -omega Psi0 + omega Y - (F/A) G + D
     dtheta/dt = Gamma Psi (Y - Psi0 - Psi^T theta)
     dGamma/dt = -Gamma Psi Psi^T Gamma + gamma Gamma,   Gamma(0) = Gamma0 I
 
@@ -28,11 +31,15 @@ squares with forgetting on the filtered output equation (eq 18a-d):
 and is exactly zero from the start with Psi(0) = 0, Psi0(0) = Y(0), the
 initial values used here).  The control law makes dY/dt = lam (S* - Y):
 
-    F = A [lam (S* - Y) - theta^^T phi] / (-G)          (eq 23)
+    F = A [lam (S* - Y) - theta^^T phi - D] / (-G)      (eq 23)
 
-It is undefined when G >= 0 (the measured profile no longer decreases
+so that on its own model (plug flow or dispersive) the outlet error obeys
+d(S* - Y)/dt = -lam (S* - Y) between setpoint changes.  It is undefined when G >= 0 (the measured profile no longer decreases
 towards the outlet); the closed loop stops with :class:`ControlLawError`
-once -G falls below ``G_MIN``.
+once -G falls below ``G_MIN``.  With dispersion that is where a fine scheme
+goes: Danckwerts' outlet condition S'(H) = 0 takes the flow's direct action
+on the outlet away as the grid resolves it (G -> 0), so the law is defined
+on coarse dispersive models only.
 """
 
 from __future__ import annotations
@@ -48,7 +55,7 @@ from fbr_core.fields import number, optional_number
 from fbr_core.spatial.base import gradient_weights
 
 __all__ = ["ControlLawError", "LeastSquaresEstimator", "ZObserver", "AdaptiveLinearizingController",
-           "paper_regressor"]
+           "paper_regressor", "observer_equilibrium"]
 
 
 
@@ -144,9 +151,10 @@ class ZObserver:
     def __init__(self, kd: float, A: float):
         self.kd, self.A = float(kd), float(A)
 
-    def derivative(self, Z_hat, Y, G, F):
-        """dZ^/dt (g/l/h) for output Y (g/l), outlet gradient G (g/l/m) and applied flow F (m^3/h)."""
-        return -(F / self.A) * G - self.kd * (Z_hat - Y)
+    def derivative(self, Z_hat, Y, G, F, D=0.0):
+        """dZ^/dt (g/l/h) for output Y (g/l), outlet gradient G (g/l/m), applied flow F (m^3/h) and the
+        F-independent outlet terms D (g/l/h, 0 in plug flow)."""
+        return -(F / self.A) * G + D - self.kd * (Z_hat - Y)
 
 
 def paper_regressor(Y, Z_hat, m):
@@ -178,16 +186,23 @@ class AdaptiveLinearizingController(ControllerBase):
     regressor : callable
         ``regressor(Y, Z_hat, m) -> phi`` with shape (n_theta[, nt]); default
         the paper's :func:`paper_regressor`.
+    dispersion_weights : array_like, shape (nm,), optional
+        wd with D = wd @ m: the F-independent terms of the outlet row of the
+        controller's model (axial dispersion), 1/h; None (plug flow) for D = 0.
     """
 
     def __init__(self, gradient_weights, A: float, lam: float, kd: float, Z0: float,
                  estimator: LeastSquaresEstimator | None = None, theta=None,
-                 regressor: Callable = paper_regressor):
+                 regressor: Callable = paper_regressor, dispersion_weights=None):
         if not lam > 0:
             raise ValueError(f"lam must be > 0 1/h, got {lam!r}")
         if estimator is None and theta is None:
             raise ValueError("give an estimator (adaptive law) or fixed theta (non-adaptive law)")
         self.w = np.asarray(gradient_weights, float)
+        self.wd = None if dispersion_weights is None else np.asarray(dispersion_weights, float)
+        if self.wd is not None and self.wd.shape != self.w.shape:
+            raise ValueError(f"dispersion_weights must have the gradient weights' shape {self.w.shape}, "
+                             f"got {self.wd.shape}")
         self.A, self.lam = float(A), float(lam)
         self.observer = ZObserver(kd, A)
         self.Z0 = float(Z0)
@@ -228,6 +243,10 @@ class AdaptiveLinearizingController(ControllerBase):
         """Outlet gradient G = w @ m (g/l/m), vectorised along the last axis of m."""
         return self.w @ m
 
+    def dispersion(self, m):
+        """The F-independent outlet terms D = wd @ m (g/l/h), vectorised along the last axis of m; 0.0 in plug flow."""
+        return 0.0 if self.wd is None else self.wd @ m
+
     #: the law is declared undefined once -G falls below this, g/l/m
     G_MIN = 1e-4
 
@@ -251,23 +270,26 @@ class AdaptiveLinearizingController(ControllerBase):
         G = self.w @ m
         phi = self.regressor(Y, xc[0], m)
         th = self.theta(xc)
-        return self.A * (self.lam * (r - Y) - np.sum(th * phi, axis=0)) / np.maximum(-G, self.G_MIN)
+        num = self.lam * (r - Y) - np.sum(th * phi, axis=0) - self.dispersion(m)
+        return self.A * num / np.maximum(-G, self.G_MIN)
 
     def derivative(self, t, xc, m, r, F, F_law):
         Y = m[-1]
         G = self.w @ m
-        dz = self.observer.derivative(xc[0], Y, G, F)
+        D = self.dispersion(m)
+        dz = self.observer.derivative(xc[0], Y, G, F, D)
         if not self.adaptive:
             return np.array([dz])
         phi = self.regressor(Y, xc[0], m)
-        dw = self.estimator.derivative(xc[1:], Y, -(F / self.A) * G, phi)
+        dw = self.estimator.derivative(xc[1:], Y, -(F / self.A) * G + D, phi)
         return np.concatenate([[dz], dw])
 
     def scalar_kernel(self, nm: int) -> ScalarKernel | None:
         """The law and the observer/estimator dynamics on floats for ``nm`` measurements.
 
-        Reads v = [Y, G] (see :mod:`fbr_core.controllers.kernel`); available
-        for the paper's case (one parameter, the default
+        Reads v = [Y, G] (see :mod:`fbr_core.control.kernel`), and D (the
+        dispersion weights' functional) as a third when the model has one;
+        available for the paper's case (one parameter, the default
         :func:`paper_regressor`), None otherwise.
         """
         if int(nm) != self.w.size:
@@ -280,19 +302,20 @@ class AdaptiveLinearizingController(ControllerBase):
             return None
         last = np.zeros(self.w.size)
         last[-1] = 1.0
-        weights = np.vstack([last, self.w])
+        plug = self.wd is None
+        weights = np.vstack([last, self.w] + ([] if plug else [self.wd]))
         A, lam, kd, g_min = self.A, self.lam, self.observer.kd, self.G_MIN
         if self.adaptive:
             om, ga = self.estimator.omega, self.estimator.gamma
 
             def law(xc, v, r):
-                Y, G = v
-                return A * (lam * (r - Y) - xc[3] * (-Y * (xc[0] - Y))) / max(-G, g_min)
+                Y, G, D = (v[0], v[1], 0.0) if plug else v
+                return A * (lam * (r - Y) - xc[3] * (-Y * (xc[0] - Y)) - D) / max(-G, g_min)
 
             def derivative(xc, v, r, F, F_law):
-                Y, G = v
+                Y, G, D = (v[0], v[1], 0.0) if plug else v
                 Zh, psi, psi0, th, g = xc
-                u = -(F / A) * G
+                u = -(F / A) * G + D
                 err = Y - psi0 - psi * th
                 return [u - kd * (Zh - Y), -om * psi + -Y * (Zh - Y), -om * psi0 + om * Y + u, g * psi * err,
                         -g * psi * psi * g + ga * g]
@@ -300,12 +323,12 @@ class AdaptiveLinearizingController(ControllerBase):
             th = float(self.theta_fixed[0])
 
             def law(xc, v, r):
-                Y, G = v
-                return A * (lam * (r - Y) - th * (-Y * (xc[0] - Y))) / max(-G, g_min)
+                Y, G, D = (v[0], v[1], 0.0) if plug else v
+                return A * (lam * (r - Y) - th * (-Y * (xc[0] - Y)) - D) / max(-G, g_min)
 
             def derivative(xc, v, r, F, F_law):
-                Y, G = v
-                return [-(F / A) * G - kd * (xc[0] - Y)]
+                Y, G, D = (v[0], v[1], 0.0) if plug else v
+                return [-(F / A) * G + D - kd * (xc[0] - Y)]
 
         return ScalarKernel(weights, law, derivative)
 
@@ -337,20 +360,32 @@ def _build(ctx):
     v = ctx.params
     est = LeastSquaresEstimator(1, v["omega"], v["gamma"], v["Gamma0"], [v["rho0"]])
     return AdaptiveLinearizingController(gradient_weights(ctx.model.scheme), ctx.A, v["lam"], _death_rate(ctx),
-                                         v["Z0"], estimator=est)
+                                         v["Z0"], estimator=est, dispersion_weights=ctx.model.fixed_outlet_weights)
+
+
+def observer_equilibrium(model, A: float, kd: float, m_op, F_op: float) -> float:
+    """Z^ where the observer (eq 24) rests at (m_op, F_op): Y + (F (-G) / A + D) / kd, g/l.
+
+    With Y, G and D the model's outlet, gradient and F-independent outlet
+    terms read on the measurements ``m_op`` (g/l), flow F_op (m^3/h), kd (1/h).
+    """
+    Y, G = float(m_op[-1]), float(gradient_weights(model.scheme) @ m_op)
+    wd = model.fixed_outlet_weights
+    Zh = Y + F_op * (-G) / (A * kd)
+    return Zh if wd is None else Zh + float(wd @ m_op) / kd
 
 
 def _linearised(ctx, m_op, F_op):
-    """The non-adaptive law in equilibrium at (m_op, F_op): rho = kd / Y, Z^ = Y + F (-G) / (A kd).
+    """The non-adaptive law in equilibrium at (m_op, F_op): rho = kd / Y, Z^ of :func:`observer_equilibrium`.
 
     These are the values the adaptive law's observer and estimator settle
     at, so the law's linearisation is the adaptive loop's with adaptation frozen.
     """
     kd = _death_rate(ctx)
-    w = gradient_weights(ctx.model.scheme)
-    Y, G = float(m_op[-1]), float(w @ m_op)
-    Zh = Y + F_op * (-G) / (ctx.A * kd)
-    law = AdaptiveLinearizingController(w, ctx.A, ctx.params["lam"], kd, Zh, theta=[kd / Y])
+    Y = float(m_op[-1])
+    Zh = observer_equilibrium(ctx.model, ctx.A, kd, m_op, F_op)
+    law = AdaptiveLinearizingController(gradient_weights(ctx.model.scheme), ctx.A, ctx.params["lam"], kd, Zh,
+                                        theta=[kd / Y], dispersion_weights=ctx.model.fixed_outlet_weights)
     return law, np.array([Zh])
 
 

@@ -22,24 +22,26 @@ The prediction
 The controller's model is the one of :mod:`fbr_core.control.adaptive`: the
 outlet row of its discretisation,
 
-    dY/dt = f(Y, F) = -(F/A) G + rho Y_phi,    G = w . m,    Y_phi = -Y (Z - Y),
+    dY/dt = f(Y, F) = -(F/A) G + D + rho Y_phi,    G = w . m,    D = wd . m,    Y_phi = -Y (Z - Y),
 
 with G the outlet gradient of the measurements m = [S_in, S_1..S_M] (its
-last weight w_M = D[-1, -1] > 0 multiplies Y itself), rho estimated by the
+last weight w_M = D[-1, -1] > 0 multiplies Y itself), D the F-independent
+terms of the model's outlet row (axial dispersion; 0 and wd = 0 in plug
+flow, the paper's case), rho estimated by the
 same least squares (eq 18) and Z by the same asymptotic observer (eq 24),
 both integrated between the samples with the measurements and F held, as
 the sampled linearizing law does.  Over one sample the inlet, the upstream
 nodes, Z^ and rho^ are held at their values at t_k and f is linearised in
 Y about Y_k (its slope taken at the flow of the previous sample):
 
-    dY/dt = f(Y_k, F_k) + a (Y - Y_k),   a = d f/d Y = -(F_{k-1}/A) w_M - rho^ (Z^ - 2 Y_k)   (1/h).
+    dY/dt = f(Y_k, F_k) + a (Y - Y_k),   a = d f/d Y = -(F_{k-1}/A) w_M + wd_M - rho^ (Z^ - 2 Y_k)   (1/h).
 
 This linear equation is integrated exactly over Ts:
 
     Y^_{k+1} = Y_k + tau f(Y_k, F_k),   tau = Ts phi1(a Ts),   phi1(x) = (e^x - 1)/x   (h),
 
 which is affine in F_k: Y^_{k+1} = alpha + beta F_k with
-alpha = Y_k + tau rho^ Y_phi,k (g/l) and beta = -tau G_k / A (g/l per m^3/h, > 0 while G < 0).
+alpha = Y_k + tau (rho^ Y_phi,k + D_k) (g/l) and beta = -tau G_k / A (g/l per m^3/h, > 0 while G < 0).
 (Explicit Euler would take tau = Ts: on the paper's 4-point model the
 outlet's own term relaxes at (F/A) w_M ~ 3.7 1/h, so Euler over 0.5 h would
 overstate the effect of F_k on Y_{k+1} about twofold.)
@@ -51,7 +53,7 @@ is a quadratic in F_k with curvature 2 (beta^2 + q) >= 0, minimised at
 
     F_k = (beta c + q F_{k-1}) / (beta^2 + q).
 
-* q = 0: F_k = c / beta = A [((1 - l)/tau) (Y* - Y_k) + rho^ Y_phi,k] / (-G_k): the linearizing law
+* q = 0: F_k = c / beta = A [((1 - l)/tau) (Y* - Y_k) - rho^ Y_phi,k - D_k] / (-G_k): the linearizing law
   (eq 23) with lam replaced by (1 - exp(-lam Ts))/tau, which tends to lam as Ts -> 0.  It divides by
   G and is undefined where the linearizing law is (same guard).
 * q > 0: defined for any G; F moves from F_{k-1} by a fraction beta^2/(beta^2 + q) of the step
@@ -68,7 +70,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from fbr_core.control.adaptive import AdaptiveLinearizingController, LeastSquaresEstimator, paper_regressor
+from fbr_core.control.adaptive import (
+    AdaptiveLinearizingController,
+    LeastSquaresEstimator,
+    observer_equilibrium,
+    paper_regressor,
+)
 from fbr_core.control.base import CONTROLLERS, ControllerBase, ControllerSpec
 from fbr_core.errors import InputError
 from fbr_core.fields import number
@@ -109,6 +116,8 @@ class GMVController(ControllerBase):
         One-parameter estimator of rho (l/(g h)); None for a fixed ``theta``.
     theta : array_like, optional
         Fixed [rho] when ``estimator`` is None.
+    dispersion_weights : array_like, shape (nm,), optional
+        wd with D = wd @ m (1/h): the F-independent terms of the model's outlet row; None in plug flow.
 
     Attributes
     ----------
@@ -119,13 +128,14 @@ class GMVController(ControllerBase):
     """
 
     def __init__(self, gradient_weights, A: float, F0: float, Ts: float, lam: float, q: float, kd: float,
-                 Z0: float, estimator: LeastSquaresEstimator | None = None, theta=None):
+                 Z0: float, estimator: LeastSquaresEstimator | None = None, theta=None, dispersion_weights=None):
         if not (np.isfinite(Ts) and Ts > 0):
             raise ValueError(f"Ts must be a finite number > 0 h for a discrete-time law, got {Ts!r}")
         if not (np.isfinite(q) and q >= 0):
             raise ValueError(f"q must be a finite number >= 0 (g/l)^2/(m^3/h)^2, got {q!r}")
         self.inner = AdaptiveLinearizingController(gradient_weights, A, lam, kd, Z0, estimator=estimator,
-                                                   theta=theta, regressor=paper_regressor)
+                                                   theta=theta, regressor=paper_regressor,
+                                                   dispersion_weights=dispersion_weights)
         if self.inner.theta(np.zeros(self.inner.n_states)).shape[0] != 1:
             raise ValueError("the GMV law predicts with the paper's one-parameter model (theta = [rho])")
         self.w, self.A, self.F0 = self.inner.w, float(A), float(F0)
@@ -161,13 +171,15 @@ class GMVController(ControllerBase):
         """tau = Ts phi1(a Ts) of the one-step prediction, h (vectorised along the last axis)."""
         Y, Zh, rho = m[-1], xc[0], self.inner.theta(xc[:-1])[0]
         a = -(xc[-1] / self.A) * self.w[-1] - rho * (Zh - 2.0 * Y)
+        if self.inner.wd is not None:
+            a = a + self.inner.wd[-1]
         return self.Ts * _phi1(a * self.Ts)
 
     def prediction(self, xc, m):
         """(alpha, beta) with Y^_{k+1} = alpha + beta F_k: g/l and g/l per m^3/h."""
         Y, Zh, rho = m[-1], xc[0], self.inner.theta(xc[:-1])[0]
         tau = self.horizon(xc, m)
-        return Y + tau * rho * (-Y * (Zh - Y)), -tau * (self.w @ m) / self.A
+        return Y + tau * rho * (-Y * (Zh - Y)) + tau * self.inner.dispersion(m), -tau * (self.w @ m) / self.A
 
     def predict(self, xc, m, F):
         """Y^_{k+1} (g/l) for the flow F (m^3/h) held over the next sample."""
@@ -219,21 +231,20 @@ def _build(ctx):
     v = ctx.params
     est = LeastSquaresEstimator(1, v["omega"], v["gamma"], v["Gamma0"], [v["rho0"]])
     return GMVController(gradient_weights(ctx.model.scheme), ctx.A, ctx.F0, _sampling(ctx), v["lam"], v["q"],
-                         _death_rate(ctx), v["Z0"], estimator=est)
+                         _death_rate(ctx), v["Z0"], estimator=est, dispersion_weights=ctx.model.fixed_outlet_weights)
 
 
 def _linearised(ctx, m_op, F_op):
-    """The non-adaptive law in equilibrium at (m_op, F_op): rho = kd / Y, Z^ = Y + F (-G) / (A kd), F_{k-1} = F.
+    """The non-adaptive law in equilibrium at (m_op, F_op): rho = kd / Y, Z^ of the observer's rest, F_{k-1} = F.
 
-    As for the linearizing law: the values its observer and estimator
-    settle at, adaptation frozen.
+    As for the linearizing law (:func:`~fbr_core.control.adaptive.observer_equilibrium`): the values its
+    observer and estimator settle at, adaptation frozen.
     """
     kd = _death_rate(ctx)
-    w = gradient_weights(ctx.model.scheme)
-    Y, G = float(m_op[-1]), float(w @ m_op)
-    Zh = Y + F_op * (-G) / (ctx.A * kd)
-    law = GMVController(w, ctx.A, F_op, _sampling(ctx), ctx.params["lam"], ctx.params["q"], kd, Zh,
-                        theta=[kd / Y])
+    Y = float(m_op[-1])
+    Zh = observer_equilibrium(ctx.model, ctx.A, kd, m_op, F_op)
+    law = GMVController(gradient_weights(ctx.model.scheme), ctx.A, F_op, _sampling(ctx), ctx.params["lam"],
+                        ctx.params["q"], kd, Zh, theta=[kd / Y], dispersion_weights=ctx.model.fixed_outlet_weights)
     return law, np.array([Zh, F_op])
 
 
