@@ -15,7 +15,8 @@ per call:
   then the F-independent ``Dc xi2`` when the model has such a term) for
   every flowing component, and the functionals the controller reads
   (``weights @ L @ [S_in, S]``, composed with the sensor's interpolation
-  ``L`` beforehand; the outlet Y and the gradient G for the linearizing law);
+  ``L`` beforehand; the outlet Y, the gradient G and, with dispersion, the outlet's F-independent term D
+  for the linearizing law);
 * the inlet terms, the kinetics (``network.float_sources``), the law, the
   flow bounds and the controller's dynamics in plain floats
   (``controller.scalar_kernel``).
