@@ -12,11 +12,13 @@ import pytest
 
 from fbr_core.analysis.steady import discrete_steady_state
 from fbr_core.control.adaptive import AdaptiveLinearizingController
+from fbr_core.control.base import CONTROLLERS
 from fbr_core.control.digital import Digital
 from fbr_core.control.sensor import Sensor
-from fbr_core.experiment.build import controller_of, system_of
+from fbr_core.experiment.build import control_context, controller_of, inlet_at_rest, system_of
 from fbr_core.experiment.runner import run_closed_loop
 from fbr_core.experiment.scenarios import scenario_settings
+from fbr_core.experiment.verdicts import cached_operating_point
 from fbr_core.inputs import Constant, Inputs
 from fbr_core.model import kinetics
 from fbr_core.model.presets import Digester
@@ -130,3 +132,15 @@ def test_the_paper_s_adaptive_law_on_its_own_dispersive_model_stops_at_the_setpo
                                                      "dt_out": 0.01}), on_failure="truncate")
     assert "outlet gradient G" in res.info["failure"]
     assert res.t[-1] == pytest.approx(24.07, abs=0.02)
+
+
+@pytest.mark.parametrize("controller,Ts", [("adaptive", 0.0), ("gmv", 0.5)])
+def test_the_linearised_law_rests_at_the_dispersive_operating_point(controller, Ts):
+    # the verdicts linearise the law in equilibrium: Z^ = Y + (F (-G) / A + D) / kd must hold the flow there
+    s = scenario_settings("fig5", {"method": "collocation", "Dax": 0.01, "controller": controller, "Ts": Ts})
+    model = system_of(s)
+    r, F, x = cached_operating_point(s, "plant")
+    m = Sensor(model, model.scheme.z).measure(x, inlet_at_rest(s)[0])
+    ctrl, xc = CONTROLLERS[controller].linearised(control_context(s, model), m, F)
+    assert float(ctrl.law(0.0, xc, m, r)) == pytest.approx(F, rel=1e-12)
+    np.testing.assert_allclose(ctrl.derivative(0.0, xc, m, r, F, F), 0.0, atol=1e-15)
