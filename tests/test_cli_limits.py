@@ -103,3 +103,13 @@ def test_a_valid_setting_whose_computation_fails_is_exit_3_with_a_reason():
 def test_a_reference_solver_has_no_spectrum_named_as_bad_input():
     code, _, err = _cli("spectrum", "--set", "method=characteristics")
     assert code == 2 and err.startswith("fbr: method=")
+
+
+def test_a_guard_that_fires_before_the_first_output_time_is_the_controllers_named_failure():
+    """The adaptive law on its own dispersive bed on 4 elements stops at 0.0018 h, before the first output row
+    (dt_out 0.05 h): SciPy then returns no rows at all, and the loop must still say why (exit 3, not an internal
+    error)."""
+    code, _, err = _cli("simulate", "--set", "controller=adaptive", "--set", "method=collocation", "--set", "Dax=0.01",
+                     "--set", "p=3", "--set", "elements=4", "--set", "t_end=1", "--out", "-")
+    assert code == 3
+    assert "outlet gradient" in err and "internal error" not in err

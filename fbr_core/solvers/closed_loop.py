@@ -613,15 +613,16 @@ class ClosedLoop:
         sol = solve_ivp(fun, (a, b), self.y, method=self.ivp_method, t_eval=t_eval, rtol=opts.rtol, atol=opts.atol,
                         dense_output=dense, events=self.event if use_events else None, **kwargs)
         self._count(sol.nfev, sol.njev, sol.nlu)
-        self.out.store(idx[: sol.y.shape[1]], sol.y.T)
+        ys = np.reshape(np.asarray(sol.y, float), (self.y.size, -1))  # SciPy gives [] when no t_eval was reached
+        self.out.store(idx[: ys.shape[1]], ys.T)
         if sol.status == 1:  # the guard's event: the controller raises its own error
             te, ye = float(sol.t_events[0][0]), sol.y_events[0][0]
             self.controller.check(te, ye[n:], self._measure(ye[:n], te))
-        if sol.status != 0 or sol.y.shape[1] != t_eval.size:
+        if sol.status != 0 or ys.shape[1] != t_eval.size:
             raise SimulationError(
                 f"{self.label}: the integrator ({self.ivp_method}) gave up between t = {a:g} h "
                 f"and {b:g} h: {sol.message}; the loop may be unstable: change the controller's tuning")
-        yb = sol.y[:, -1]
+        yb = ys[:, -1]
         if not np.all(np.isfinite(yb)):
             raise SimulationError(f"{self.label}: the closed loop became non-finite before t = {b:g} h")
         return yb, sol
