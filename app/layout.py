@@ -907,7 +907,8 @@ class Dashboard(pn.viewable.Viewer):
 
     def _comparison(self, gen, s, fd):
         """Stage 3 (only while the comparison view is open): collocation and ``fd`` against the reference."""
-        self._to_ui(self._busy_for, gen, f"collocation vs {fd} vs reference (characteristics N={REFERENCE_N}) ...")
+        ref = "upwind2 Richardson-extrapolated, Dax > 0" if s.Dax > 0 else f"characteristics N={REFERENCE_N}"
+        self._to_ui(self._busy_for, gen, f"collocation vs {fd} vs reference ({ref}) ...")
         cmp_ = compute_comparison(s, fd)
         checkpoint()
         self._to_ui(self._apply_comparison, gen, cmp_)

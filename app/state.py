@@ -79,6 +79,7 @@ from fbr_core.studies.compare import (
     Comparison,
     SchemeError,
     open_loop_settings,
+    reference_run,
     reference_settings,
     scheme_error,
 )
@@ -1157,7 +1158,7 @@ def comparison_keys(s: Settings, fd_scheme: str) -> tuple[Settings, Settings, Se
 
 
 def _reference_uncached(ref_key: Settings) -> SimulationResult:
-    return compacted(run(ref_key))
+    return compacted(reference_run(ref_key))  # Dax > 0: upwind2 Richardson-extrapolated, its own grids
 
 
 def _reference_of(ref_key: Settings) -> SimulationResult:
@@ -1188,7 +1189,7 @@ def compute_comparison(s: Settings, fd_scheme: str) -> Comparison | str:
     if fd_scheme not in FD_SCHEMES:
         return describe_failure(InputError("fd_scheme", fd_scheme, "one of " + ", ".join(FD_SCHEMES)))
     try:
-        colloc_key, fd_key, ref_key = comparison_keys(s, fd_scheme)  # refused for Dax > 0 (no reference yet)
+        colloc_key, fd_key, ref_key = comparison_keys(s, fd_scheme)
         return Comparison(reference=_reference_of(ref_key), collocation=_scheme_of(colloc_key, ref_key),
                           fd=_scheme_of(fd_key, ref_key))
     except (InputError, SimulationError, SteadyStateError, np.linalg.LinAlgError, ValueError) as exc:

@@ -258,6 +258,9 @@ def _cmd_bench(args):
         if not os.path.isdir(folder) or not os.access(folder, os.W_OK):
             raise InputError("--plot", args.plot, "a file in an existing, writable directory")
     cases = wp.quick_cases(methods) if args.quick else wp.all_cases(methods)
+    overrides = dict(parse_assignment(item) for item in args.set or [])
+    base = wp.check_base(Settings.from_mapping(overrides, wp.base_settings()))
+    note = wp.reference_note(base)  # the reference first (Dax > 0: seconds), before the bar starts
 
     bar = _bar(args, len(cases), "fbr bench", "row")
 
@@ -267,15 +270,15 @@ def _cmd_bench(args):
         bar.update(1)
 
     try:
-        rows = wp.bench(cases, repeats=args.repeats, progress=progress)
+        rows = wp.bench(cases, repeats=args.repeats, base=base, progress=progress)
     finally:
         bar.close()
     if args.plot is not None:
-        wp.write_plot(rows, args.plot)
+        wp.write_plot(rows, args.plot, title=wp.title_of(base))
     if args.json:
         print(wp.rows_to_json(rows))
     else:
-        sys.stdout.write(wp.rows_to_table(rows))
+        sys.stdout.write(wp.rows_to_table(rows, note))
 
 
 def _cmd_reproduce(args):
@@ -509,6 +512,9 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--method", action="append", choices=SCHEMES.names(lambda spec: spec.ode),
                    help="only this method (repeatable)")
     b.add_argument("--repeats", type=int, default=3, help="timed runs per row after one warm-up (default 3)")
+    b.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="a setting of the experiment over scenario fig3 (repeatable), e.g. Dax=0.01: with Dax > 0 the "
+                   "reference is upwind2 Richardson-extrapolated")
     b.add_argument("--verbose", action="store_true", help="print each row to stderr as it finishes")
     b.add_argument("--quiet", action="store_true", help="no progress bar")
     b.set_defaults(func=_cmd_bench)

@@ -13,8 +13,8 @@ second order in dz (the tests measure it).  It needs a constant flow rate:
 with v dt = dz fixed, a varying F would need a varying dt.  It is plug flow
 only: a network with axial dispersion (``Dax > 0``) is refused, and the
 settings refuse ``method=characteristics`` with ``Dax > 0`` (the reference
-for a dispersive bed is upwind2 on a fine grid, second order, see
-:meth:`~fbr_core.spatial.finite_differences.FiniteDifferences.dispersion`).
+for a dispersive bed is upwind2 on doubled grids, Richardson-extrapolated:
+:mod:`fbr_core.studies.dispersive_reference`).
 """
 
 from __future__ import annotations

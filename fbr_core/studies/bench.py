@@ -21,6 +21,10 @@ the reference starts from the exact steady profile.
   combinations from (800, 1600) and (1600, 3200) differ by 9.5e-8 and
   converge at order 2, so the reference's own error is about 1.3e-7
   (:data:`REFERENCE_ERROR`), far below the smallest error in the table.
+  With axial dispersion (``Dax > 0``, e.g. ``fbr bench --set Dax=0.01``) the
+  reference is upwind2 on doubled grids, Richardson-extrapolated
+  (:mod:`fbr_core.studies.dispersive_reference`, estimated error below 1e-6,
+  printed in the table's last line).
 * **Error** of a method: relative RMS of S_out on the uniform 0.05-h grid
   over [0, 80] h, ``sqrt(mean((S - S_ref)^2)) / mean(S_ref)``.
 * **Seconds**: median in-process wall time of one simulation
@@ -46,17 +50,21 @@ from functools import lru_cache
 
 import numpy as np
 
+from fbr_core.control.base import CONTROLLERS
 from fbr_core.errors import InputError
 from fbr_core.experiment.build import inputs_of, network_of, steady_profile_of
 from fbr_core.experiment.scenarios import scenario_settings
 from fbr_core.experiment.settings import Settings
+from fbr_core.model.dispersion import peclet
 from fbr_core.solvers.characteristics import characteristics_simulate
 from fbr_core.spatial.base import SCHEMES
+from fbr_core.studies.dispersive_reference import dispersive_reference
 from fbr_core.studies.evaluate import evaluate, relative_rms
 
 __all__ = ["BenchRow", "Case", "COLLOCATION_FAMILIES", "FD_GRIDS", "P_RANGE", "REFERENCE_N", "REFERENCE_ERROR",
            "all_cases", "quick_cases", "reference_outlet", "relative_rms", "run_case", "bench",
-           "rows_to_json", "rows_to_table", "family_of", "write_plot", "equivalent_fd", "study_methods"]
+           "rows_to_json", "rows_to_table", "family_of", "write_plot", "equivalent_fd", "study_methods",
+           "reference_note", "check_base", "title_of"]
 
 #: cells of the two characteristics runs combined by Richardson extrapolation
 REFERENCE_N = (800, 1600)
@@ -175,8 +183,43 @@ def base_settings() -> Settings:
     return scenario_settings("fig3")
 
 
-@lru_cache(maxsize=4)
+def check_base(base: Settings) -> Settings:
+    """``base`` if it is an open-loop experiment (the study's methods run with the flow held at F0)."""
+    if CONTROLLERS[base.controller].closed_loop:
+        raise InputError("controller", base.controller, "open for fbr bench (the study is of the open loop)")
+    return base
+
+
 def _reference(base: Settings) -> tuple[np.ndarray, np.ndarray]:
+    if base.Dax > 0:
+        res = dispersive_reference(base).result
+        return res.t, res.S_out
+    return _characteristics_reference(base)
+
+
+def reference_note(base: Settings | None = None) -> str:
+    """Which reference the errors of the study's experiment ``base`` are measured against, and its own error."""
+    base = base or base_settings()
+    if base.Dax > 0:
+        ref = dispersive_reference(base)
+        return (f"{ref.result.label}, Dax = {base.Dax:g} m^2/h, Pe = {peclet(base.F0, base.A, base.H, base.Dax):.4g} "
+                f"(own error ~{ref.error:.1e}, upwind2 order {ref.order:.2f})")
+    return _CHARACTERISTICS_NOTE
+
+
+def title_of(base: Settings) -> str:
+    """The chart's title: the experiment, with its Péclet number and Dax when it disperses."""
+    title = "Work-precision, Figs 3-4 experiment"
+    if base.Dax > 0:
+        title += f", Pe = {peclet(base.F0, base.A, base.H, base.Dax):.4g} (Dax = {base.Dax:g} m^2/h)"
+    return title
+
+
+_CHARACTERISTICS_NOTE = f"characteristics Richardson {REFERENCE_N} (own error ~{REFERENCE_ERROR:.1e})"
+
+
+@lru_cache(maxsize=4)
+def _characteristics_reference(base: Settings) -> tuple[np.ndarray, np.ndarray]:
     outs = []
     for N in REFERENCE_N:
         xi1, xi2 = steady_profile_of(base, np.linspace(0.0, base.H, N + 1))
@@ -189,7 +232,8 @@ def _reference(base: Settings) -> tuple[np.ndarray, np.ndarray]:
 
 
 def reference_outlet(base: Settings | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Reference ``(t (h), S_out (g COD/l))``: Richardson extrapolation of two characteristics runs.
+    """Reference ``(t (h), S_out (g COD/l))``: Richardson extrapolation of two characteristics runs (``Dax = 0``)
+    or of upwind2 on doubled grids (``Dax > 0``).
 
     Cached per settings; see the module docstring for its accuracy.
     """
@@ -226,7 +270,7 @@ def bench(cases=None, repeats: int = 3, base: Settings | None = None, progress=N
     """
     if isinstance(repeats, bool) or int(repeats) != repeats or not 1 <= repeats <= 100:
         raise InputError("--repeats", repeats, "an integer from 1 to 100")
-    base = base or base_settings()
+    base = check_base(base or base_settings())
     reference_outlet(base)
     rows = []
     for case in all_cases() if cases is None else cases:
@@ -266,8 +310,9 @@ def _fmt(x, spec):
     return "-" if x is None else format(x, spec)
 
 
-def rows_to_table(rows) -> str:
-    """A plain-text table of the rows, one per line."""
+def rows_to_table(rows, note: str | None = None) -> str:
+    """A plain-text table of the rows, one per line; ``note`` names the reference (default :func:`reference_note`
+    of the ``fig3`` experiment)."""
     head = f"{'method':<12}{'p':>4}{'alpha':>7}{'beta':>6}{'E':>4}{'N':>6}{'error':>11}{'ms':>10}  stable"
     lines = [head]
     for r in rows:
@@ -276,8 +321,8 @@ def rows_to_table(rows) -> str:
         lines.append(f"{r.method:<12}{_fmt(r.p, 'd'):>4}{_fmt(r.alpha, 'g'):>7}{_fmt(r.beta, 'g'):>6}"
                      f"{_fmt(E, 'd'):>4}{_fmt(r.N, 'd'):>6}{_fmt(r.error, '.3e'):>11}{_fmt(ms, '.2f'):>10}  "
                      f"{'yes' if r.stable else 'NO'}")
-    lines.append(f"# error: relative RMS of S_out vs characteristics Richardson {REFERENCE_N} "
-                 f"(own error ~{REFERENCE_ERROR:.1e}); ms: median of one simulation")
+    note = _CHARACTERISTICS_NOTE if note is None else note
+    lines.append(f"# error: relative RMS of S_out vs {note}; ms: median of one simulation")
     return "\n".join(lines) + "\n"
 
 

@@ -3,9 +3,13 @@
 One open-loop experiment (the settings' model, inputs and horizon, with the
 flow held at F0) is simulated three ways: orthogonal collocation with the
 settings' (p, alpha, beta), a finite-difference scheme on the settings' N
-points, and the method of characteristics (the yardstick, paper §5 and
-SPEC §4).  Errors are always measured against the reference, never against
-each other, on the common output grid.
+points, and the reference: the method of characteristics (the yardstick,
+paper §5 and SPEC §4) for plug flow, and for axial dispersion (``Dax > 0``,
+which the characteristics solver refuses) upwind2 on doubled grids,
+Richardson-extrapolated to an estimated relative RMS error of S_out below
+1e-6 (:mod:`fbr_core.studies.dispersive_reference`).  Errors are always
+measured against the reference, never against each other, on the common
+output grid.
 """
 
 from __future__ import annotations
@@ -20,9 +24,10 @@ from fbr_core.experiment.runner import run, spectrum_of
 from fbr_core.experiment.settings import Settings
 from fbr_core.results import SimulationResult
 from fbr_core.spatial.base import SCHEMES
+from fbr_core.studies.dispersive_reference import dispersive_reference, reference_key
 
-__all__ = ["SchemeError", "Comparison", "open_loop_settings", "reference_settings", "scheme_error", "compare",
-           "REFERENCE_N", "FD_SCHEMES", "FD_FAMILY"]
+__all__ = ["SchemeError", "Comparison", "open_loop_settings", "reference_settings", "reference_run", "scheme_error",
+           "compare", "REFERENCE_N", "FD_SCHEMES", "FD_FAMILY"]
 
 #: cells of the reference grid: its outlet error against N = 1600 is about 2e-5 g/l for the Fig. 3 experiment
 REFERENCE_N = 400
@@ -80,7 +85,8 @@ class SchemeError:
     outlet_rms_error : float
         Root mean square over the output grid of S_out - S_out_ref, g/l.
     profile_max_error : float
-        max over t and z of |S(t, z) - S_ref(t, z)| on the fine profile grid, g/l.
+        max over t and z of |S(t, z) - S_ref(t, z)| on the fine profile grid, g/l (over z > 0 when
+        ``Dax > 0``: at z = 0 the schemes give the feed or the bed side of Danckwerts' jump).
     wall_time : float
         Integration time of the run, s.
     spectrum : Spectrum or None
@@ -118,8 +124,28 @@ def open_loop_settings(s: Settings) -> Settings:
 
 
 def reference_settings(s: Settings, N: int = REFERENCE_N) -> Settings:
-    """The reference run of the settings' open-loop experiment: characteristics on N cells from the exact profile."""
+    """The key of the reference of the settings' open-loop experiment, computed by :func:`reference_run`.
+
+    Plug flow: characteristics on N cells from the exact profile (a run of
+    its own).  ``Dax > 0``: the key of the dispersive reference
+    (:func:`~fbr_core.studies.dispersive_reference.reference_key`: the
+    model, the inputs and the horizon; its grids are its own, N is ignored).
+    """
+    if s.Dax > 0:
+        return reference_key(open_loop_settings(s))
     return replace(open_loop_settings(s), method="characteristics", N=int(N), init="exact")
+
+
+def reference_run(key: Settings) -> SimulationResult:
+    """The reference of a :func:`reference_settings` key: ``run(key)``, or the dispersive reference for ``Dax > 0``.
+
+    The dispersive one's label names its grids and its estimated error
+    ("upwind2 Richardson N=800/1600 (estimated error 1.3e-07)").
+    """
+    if key.Dax > 0:
+        ref = dispersive_reference(key)
+        return replace(ref.result, label=ref.label)
+    return run(key)
 
 
 def scheme_error(s: Settings, reference: SimulationResult) -> SchemeError:
@@ -144,7 +170,10 @@ def scheme_error(s: Settings, reference: SimulationResult) -> SchemeError:
     if res.t.shape != reference.t.shape or np.max(np.abs(res.t - reference.t)) > 1e-9:
         raise ValueError("the run and the reference must share their output times (same t_end and dt_out)")
     e = res.S_out - reference.S_out
-    ep = res.flowing_profile[:, 0, :] - reference.flowing_profile[:, 0, :]
+    # with dispersion the value at z = 0 is each scheme's convention (the feed for upwind, the bed side of
+    # Danckwerts' jump for collocation), and it jumps with the feed: the profiles are compared over z > 0
+    first = 1 if s.Dax > 0 else 0
+    ep = res.flowing_profile[:, 0, first:] - reference.flowing_profile[:, 0, first:]
     return SchemeError(
         label=res.label, result=res, outlet_max_error=float(np.max(np.abs(e))),
         outlet_rms_error=float(np.sqrt(np.mean(e**2))), profile_max_error=float(np.max(np.abs(ep))),
@@ -163,16 +192,16 @@ def compare(s: Settings, fd_scheme: str = "upwind1", reference: SimulationResult
     fd_scheme : str
         One of :data:`FD_SCHEMES` ("upwind1", "upwind2", or another registered finite-difference scheme).
     reference : SimulationResult, optional
-        A precomputed ``run(reference_settings(s, N_ref))`` (it depends only on
+        A precomputed ``reference_run(reference_settings(s, N_ref))`` (it depends only on
         the model, the inputs and the horizon, so callers may cache it).
     N_ref : int
-        Cells of the reference grid.
+        Cells of the characteristics grid (plug flow; the dispersive reference chooses its own grids).
     """
     if fd_scheme not in FD_SCHEMES:
         raise ValueError(f"fd_scheme must be one of {', '.join(FD_SCHEMES)}, got {fd_scheme!r}")
     base = open_loop_settings(s)
     if reference is None:
-        reference = run(reference_settings(s, N_ref))
+        reference = reference_run(reference_settings(s, N_ref))
     colloc = scheme_error(replace(base, method="collocation"), reference)
     fd = scheme_error(replace(base, method=fd_scheme), reference)
     return Comparison(reference=reference, collocation=colloc, fd=fd)
