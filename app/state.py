@@ -83,6 +83,7 @@ from fbr_core.studies.compare import (
     reference_settings,
     scheme_error,
 )
+from fbr_core.studies.dispersive_reference import N_MAX as DISPERSIVE_N_MAX
 
 __all__ = [
     "CONTROLS",
@@ -1161,8 +1162,15 @@ def _reference_uncached(ref_key: Settings) -> SimulationResult:
     return compacted(reference_run(ref_key))  # Dax > 0: upwind2 Richardson-extrapolated, its own grids
 
 
+def _reference_cost_key(ref_key: Settings) -> Settings:
+    """The run whose budget stands for the reference's: itself, or for Dax > 0 one upwind2 run on half the
+    largest grid of the dispersive reference (measured: 2.8 s for Pe = 10 on the Fig. 3 experiment, which stops
+    at N = 1600, 12 s for Pe = 100, which goes to 6400; a heavy one runs in a child, within its limits)."""
+    return replace(ref_key, N=DISPERSIVE_N_MAX // 2) if ref_key.Dax > 0 else ref_key
+
+
 def _reference_of(ref_key: Settings) -> SimulationResult:
-    return REFERENCES.get(ref_key, lambda: budgeted(ref_key, _reference_uncached, ref_key))
+    return REFERENCES.get(ref_key, lambda: budgeted(_reference_cost_key(ref_key), _reference_uncached, ref_key))
 
 
 def _measured(key: Settings, reference: SimulationResult) -> SchemeError:

@@ -149,6 +149,17 @@ def test_comparison_errors_against_the_reference():
     assert again.collocation.outlet_rms_error == c.outlet_rms_error
 
 
+def test_comparison_with_dispersion_is_against_the_richardson_reference():
+    # Dax = 0.01 m^2/h (Pe = 10): the characteristics reference refuses it, the comparison uses upwind2
+    # Richardson-extrapolated (fbr_core.studies.dispersive_reference) instead of refusing
+    s = replace(SCENARIOS["fig3"].settings(), Dax=0.01, t_end=20.0)
+    cmp_ = compute_comparison(s, "upwind2")
+    assert not isinstance(cmp_, str), cmp_
+    assert cmp_.reference.label.startswith("upwind2 Richardson N=800/1600 (estimated error 1.")
+    assert cmp_.fd.label == "upwind2 N=200" and 0 < cmp_.fd.outlet_rms_error < 1e-3
+    assert cmp_.collocation.result is not None and np.isfinite(cmp_.collocation.profile_max_error)
+
+
 def test_comparison_reports_an_unstable_collocation_instead_of_failing():
     s = replace(SCENARIOS["fig3"].settings(), p=10, t_end=20.0)
     cmp_ = compare(s, "upwind2", N_ref=100)

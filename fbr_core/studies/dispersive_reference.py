@@ -143,7 +143,7 @@ def dispersive_reference(s: Settings, target: float = TARGET) -> DispersiveRefer
     return _cached(reference_key(s), float(target))
 
 
-@lru_cache(maxsize=4)
+@lru_cache(maxsize=2)  # a result of 250 h holds about 40 MB
 def _cached(key: Settings, target: float) -> DispersiveReference:
     start = time.perf_counter()
     grids, outlets, last, extrapolations = [], [], [], []
