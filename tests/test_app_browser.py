@@ -341,3 +341,16 @@ def test_heavy_setting_shows_progress_and_the_server_keeps_answering(session, se
     assert len(s.data("profile", "z")) == 101
     s.wait_ready(timeout=90000)
     s.check_clean()
+
+
+def test_comparison_with_dispersion_is_against_the_named_richardson_reference(session):
+    # Dax = 0.01 m^2/h (Pe = 10): the view measures against upwind2 Richardson-extrapolated, and says so
+    s = session("?scenario=fig3&Dax=0.01")
+    t = s.data("outlet", "t")
+    S_ref = s.data("compare", "S_ref")
+    assert len(S_ref) == len(t)
+    assert S_ref[0] == pytest.approx(0.4294003432, abs=1e-7)  # the closed-form steady outlet at Pe = 10
+    text = html.unescape(s.models("fbr-comparison")[0]["text"])
+    assert "upwind2 Richardson N=800/1600 (estimated error 1.3e-07) (reference)" in text
+    assert s.message() == ""
+    s.check_clean()

@@ -60,7 +60,7 @@ def test_upwind2_is_second_order_on_the_fig3_experiment_and_the_estimate_is_belo
     assert ref.order == pytest.approx(2.0, abs=0.1)
     assert ref.differences[0] / ref.differences[1] == pytest.approx(4.0, rel=0.05)
     assert ref.error < TARGET and ref.error == pytest.approx(1.3e-7, rel=0.2)
-    assert ref.result.label == "upwind2 Richardson N=800/1600"
+    assert ref.result.label == "upwind2 Richardson N=800/1600" and ref.result.info["wall_time"] == ref.seconds
     assert ref.result.xi2.shape == (1601, 1, N_START) and ref.result.S_out[-1] == ref.result.xi2[-1, 0, -1]
     # the extrapolation is far closer to the finest grid's limit than the finest grid is
     fine = replace(_fig3(10.0), method="upwind2", N=1600)

@@ -163,9 +163,10 @@ def _cached(key: Settings, target: float) -> DispersiveReference:
             raise _not_reached(key, grids, error, target)
         N *= 2
     diffs = tuple(_relative_rms(a - b, b) for a, b in zip(outlets[:-1], outlets[1:]))
-    return DispersiveReference(result=_result(key, grids, extrapolations[1], error), grids=tuple(grids),
+    seconds = time.perf_counter() - start
+    return DispersiveReference(result=_result(key, grids, extrapolations[1], error, seconds), grids=tuple(grids),
                                error=float(error), order=float(np.log2(diffs[-2] / diffs[-1])), differences=diffs,
-                               seconds=time.perf_counter() - start)
+                               seconds=seconds)
 
 
 def _not_reached(key: Settings, grids, error: float, target: float) -> SimulationError:
@@ -217,8 +218,8 @@ def _combine(coarse: dict, fine: dict) -> dict:
             "result": replace(b, xi1=r(a.xi1, b.xi1), xi2=r(a.xi2, b.xi2), profiles=lambda: prof)}
 
 
-def _result(key: Settings, grids, extrapolation: dict, error: float) -> SimulationResult:
+def _result(key: Settings, grids, extrapolation: dict, error: float, seconds: float) -> SimulationResult:
     label = f"{SCHEME} Richardson N={grids[-2]}/{grids[-1]}"
     return replace(extrapolation["result"], label=label,
                    info={"method": "richardson", "grids": tuple(grids), "error_estimate": error,
-                         "rtol": RTOL, "atol": ATOL})
+                         "rtol": RTOL, "atol": ATOL, "wall_time": seconds})
