@@ -41,7 +41,8 @@ is second order in space, so the outlet of the grid with spacing h is
   three finest grids) in 12 s.  The true error is smaller than the estimate:
   at Pe = 10 collocation on elements (Radau p = 4, E = 64, tolerances 1e-11)
   meets the reference at 1.7e-8, E = 128 at 1.9e-8, while E = 64 and 128
-  differ by 2e-9.  Before the step the bed is at rest and the reference's
+  differ by 2e-9; at Pe = 100 E = 128 meets it at 8.1e-8 (E = 64 and 128
+  differ by 1.6e-6, E = 128 is still converging).  Before the step the bed is at rest and the reference's
   outlet agrees with the closed form of
   :func:`fbr_core.model.dispersion.first_order_outlet` to 6.5e-10, 8.2e-9
   and 2.0e-8 g/l at Pe = 2, 10, 50 (tests/test_dispersive_reference.py).
