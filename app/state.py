@@ -83,7 +83,7 @@ from fbr_core.studies.compare import (
     reference_settings,
     scheme_error,
 )
-from fbr_core.studies.dispersive_reference import N_MAX as DISPERSIVE_N_MAX
+from fbr_core.studies.dispersive_reference import N_START as DISPERSIVE_N_START
 
 __all__ = [
     "CONTROLS",
@@ -1163,10 +1163,10 @@ def _reference_uncached(ref_key: Settings) -> SimulationResult:
 
 
 def _reference_cost_key(ref_key: Settings) -> Settings:
-    """The run whose budget stands for the reference's: itself, or for Dax > 0 one upwind2 run on half the
-    largest grid of the dispersive reference (measured: 2.8 s for Pe = 10 on the Fig. 3 experiment, which stops
-    at N = 1600, 12 s for Pe = 100, which goes to 6400; a heavy one runs in a child, within its limits)."""
-    return replace(ref_key, N=DISPERSIVE_N_MAX // 2) if ref_key.Dax > 0 else ref_key
+    """The run whose budget stands for the reference's: itself, or for Dax > 0 one upwind2 run on the grid where
+    the dispersive reference stops at Pe = 10 (N = 1600: 2.8 s on the Fig. 3 experiment; Pe = 100 goes on to
+    6400, 12 s), so that a long one runs in a child and is stopped there at the child's limits."""
+    return replace(ref_key, N=4 * DISPERSIVE_N_START) if ref_key.Dax > 0 else ref_key
 
 
 def _reference_of(ref_key: Settings) -> SimulationResult:
