@@ -79,9 +79,11 @@ from fbr_core.studies.compare import (
     Comparison,
     SchemeError,
     open_loop_settings,
+    reference_run,
     reference_settings,
     scheme_error,
 )
+from fbr_core.studies.dispersive_reference import N_START as DISPERSIVE_N_START
 
 __all__ = [
     "CONTROLS",
@@ -1157,11 +1159,18 @@ def comparison_keys(s: Settings, fd_scheme: str) -> tuple[Settings, Settings, Se
 
 
 def _reference_uncached(ref_key: Settings) -> SimulationResult:
-    return compacted(run(ref_key))
+    return compacted(reference_run(ref_key))  # Dax > 0: upwind2 Richardson-extrapolated, its own grids
+
+
+def _reference_cost_key(ref_key: Settings) -> Settings:
+    """The run whose budget stands for the reference's: itself, or for Dax > 0 one upwind2 run on the grid where
+    the dispersive reference stops at Pe = 10 (N = 1600: 2.8 s on the Fig. 3 experiment; Pe = 100 goes on to
+    6400, 12 s), so that a long one runs in a child and is stopped there at the child's limits."""
+    return replace(ref_key, N=4 * DISPERSIVE_N_START) if ref_key.Dax > 0 else ref_key
 
 
 def _reference_of(ref_key: Settings) -> SimulationResult:
-    return REFERENCES.get(ref_key, lambda: budgeted(ref_key, _reference_uncached, ref_key))
+    return REFERENCES.get(ref_key, lambda: budgeted(_reference_cost_key(ref_key), _reference_uncached, ref_key))
 
 
 def _measured(key: Settings, reference: SimulationResult) -> SchemeError:
@@ -1188,7 +1197,7 @@ def compute_comparison(s: Settings, fd_scheme: str) -> Comparison | str:
     if fd_scheme not in FD_SCHEMES:
         return describe_failure(InputError("fd_scheme", fd_scheme, "one of " + ", ".join(FD_SCHEMES)))
     try:
-        colloc_key, fd_key, ref_key = comparison_keys(s, fd_scheme)  # refused for Dax > 0 (no reference yet)
+        colloc_key, fd_key, ref_key = comparison_keys(s, fd_scheme)
         return Comparison(reference=_reference_of(ref_key), collocation=_scheme_of(colloc_key, ref_key),
                           fd=_scheme_of(fd_key, ref_key))
     except (InputError, SimulationError, SteadyStateError, np.linalg.LinAlgError, ValueError) as exc:
