@@ -1,17 +1,25 @@
 """Plant small mutations in copies of the numerical modules and run the tests that should catch them.
 
-Not a test and not in CI (a few minutes).  A self-written planter, not mutmut: every mutant is one
+Not a test and not in CI (minutes per module).  A self-written planter, not mutmut: every mutant is one
 exact text substitution (an operator swapped, a constant changed, a row of a stencil moved) listed in
 :data:`MUTANTS` with the tests that guard that module.  For each mutant the repository is copied once to
 a scratch directory, the one file is changed there, the tests run with that copy first on
 ``sys.path``, and the file is restored.  A mutant is *killed* when the tests fail, *survives* when
 they pass; a substitution that no longer matches the source is reported as *stale* (update the list).
 With ``--auto`` it also generates a mutant from every operator (``+ - * / ** < <= > >= == !=``
-swapped) and every number (int + 1, float x 1.1, 0.0 -> 1.0) inside the function bodies of the four
-numerical modules of :data:`AUTO` (369 mutants with the hand list: 13.8 minutes with ``--jobs 2`` on two
-cores).  Each survivor is explained in :data:`EXPLAINED` (its report says NOT EXPLAINED otherwise).  This
-planter needs nothing outside the standard library; mutmut 3.10 (a maintained tool, see :data:`MUTMUT`) was
-compared on performance.py.
+swapped) and every number (int + 1, float x 1.1, 0.0 -> 1.0) inside the function bodies of the modules of
+:data:`AUTO`.  Each survivor is explained in :data:`EXPLAINED` (its report says NOT EXPLAINED otherwise).
+
+A whole run is long (two scratch copies on this 2-core machine, ``nice -n 19``): the four first modules, 369
+mutants with the hand list, 13.8 min; collocation 226 in 18.7 min; system 167 in 21.8 min; steady and
+zero_dynamics 28 in 6.5 min.  (closed_loop, open_loop and stability are in :data:`AUTO` but
+were not run yet.)  So modules run one at a time, each run saved
+with ``--save run.json``; ``--merge a.json b.json ...`` writes the report from saved runs (those of the
+report are in benchmarks/results/mutation_runs/).  After new kill tests, ``--rerun run.json`` plants only
+that run's survivors again, and ``--skip-killed run.json`` plants a module again (its source changed)
+except the substitutions that run killed: both keep the killed ones, which is valid while the module's tests
+only grew (a test added can kill a mutant, never revive one).  This planter needs nothing outside the
+standard library; mutmut 3.10 (a maintained tool, see :data:`MUTMUT`) was compared on performance.py.
 
 Usage::
 
@@ -19,6 +27,9 @@ Usage::
     .venv/bin/python benchmarks/mutation.py --auto     # + the generated mutants
     .venv/bin/python benchmarks/mutation.py --module performance --auto-only --out /tmp/perf.md
     .venv/bin/python benchmarks/mutation.py --auto --jobs 2   # two scratch copies in parallel
+    .venv/bin/python benchmarks/mutation.py --module system --auto-only --jobs 2 --save /tmp/system.json
+    .venv/bin/python benchmarks/mutation.py --rerun /tmp/system.json --save /tmp/system.json --jobs 2
+    .venv/bin/python benchmarks/mutation.py --merge benchmarks/results/mutation_runs/*.json
 """
 
 from __future__ import annotations
@@ -26,6 +37,7 @@ from __future__ import annotations
 import argparse
 import ast
 import io
+import json
 import os
 import queue
 import shutil
@@ -60,6 +72,11 @@ PRESET = "fbr_core/model/presets.py"
 BENCH = "fbr_core/studies/bench.py"
 ZD = "fbr_core/analysis/zero_dynamics.py"
 COLL = "fbr_core/spatial/collocation.py"
+SYS = "fbr_core/system.py"
+STEADY = "fbr_core/analysis/steady.py"
+LOOP = "fbr_core/solvers/closed_loop.py"
+OPEN = "fbr_core/solvers/open_loop.py"
+STAB = "fbr_core/analysis/stability.py"
 
 #: one step of the characteristics solver: react dt/2, shift, feed, react dt/2
 _STRANG = """        xi1, xi2 = _react(network, xi1, xi2, 0.5 * dt)
@@ -69,7 +86,9 @@ _STRANG = """        xi1, xi2 = _react(network, xi1, xi2, 0.5 * dt)
         xi1, xi2 = _react(network, xi1, xi2, 0.5 * dt)
 """
 
-#: the tests run against each module's mutants
+_CORE = "tests/test_mutation_kills_core.py"
+
+#: the tests run against each module's mutants (files, or test ids of the file of kill tests)
 TESTS = {
     "performance": ["tests/test_independent_performance.py", "tests/test_mutation_kills.py", "tests/test_controllers.py"],
     "kinetics": ["tests/test_independent_kinetics.py", "tests/test_mutation_kills.py"],
@@ -78,8 +97,24 @@ TESTS = {
                         "tests/test_convergence.py"],
     "digester_jacobian": ["tests/test_independent_kinetics.py"],
     "bench_reference": ["tests/test_independent_bench.py"],
-    "zero_dynamics": ["tests/test_independent_zero_dynamics.py", "tests/test_mutation_kills.py"],
-    "collocation": ["tests/test_independent_steady_bias.py"],
+    "zero_dynamics": ["tests/test_independent_zero_dynamics.py", "tests/test_mutation_kills.py",
+                      "tests/test_mutation_kills_core.py"],
+    "collocation": ["tests/test_mutation_kills_core.py", "tests/test_collocation.py", "tests/test_elements.py",
+                    "tests/test_independent_steady_bias.py", "tests/test_collocation_dispersion.py",
+                    "-k", "not test_cli_bad_values_exit_2 and not test_cli_simulate_with_dispersion "
+                    "and not fine_upwind2_plant and not 400_points"],  # that file's CLI and long runs left out
+    "system": ["tests/test_mutation_kills_core.py", "tests/test_linear_terms.py", "tests/test_independent_kinetics.py",
+               "tests/test_independent_steady_bias.py"],
+    "steady": [_CORE + "::test_discrete_steady_state_of_two_substrates_is_a_root_reached_quadratically",
+               _CORE + "::test_discrete_steady_state_of_a_rich_feed_is_a_root",
+               _CORE + "::test_discrete_steady_state_on_a_fine_grid_stops_on_the_step_not_the_residual",
+               "tests/test_steady.py", "tests/test_independent_steady_bias.py"],
+    "closed_loop": [_CORE + "::test_sampled_pi_loop_is_the_loop_written_out_by_hand",
+                    _CORE + "::test_continuous_pi_loop_is_the_joint_ode_written_out_by_hand",
+                    _CORE + "::test_a_failed_sample_truncates_the_sampled_loop_before_its_output",
+                    _CORE + "::test_the_loop_reports_the_integrators_evaluations_it_made", "tests/test_closed_loop.py"],
+    "open_loop": ["tests/test_mutation_kills_core.py", "tests/test_open_loop.py"],
+    "stability": ["tests/test_mutation_kills_core.py", "tests/test_stability.py"],
 }
 
 MUTANTS = [
@@ -166,8 +201,21 @@ MUTANTS = [
 ]
 
 
+_NEAR = ("the search grid of element_gain (offsets +- 4 |Re mu| around each |Im mu|, 81 of them; + and - give the "
+         "same symmetric offsets): the result moves by < 4e-8 relative on 30 (p, alpha, beta), within the original's "
+         "own 7e-8 from an independent search (the mutant that collapses the offsets moves it by 2.7e-6 and is killed "
+         "by test_element_gain_is_the_supremum_of_the_element_transfer_on_the_imaginary_axis)")
+
+_FINE = ("the refinement interval around element_gain's best sample (one more sample on a side, 202 points): "
+         "the result moves by < 1.4e-7 relative on 30 (p, alpha, beta), the size of the original's own 7e-8 from an "
+         "independent search; the mutants that move it by 1.7e-4 are killed by "
+         "test_element_gain_is_the_supremum_of_the_element_transfer_on_the_imaginary_axis")
+
+_RESHAPE = "numpy (2.4) reads any negative size in reshape as the unknown one: reshape(-2) is reshape(-1)"
+
 #: why a mutant that survives may survive: ``(module, text of its source line, change, verdict, reason)``;
-#: a survivor matches when its module is ``module``, its line contains the text and its description the change
+#: a survivor matches when its module is ``module``, its line (or the mutated line) contains the text and its
+#: description the change
 EXPLAINED = [
     ("kinetics", "safe = np.where(den > 0, den, 1.0)", "`1.0` -> `1.1`", "equivalent",
      "the placeholder divides only where den = 0, and np.where discards those values"),
@@ -197,11 +245,101 @@ EXPLAINED = [
     ("characteristics", "if k_out < t_out.size and t_out[k_out] <= t_new + 1e-9 * dt", "`1e-9` -> `1.1",
      "equivalent", ("this test only opens the while loop below, which writes with the slack 1e-9 dt: opened "
                     "early, it writes nothing (the finiteness check runs a step early on the same state)")),
+    ("collocation", "if p > 1:", "`>` -> `>=`", "equivalent",
+     "for p = 1 the slices n[1:] and g[1:] are empty: the branch assigns nothing"),
+    ("collocation", "J = np.diag(g) + np.diag(np.sqrt(h), 1) + np.diag(np.sqrt(h), -1)", "`+` -> `-`", "equivalent",
+     ("eigvalsh reads only the lower triangle, so the sign of the upper diagonal is never read; a negated lower "
+      "diagonal is diag(+-1) J diag(+-1), a similar matrix with the same eigenvalues")),
+    ("collocation", "return w / np.max(np.abs(w))", "`/` -> `*`", "equivalent",
+     "max |w| is exactly 1.0 already (exp(0) at the node with the smallest log-product), and w / 1 == w * 1"),
+    ("collocation", "leggauss(self.p + 4)", "`4` -> `5`", "equivalent in effect",
+     ("p + 4 and p + 5 Gauss points both integrate the interpolant (degree p + 1) exactly: the weights agree to "
+      "rounding (the tests check them against exact integrals to 1e-13)")),
+    ("collocation", "c = Collocation(p=p, alpha=alpha, beta=beta, H=1.0)", "`1.0` -> `1.1`", "equivalent in effect",
+     ("on an element of length H, R_H(s) = R_1(H s): the supremum over the imaginary axis is the same and only the "
+      "search grid is scaled; on 30 (p, alpha, beta) the result moves by < 1e-8 relative, within the original's own "
+      "7e-8 from an independent search (a 400001-point grid refined by SciPy's bounded optimiser)")),
+    ("collocation", "near = np.abs(mu.imag)", "`+` -> `-`", "equivalent in effect", _NEAR),
+    ("collocation", "near = np.abs(mu.imag)", "`4.0` -> `4.4`", "equivalent in effect", _NEAR),
+    ("collocation", "near = np.abs(mu.imag)", "`81` -> `82`", "equivalent in effect", _NEAR),
+    ("collocation", "y = np.unique(np.clip(np.concatenate([np.linspace(0.0", "", "equivalent in effect",
+     ("the uniform part of element_gain's search grid (its start, top 2 max|mu| + 10, 2001 points): the result "
+      "moves by < 9e-8 relative on 30 (p, alpha, beta), as close to an independent search as the original (7e-8); "
+      "the peaks lie near |Im mu| <= max|mu| and are covered by the grid around each eigenvalue")),
+    ("collocation", "g = np.concatenate([_transfer(c, y[i:i + 256])", "`+` -> `-`", "equivalent in effect",
+     ("y[i:i - 256] evaluates y[0:size - 256] once and nothing else: only the top 256 frequencies (above 1.7 "
+      "max|mu|, where |R| has decayed; the peaks lie near |Im mu|) are dropped; the result is unchanged (< 7e-8 "
+      "from an independent search on 30 cases, as the original)")),
+    ("collocation", "y.size + 1)]", "`-` -> `+`", "equivalent in effect",
+     ("min(k + 1, y.size + 1) differs from min(k + 1, y.size - 1) only when the best sample is the top frequency "
+      "(2 max|mu| + 10, where |R| has decayed), which it never is on 30 (p, alpha, beta)")),
+    ("collocation", "fine = np.linspace(y[max(k - 1, 0)], y[min(k + 1, y.size - 1)], 201)", "`1` -> `2`",
+     "equivalent in effect", _FINE),
+    ("collocation", "fine = np.linspace(y[max(k - 1, 0)], y[min(k + 1, y.size - 1)], 201)", "`0` -> `1`",
+     "equivalent in effect", _FINE),
+    ("collocation", "fine = np.linspace(y[max(k - 1, 0)], y[min(k + 1, y.size - 1)], 201)", "`201` -> `202`",
+     "equivalent in effect", _FINE),
+    ("collocation", "A = 1j * y[:, None, None] * np.eye(k) + c.D", "`+` -> `-`", "equivalent",
+     ("(i y I - D)^-1 (-d0) = -(-i y I + D)^-1 (-d0): |R(-i y)| = |conj R(i y)| = |R(i y)| for the real D, d0")),
+    ("collocation", "b = np.broadcast_to(-c.d0[:, None], (y.size, k, 1))", "`-` -> `+`", "equivalent",
+     "|R| is taken: the sign of the right-hand side cancels"),
+    ("collocation", "b = np.broadcast_to(-c.d0[:, None], (y.size, k, 1))", "`1` -> `2`", "equivalent",
+     "two identical right-hand-side columns; [:, -1, 0] reads the first"),
+    ("system", "elif k > 0:", "`>` -> `>=`", "equivalent", "k == 0 is taken by the branch before"),
+    ("system", "M = D.shape[0]", "`0` -> `1`", "equivalent", "D is square (M, M)"),
+    ("system", "return (P != 0).astype(float) if len(self.groups) > 1 else P", "`>` -> `>=`", "equivalent",
+     "one group's pattern is already 0.0 / 1.0: normalising it again changes nothing"),
+    ("system", "ks = [k for _, op in self.groups for k, _ in op.bands] or [0]", "`0` -> `1`", "equivalent in effect",
+     "the fallback is for an operator without a nonzero entry; an advection operator always has some"),
+    ("system", "return min(min(ks), 0), max(max(ks), 0)", "`0` -> `1`", "equivalent in effect",
+     ("every advection operator has a nonzero diagonal and a nonzero subdiagonal (k = 0 and k >= 1), so "
+      "min(min(ks), 1) = min(ks) <= 0 and max(max(ks), 1) = max(ks) >= 1: the floor never binds")),
+    ("system", "return max(lags[1] * c, c - 2), max(", "`1` -> `2`", "equivalent",
+     ("the lower bandwidth: every advection operator reaches its upstream neighbour (lags[1] >= 1), so "
+      "lags[1] * c >= c and the floor c - 1 (or c - 2) never binds")),
+    ("system", "return max(lags[1] * c, c + 1), max(", "`-` -> `+`", "equivalent in effect",
+     ("the floor binds only for upwind1 (lags[1] = 1): the band storage gets one more, all-zero, lower diagonal; "
+      "the banded solvers' results agree to rounding")),
+    ("system", "reshape(-2", "`1` -> `2`", "equivalent", _RESHAPE),
+    ("steady", "reshape(-2)", "`1` -> `2`", "equivalent", _RESHAPE),
+    ("closed_loop", "reshape(np.size(t), -2)", "`1` -> `2`", "equivalent", _RESHAPE),
+    ("steady", "xi1, xi2 = exact_steady_state(system.network, F, xin, system.scheme.z, rtol=1e-8, atol=1e-11)", "",
+     "equivalent in effect", ("the tolerances of Newton's start only: the root does not depend on the start "
+                              "(test_discrete_steady_state_of_two_substrates... finds it from a start 20 % off)")),
+    ("steady", "scale = 1.0 + np.abs(x)", "`1.0` -> `1.1`", "equivalent in effect",
+     "the scale of the stopping test: Newton stops at most one quadratically converging step earlier, below 1e-12"),
+    ("steady", "system.rhs(0.0,", "`0.0` -> `1.0`", "equivalent",
+     "the steady right-hand side does not depend on t (constant flow and feed)"),
+    ("steady", "fn = system.rhs(0.0, xn, F, xin)", "`0.0` -> `1.0`", "equivalent",
+     "the steady right-hand side does not depend on t (constant flow and feed)"),
+    ("steady", "if np.linalg.norm(fn) < nf or lam < 1e-4:", "", "equivalent",
+     ("lam runs through 1, 1/2, ..., 2^-13 = 1.2e-4, 2^-14 = 6.1e-5: the first below 1e-4 is also the first "
+      "<= 1e-4 and the first below 1.1e-4; norm(fn) == nf exactly (a tie) accepts a step that changes nothing")),
+    ("steady", "lam /= 2.0", "`2.0` -> `2.2`", "equivalent in effect",
+     "the backtracking factor: other damped iterates on the way, the same root (Newton's quadratic end is undamped)"),
+    ("steady", "if np.max(np.abs(lam * dx) / scale) < tol or np.linalg.norm(f) < 1e-14:", "`<` -> `<=`",
+     "equivalent in effect", "a tie with the tolerance: at most one more step of size below 1e-12"),
+    ("steady", "if np.max(np.abs(lam * dx) / scale) < tol or np.linalg.norm(f) < 1e-14:", "`1e-14` -> `1.1e-14`",
+     "equivalent in effect", "the residual threshold of the stopping test: at most one more step below 1e-12"),
+    ("steady", "np.max(np.abs(lam * dx) * scale) < tol", "`/` -> `*`", "equivalent in effect",
+     ("the step test weighted by (1 + |x|) instead of divided (states are O(1..40) g/l): Newton takes at most "
+      "one or two more quadratically converging steps; the root is the same to 1e-12")),
+    ("system", "width = int(counts.max()) if counts.size else 0", "`0` -> `1`", "equivalent",
+     "without output positions (counts empty) one more pass adds an empty (k, 0) array: the same empty result"),
+    ("collocation", "d0 = np.zeros(self.elements * (self.p + 2))", "`1` -> `2`", "equivalent",
+     ("dispersion_matrices reads only d0[:K], the first element's rows, which are set: the longer zero tail "
+      "is never read")),
+    ("system", "max(-lags[0] * c, c + 1)", "`-` -> `+`", "equivalent in effect",
+     ("the upper bandwidth's floor c + 1 instead of c - 1: the band storage gets one or two more, all-zero, "
+      "upper diagonals; the banded solvers' results agree to rounding")),
+    ("system", "return out.reshape(values.shape[:-1] + (-2,))", "`1` -> `2`", "equivalent", _RESHAPE),
 ]
 
 
 #: the modules whose every operator and number inside a function is mutated by :func:`generated`
-AUTO = {"performance": PERF, "kinetics": KIN, "finite_differences": FD, "characteristics": CHAR}
+AUTO = {"performance": PERF, "kinetics": KIN, "finite_differences": FD, "characteristics": CHAR,
+        "collocation": COLL, "system": SYS, "steady": STEADY, "zero_dynamics": ZD, "closed_loop": LOOP,
+        "open_loop": OPEN, "stability": STAB}
 _SWAP = {"+": "-", "-": "+", "*": "/", "/": "*", "**": "*", "<": "<=", "<=": "<", ">": ">=", ">=": ">",
          "==": "!=", "!=": "=="}
 
@@ -354,6 +492,16 @@ The partial run before this pass (the hand list in full; generated mutants of ch
 | characteristics | 6 / 6 | 81 / 93 (87 %) |
 | zero_dynamics | 2 / 3 | - |
 | digester_jacobian, collocation, bench_reference | 6 / 6 | - |
+
+Issue 15's last part (2026-12-19) added collocation, system, steady, zero_dynamics and closed_loop to
+`AUTO`.  Their first runs, before the kill tests of tests/test_mutation_kills_core.py they prompted:
+
+| module | first run | tests then |
+| --- | --- | --- |
+| collocation | 192 / 226 (85 %) | the module's own tests (collocation.py before its dispersion operator) |
+| system | 120 / 167 (72 %) | with the first kill tests (rhs, Jacobians, node-major forms) |
+| steady | 5 / 20 (25 %) | with the first kill tests (Newton's root and its quadratic convergence) |
+| zero_dynamics | 8 / 8 (100 %) | with the kill test on the stability margin |
 """
 
 
@@ -378,15 +526,22 @@ messages, keyword arguments and defaults, dtype arguments and constants the plan
 
 
 def scores(results) -> str:
-    """Markdown: killed / planted per module over hand-planted and generated mutants together."""
-    lines = ["## Score per module (this run)", "", "| module | killed | planted | score |", "| --- | --- | --- | --- |"]
-    for mod in sorted({m.module for m, _, _ in results}):
-        fates = [f for m, f, _ in results if m.module == mod and f != "stale"]
+    """Markdown: killed / planted per module over hand-planted and generated mutants together, and the score
+    once the survivors explained as equivalent (or equivalent in effect) are set aside."""
+    lines = ["## Score per module", "", "| module | killed | planted | score | equivalent survivors | "
+             "score of the rest | other survivors |", "| --- | --- | --- | --- | --- | --- | --- |"]
+
+    def row(name, rs):
+        fates = [f for _, f, _ in rs if f != "stale"]
         killed = fates.count("killed")
-        lines.append(f"| {mod} | {killed} | {len(fates)} | {100 * killed / max(1, len(fates)):.0f} % |")
-    fates = [f for _, f, _ in results if f != "stale"]
-    lines.append(f"| **all** | {fates.count('killed')} | {len(fates)} | "
-                 f"{100 * fates.count('killed') / max(1, len(fates)):.0f} % |")
+        eq = sum(1 for m, f, _ in rs if f == "survived" and explain(m)[0].startswith("equivalent"))
+        rest = len(fates) - eq
+        return (f"| {name} | {killed} | {len(fates)} | {100 * killed / max(1, len(fates)):.0f} % | {eq} | "
+                f"{100 * killed / max(1, rest):.0f} % | {rest - killed} |")
+
+    for mod in sorted({m.module for m, _, _ in results}):
+        lines.append(row(mod, [r for r in results if r[0].module == mod]))
+    lines.append(row("**all**", results))
     return "\n".join(lines) + "\n"
 
 
@@ -397,8 +552,9 @@ def _cell(text: str) -> str:
 def explain(m: Mutant) -> tuple[str, str]:
     """``(verdict, reason)`` of a survivor from :data:`EXPLAINED`, or ``('NOT EXPLAINED', '')``."""
     line = m.old.rstrip("\n").splitlines()[-1]  # the mutated line (a mutant may carry the line before)
+    after = m.new.rstrip("\n").splitlines()[-1]
     for module, text, change, verdict, reason in EXPLAINED:
-        if m.module == module and text in line and change in m.what:
+        if m.module == module and (text in line or text in after) and change in m.what:
             return verdict, reason
     return "NOT EXPLAINED", ""
 
@@ -414,6 +570,28 @@ def survivors(results) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _load(files) -> tuple[list, list, list[str]]:
+    """Hand and generated results and the run lines of saved runs; a later file replaces the modules of earlier ones."""
+    hand, auto, runs = [], [], []
+    for name in files:
+        data = json.loads(Path(name).read_text())
+        mods = {r["module"] for r in data["hand"] + data["auto"]}
+        hand = [x for x in hand if x[0].module not in mods]
+        auto = [x for x in auto if x[0].module not in mods]
+        for key, out in (("hand", hand), ("auto", auto)):
+            out += [(Mutant(r["module"], r["path"], r["old"], r["new"], r["what"]), r["fate"], r["secs"])
+                    for r in data[key]]
+        runs.append(f"* {', '.join(sorted(mods))}: {data['run']}")
+    return hand, auto, runs
+
+
+def _save(name: str, hand, auto, run_line: str) -> None:
+    def rows(results):
+        return [dict(module=m.module, path=m.path, old=m.old, new=m.new, what=m.what, fate=f, secs=round(s, 1))
+                for m, f, s in results]
+    Path(name).write_text(json.dumps({"run": run_line, "hand": rows(hand), "auto": rows(auto)}, indent=0))
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--module", action="append", choices=sorted(TESTS), help="only this module (repeatable)")
@@ -422,26 +600,69 @@ def main(argv=None) -> int:
                     help="also every operator and number of the function bodies of " + ", ".join(sorted(AUTO)))
     ap.add_argument("--auto-only", action="store_true", help="only the generated mutants")
     ap.add_argument("--jobs", type=int, default=1, help="scratch copies planted in parallel (default 1)")
+    ap.add_argument("--save", help="also write this run's results as JSON (for --merge)")
+    ap.add_argument("--rerun", metavar="JSON",
+                    help="plant again only the survivors of this saved run and keep its killed ones (valid while "
+                         "the modules' tests only grew: a test added can kill a mutant, never revive one)")
+    ap.add_argument("--timed-out", type=float, default=float("inf"), metavar="SECONDS",
+                    help="with --rerun: plant again also the mutants 'killed' after this long (a timeout of a "
+                         "loaded machine, not a hang)")
+    ap.add_argument("--skip-killed", metavar="JSON",
+                    help="do not plant again a mutant (the same text substitution) this saved run killed: count it "
+                         "killed (valid while the module's tests only grew)")
+    ap.add_argument("--merge", nargs="+", metavar="JSON",
+                    help="plant nothing: write the report of these saved runs (a later one replaces a module)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "mutation.md"))
     args = ap.parse_args(argv)
     modules = set(args.module) if args.module else None
     start = time.perf_counter()
     hand, auto = [], []
-    if not args.auto_only:
-        hand = run(modules, args.timeout, jobs=args.jobs)
-    if args.auto or args.auto_only:
-        planted = [m for mod in sorted(AUTO) if not modules or mod in modules for m in generated(mod)]
-        auto = run(modules, args.timeout, planted, jobs=args.jobs)
-    text = (f"# Mutation score of the numerical core\n\nRun of {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}: "
-            f"`{' '.join(['benchmarks/mutation.py', *(argv if argv is not None else sys.argv[1:])])}`, "
-            f"{len(hand) + len(auto)} mutants in {(time.perf_counter() - start) / 60:.1f} min "
-            f"({args.jobs} scratch copies in parallel).\n\n" + BEFORE + "\n" + scores(hand + auto) + "\n")
+    command = " ".join(["benchmarks/mutation.py", *(argv if argv is not None else sys.argv[1:])])
+    if args.merge:
+        hand, auto, runs = _load(args.merge)
+        head = "Assembled by `" + command + "` from the runs\n\n" + "\n".join(runs)
+    elif args.rerun:
+        old_hand, old_auto, _ = _load([args.rerun])
+        prev = json.loads(Path(args.rerun).read_text())["run"]
+        again = run(None, args.timeout, [m for m, f, s in old_hand + old_auto
+                                         if f == "survived" or s >= args.timed_out], jobs=args.jobs)
+        fate = {(m.path, m.old, m.new): (f, s) for m, f, s in again}
+        hand, auto = ([(m, *fate.get((m.path, m.old, m.new), (f, s))) for m, f, s in old]
+                      for old in (old_hand, old_auto))
+        head = (f"{prev}; its {len(again)} survivors (and timeouts) planted again on "
+                f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} by `{command}` "
+                f"({(time.perf_counter() - start) / 60:.1f} min)")
+        if args.save:
+            _save(args.save, hand, auto, head)
+    else:
+        done, reused = {}, []
+        if args.skip_killed:
+            old_hand, old_auto, _ = _load([args.skip_killed])
+            done = {(m.path, m.old, m.new): s for m, f, s in old_hand + old_auto if f == "killed"}
+
+        def plant(mutants):
+            mutants = [m for m in mutants if not modules or m.module in modules]
+            fresh = run(modules, args.timeout, [m for m in mutants if (m.path, m.old, m.new) not in done], args.jobs)
+            fate = {(m.path, m.old, m.new): (f, s) for m, f, s in fresh}
+            reused.extend(m for m in mutants if (m.path, m.old, m.new) not in fate)
+            return [(m, *fate.get(k, ("killed", done.get(k)))) for m in mutants for k in [(m.path, m.old, m.new)]]
+
+        if not args.auto_only:
+            hand = plant(MUTANTS)
+        if args.auto or args.auto_only:
+            auto = plant([m for mod in sorted(AUTO) if not modules or mod in modules for m in generated(mod)])
+        head = (f"Run of {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}: `{command}`, {len(hand) + len(auto)} "
+                f"mutants in {(time.perf_counter() - start) / 60:.1f} min ({args.jobs} scratch copies in parallel)"
+                + (f", {len(reused)} of them killed by that run and not planted again." if done else "."))
+        if args.save:
+            _save(args.save, hand, auto, head.removeprefix("Run of "))
+    text = (f"# Mutation score of the numerical core\n\n{head}\n\n" + BEFORE + "\n" + scores(hand + auto) + "\n")
     if hand:
         text += report(hand) + "\n"
     if auto:
         text += report(auto, "Generated mutants (every operator and number)") + "\n"
     text += survivors(hand + auto) + "\n" + MUTMUT
-    if not args.module or args.out != ap.get_default("out"):
+    if args.merge or not args.module or args.out != ap.get_default("out"):
         Path(args.out).write_text(text)
     print(text)
     return 0
