@@ -20,6 +20,7 @@ import urllib.request
 from pathlib import Path
 
 import pytest
+from playwright.sync_api import TimeoutError as PlaywrightTimeout
 from served import served_app, stop
 from test_app_browser import CHROMIUM, CHROMIUM_ARGS, RENDERED, Session, browser, session  # noqa: F401
 from test_app_limits import DIGITS, _cli_error, _grandchildren
@@ -236,7 +237,15 @@ def test_after_a_refused_setting_both_downloads_describe_the_last_good_run(sessi
     s = session("?scenario=fig3")
     good = s.data("outlet", "S_out")
     s.press("p", "PageUp")  # p = 4 -> 9: unstable, refused
-    s.page.wait_for_function(MESSAGE_SHOWN, timeout=30000)
+    try:  # a key press on a page that has just rendered can be lost under load: press again only then
+        s.page.wait_for_function("() => [...Bokeh.documents[0]._all_models.values()].some(m => m.css_classes"
+                                 " && m.css_classes.includes('fbr-p') && m.value === 9)", timeout=10000)
+    except PlaywrightTimeout:
+        s.press("p", "PageUp")
+    try:
+        s.page.wait_for_function(MESSAGE_SHOWN, timeout=60000)
+    except PlaywrightTimeout:
+        pytest.fail(f"no message 60 s after p = 4 -> 9: p = {s.value('p')}, status {s.page.evaluate(STATUS)!r}")
     assert s.value("p") == 9 and "both downloads" in _message(s)
     note = s.models("fbr-downloads-note")[0]
     assert note["visible"] and "p=4" in _plain(note["text"])

@@ -86,7 +86,21 @@ def test_discrete_steady_state_balances_substrate(m, d):
     event("balanced")
     through, consumed = flowing_balance(sys_, x, s.F0, [s.Sin0])
     scale = s.F0 / s.A * s.Sin0
-    assert abs(through[0] - consumed[0]) < 1e-9 * scale
+    # The balance sums fluxes far larger than their net on fine, skewed nodes (|c|^T |v D| |S| reaches
+    # 2e6 times the net at p = 10, beta = 5), so it can hold only to rounding of that gross flux.
+    assert abs(through[0] - consumed[0]) < max(1e-9 * scale, 16 * np.finfo(float).eps * _gross_flux(sys_, x, s.F0))
+
+
+def _gross_flux(system, x, F):
+    """``sum_i |c_i| sum_j |v D_ij| |S_j|``, g/l * m/h: the magnitudes the flowing balance adds up."""
+    _, xi2 = system.unpack(x)
+    c = np.abs(balance_weights(system.scheme))
+    total = 0.0
+    for term in system.linear_terms:
+        D = term.D.toarray() if hasattr(term.D, "toarray") else np.asarray(term.D)
+        v = F / system.network.A if term.flow_scaled else 1.0
+        total += abs(v) * c @ np.abs(D) @ np.abs(xi2[0])
+    return total
 
 
 @pytest.mark.parametrize("p,alpha,beta", [(1, 0, 0), (4, 0, 4), (7, 2, 2), (10, 1, 0)])
