@@ -114,7 +114,7 @@ def main(argv=None) -> int:
     start = time.perf_counter()
     with ProcessPoolExecutor(args.workers) as pool:
         rows = list(pool.map(row, jobs))
-    print(f"Fig. 5's scenario, Ts = 0.5 h; best PI (Kp m^3/h per g/l, Ti h): "
+    print("Fig. 5's scenario, Ts = 0.5 h; best PI (Kp m^3/h per g/l, Ti h): "
           + ", ".join(f"{c}: {best[c][0]:g}, {best[c][1]:g}" for c in CONDITIONS))
     print("| condition | controller | plant | unstable (start, after) | max dev 60-98 h | max dev 150-250 h | "
           "ramp max dev | IAE after ramp | F range | ms/step | failure |")

@@ -77,6 +77,8 @@ STEADY = "fbr_core/analysis/steady.py"
 LOOP = "fbr_core/solvers/closed_loop.py"
 OPEN = "fbr_core/solvers/open_loop.py"
 STAB = "fbr_core/analysis/stability.py"
+RADAU = "fbr_core/solvers/radau.py"
+SWITCHED = "fbr_core/solvers/switched.py"
 
 #: one step of the characteristics solver: react dt/2, shift, feed, react dt/2
 _STRANG = """        xi1, xi2 = _react(network, xi1, xi2, 0.5 * dt)
@@ -112,9 +114,12 @@ TESTS = {
     "closed_loop": [_CORE + "::test_sampled_pi_loop_is_the_loop_written_out_by_hand",
                     _CORE + "::test_continuous_pi_loop_is_the_joint_ode_written_out_by_hand",
                     _CORE + "::test_a_failed_sample_truncates_the_sampled_loop_before_its_output",
-                    _CORE + "::test_the_loop_reports_the_integrators_evaluations_it_made", "tests/test_closed_loop.py"],
+                    _CORE + "::test_the_loop_reports_the_integrators_evaluations_it_made", "tests/test_closed_loop.py",
+                    "tests/test_radau.py"],  # test_radau.py also runs the BDF path that the banded one bypasses
     "open_loop": ["tests/test_mutation_kills_core.py", "tests/test_open_loop.py"],
     "stability": ["tests/test_mutation_kills_core.py", "tests/test_stability.py"],
+    "radau": ["tests/test_radau.py", "tests/test_closed_loop.py"],
+    "switched": ["tests/test_switched.py"],
 }
 
 MUTANTS = [
@@ -339,7 +344,7 @@ EXPLAINED = [
 #: the modules whose every operator and number inside a function is mutated by :func:`generated`
 AUTO = {"performance": PERF, "kinetics": KIN, "finite_differences": FD, "characteristics": CHAR,
         "collocation": COLL, "system": SYS, "steady": STEADY, "zero_dynamics": ZD, "closed_loop": LOOP,
-        "open_loop": OPEN, "stability": STAB}
+        "open_loop": OPEN, "stability": STAB, "radau": RADAU, "switched": SWITCHED}
 _SWAP = {"+": "-", "-": "+", "*": "/", "/": "*", "**": "*", "<": "<=", "<=": "<", ">": ">=", ">=": ">",
          "==": "!=", "!=": "=="}
 

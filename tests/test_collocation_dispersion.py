@@ -16,6 +16,7 @@ import sys
 
 import numpy as np
 import pytest
+from linearisation import assert_derivatives_match_differences
 
 from fbr_core.analysis.balance import balance_weights, boundary_fluxes, flowing_balance
 from fbr_core.analysis.stability import eigenvalues_at, spectrum
@@ -204,17 +205,8 @@ def test_jacobians_flow_derivative_and_node_major_forms(scheme):
     sy = _system(0.02, **scheme)
     x = np.abs(np.random.default_rng(3).normal(2.0, 1.0, sy.n))
     xin, F = np.array([SIN]), 0.003
-    J = sy.jacobian(x, F)
-    J = J.toarray() if hasattr(J, "toarray") else J
-    eps = 1e-6
-    Jfd = np.column_stack([(sy.rhs(0, x + eps * e, F, xin) - sy.rhs(0, x - eps * e, F, xin)) / (2 * eps)
-                           for e in np.eye(sy.n)])
-    np.testing.assert_allclose(J, Jfd, rtol=1e-5, atol=1e-6 * np.abs(J).max())
-    dF = (sy.rhs(0, x, F + 1e-7, xin) - sy.rhs(0, x, F - 1e-7, xin)) / 2e-7
-    np.testing.assert_allclose(sy.flow_derivative(x, xin), dF, rtol=1e-6, atol=1e-6)
+    J = assert_derivatives_match_differences(sy, x, F, xin)
     perm = sy.node_order
-    np.testing.assert_allclose(sy.rhs_node_major(x[perm], F, xin), sy.rhs(0, x, F, xin)[perm], rtol=1e-12,
-                               atol=1e-12)
     P = sy.jac_sparsity.toarray() != 0
     assert not np.any((np.abs(J) > 0) & ~P)
     if sy.band_widths is not None:

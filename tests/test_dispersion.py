@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from linearisation import assert_derivatives_match_differences
 
 from fbr_core.analysis.balance import boundary_fluxes, flowing_balance
 from fbr_core.analysis.stability import eigenvalues_at, spectrum
@@ -131,17 +132,7 @@ def test_constants_make_the_dispersion_vanish_and_the_operator_is_flow_independe
 def test_jacobians_and_flow_derivative_with_dispersion(method):
     sy = _system(method, 12, 0.02)
     x = np.abs(np.random.default_rng(3).normal(2.0, 1.0, sy.n))
-    xin, F = np.array([SIN]), 0.003
-    J = sy.jacobian(x, F).toarray()
-    eps = 1e-6
-    Jfd = np.column_stack([(sy.rhs(0, x + eps * e, F, xin) - sy.rhs(0, x - eps * e, F, xin)) / (2 * eps)
-                           for e in np.eye(sy.n)])
-    np.testing.assert_allclose(J, Jfd, rtol=1e-5, atol=1e-6 * np.abs(J).max())
-    dF = (sy.rhs(0, x, F + 1e-7, xin) - sy.rhs(0, x, F - 1e-7, xin)) / 2e-7
-    np.testing.assert_allclose(sy.flow_derivative(x, xin), dF, rtol=1e-6, atol=1e-6)
-    perm = sy.node_order
-    np.testing.assert_allclose(sy.rhs_node_major(x[perm], F, xin), sy.rhs(0, x, F, xin)[perm], rtol=1e-12,
-                               atol=1e-12)
+    assert_derivatives_match_differences(sy, x, 0.003, np.array([SIN]))
 
 
 # --- Dax -> 0: plug flow ---

@@ -9,7 +9,7 @@ minimum-phase verdicts of the README.
 
 import numpy as np
 import pytest
-import scipy.linalg as sla
+from linearisation import transmission_zeros
 
 from fbr_core.analysis.steady import discrete_steady_state
 from fbr_core.analysis.zero_dynamics import zero_dynamics
@@ -19,31 +19,6 @@ from fbr_core.spatial.finite_differences import FiniteDifferences
 from fbr_core.system import DiscreteSystem
 
 F0, SIN = 0.002, 5.0
-
-
-def fd_linearisation(system, x):
-    f = lambda xx, F: system.rhs(0.0, xx, F, [SIN])
-    n = system.n
-    A = np.empty((n, n))
-    for j in range(n):
-        h = 1e-6 * max(abs(x[j]), 1e-3)
-        e = np.zeros(n)
-        e[j] = h
-        A[:, j] = (f(x + e, F0) - f(x - e, F0)) / (2 * h)
-    B = (f(x, 1.01 * F0) - f(x, 0.99 * F0)) / (0.02 * F0)  # rhs is affine in F: exact to round-off
-    return A, B
-
-
-def transmission_zeros(system, x):
-    A, B = fd_linearisation(system, x)
-    n = system.n
-    C = np.zeros(n)
-    C[system.outlet_index()] = 1.0
-    M = np.block([[A, B[:, None]], [C[None, :], np.zeros((1, 1))]])
-    E = np.zeros((n + 1, n + 1))
-    E[:n, :n] = np.eye(n)
-    z = sla.eig(M, E, right=False)
-    return z[np.isfinite(z)]
 
 
 CASES = [(Collocation(p=4, alpha=0.0, beta=4.0), True), (Collocation(p=5, alpha=0.0, beta=4.0), False),
@@ -56,7 +31,7 @@ def test_zero_dynamics_are_the_transmission_zeros(scheme, minimum_phase):
     system = DiscreteSystem(Digester().network(), scheme)
     x = discrete_steady_state(system, F0, [SIN])
     zd = zero_dynamics(system, F0, [SIN], x=x)
-    zeros = transmission_zeros(system, x)
+    zeros = transmission_zeros(system, x, F0, [SIN])
     assert zeros.size == zd.eigenvalues.size == system.n - 1
     scale = np.max(np.abs(zeros))
     # match each zero-dynamics eigenvalue to its nearest transmission zero, one to one

@@ -16,7 +16,8 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from test_independent_zero_dynamics import F0, SIN, transmission_zeros
+from linearisation import transmission_zeros
+from test_independent_zero_dynamics import F0, SIN
 
 from fbr_core.analysis.performance import indices, performance
 from fbr_core.analysis.zero_dynamics import zero_dynamics
@@ -212,7 +213,7 @@ def test_zeros_on_the_imaginary_axis_are_not_minimum_phase():
                           rates=lambda x1, x2: 0.5 * x1[:1] * x2[:1], A=0.02, H=1.0, name="inert bed")
     system = DiscreteSystem(net, FiniteDifferences("upwind1", N=8))
     x = system.pack(np.ones((1, 8)), np.linspace(4.0, 2.0, 8)[None])
-    zeros = transmission_zeros(system, x)
+    zeros = transmission_zeros(system, x, F0, [SIN])
     assert np.sum(np.abs(zeros) < 1e-12) == 8 and np.max(zeros.real) == pytest.approx(0.0, abs=1e-12)
     zd = zero_dynamics(system, F0, [SIN], x=x)
     assert zd.max_real == pytest.approx(0.0, abs=1e-12) and not zd.minimum_phase

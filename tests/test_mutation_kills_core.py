@@ -22,7 +22,7 @@ import scipy.sparse as sp
 from scipy.integrate import solve_ivp
 from scipy.optimize import minimize_scalar
 from scipy.special import roots_jacobi
-from test_independent_zero_dynamics import transmission_zeros
+from linearisation import transmission_zeros
 
 from fbr_core.analysis.stability import STABILITY_MARGIN
 from fbr_core.analysis.steady import discrete_steady_state, exact_steady_state
@@ -162,7 +162,7 @@ def test_zero_dynamics_exactly_on_the_stability_margin_are_not_minimum_phase():
     assert zd.max_real == -m and not zd.minimum_phase
     assert "NOT minimum phase" in zd.verdict and zd.verdict.endswith("drive the remaining states unstable")
     # the other seven: the transmission zeros of the pencil (QZ on a difference linearisation)
-    zeros = transmission_zeros(system, x)
+    zeros = transmission_zeros(system, x, 0.002, [5.0])
     fast, zeros = zd.eigenvalues[zd.eigenvalues.real < -1e-3], zeros[zeros.real < -1e-3]
     assert fast.size == zeros.size == 7
     assert max(np.min(np.abs(zeros - ev)) for ev in fast) < 1e-6

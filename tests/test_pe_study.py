@@ -7,7 +7,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-import scipy.linalg as sla
+from linearisation import transmission_zeros
 
 from fbr_core.analysis.steady import discrete_steady_state
 from fbr_core.analysis.zero_dynamics import zero_dynamics
@@ -30,26 +30,6 @@ def _system(pe, scheme):
     return DiscreteSystem(dataclasses.replace(Digester().network(), Dax=_dax(pe)), scheme)
 
 
-def _transmission_zeros(system, x):
-    """Finite generalized eigenvalues of [[A, B], [C, 0]] - s diag(I, 0), A and B by central differences of rhs."""
-    f = lambda xx, F: system.rhs(0.0, xx, F, [SIN])  # noqa: E731
-    n = system.n
-    Aj = np.empty((n, n))
-    for j in range(n):
-        h = 1e-6 * max(abs(x[j]), 1e-3)
-        e = np.zeros(n)
-        e[j] = h
-        Aj[:, j] = (f(x + e, F0) - f(x - e, F0)) / (2 * h)
-    B = (f(x, 1.01 * F0) - f(x, 0.99 * F0)) / (0.02 * F0)
-    C = np.zeros(n)
-    C[system.outlet_index()] = 1.0
-    M = np.block([[Aj, B[:, None]], [C[None, :], np.zeros((1, 1))]])
-    E = np.zeros((n + 1, n + 1))
-    E[:n, :n] = np.eye(n)
-    z = sla.eig(M, E, right=False)
-    return z[np.isfinite(z)]
-
-
 def test_pe_is_the_study_s():
     assert peclet(F0, A, H, _dax(10.0)) == pytest.approx(10.0)
 
@@ -58,7 +38,7 @@ def _both_ways(system):
     """(largest real part of the zero dynamics, of the transmission zeros) at the rest state F0, Sin = 5, 1/h."""
     x = discrete_steady_state(system, F0, [SIN])
     zd = zero_dynamics(system, F0, [SIN], x=x)
-    zeros = _transmission_zeros(system, x)
+    zeros = transmission_zeros(system, x, F0, [SIN])
     assert zeros.size == zd.eigenvalues.size == system.n - 1
     return zd, float(np.max(zeros.real))
 
