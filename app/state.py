@@ -374,7 +374,7 @@ def thinning_note(s: Settings) -> str:
 #: 160 MB of values before a run is compacted (a main run's output grid is widened to MAX_STORED_VALUES, the
 #: comparison's reference keeps the common grid); the sampled work and the reference's cell-steps of about
 #: DASHBOARD_SECONDS of computing (:func:`predicted_seconds`)
-DASHBOARD_BUDGET = Budget(stored=2e7, sample_work=2e6, reference_work=6e8)
+DASHBOARD_BUDGET = Budget(stored=2e7, sample_work=2e6, reference_work=6e8, reference_steps=1.5e5)
 
 #: seconds of computing a dashboard run may be predicted to take (:func:`predicted_seconds`); more is refused
 DASHBOARD_SECONDS = 25.0
@@ -406,7 +406,7 @@ def predicted_seconds(s: Settings) -> float:
     fitted to measured runs (2-core machine, one core per run; the
     measurements are in tests/test_app_limits.py's docstring):
 
-    * the characteristics reference: 0.6 s + 40 ns per cell-step;
+    * the characteristics reference: 0.6 s + 140 us per time step + 20 ns per cell-step;
     * a sampled loop, per sample: 1 ms, 5 ms more on a plant other than the
       model, 13 us per plant state and 0.12 us per squared model state;
     * a continuous loop, per hour: 7 us per plant state and 20 ns per squared model state;
@@ -414,7 +414,7 @@ def predicted_seconds(s: Settings) -> float:
     """
     e = estimate(s)
     if not SCHEME_REGISTRY[s.method].ode:
-        return 0.6 + 4e-8 * e.reference_work
+        return 0.6 + 1.4e-4 * e.reference_steps + 2e-8 * e.reference_work
     n = e.states
     if not CONTROLLERS[s.controller].closed_loop:
         return s.t_end * (1e-6 * n + 2.5e-11 * n * n)

@@ -22,8 +22,9 @@ fig3 method=upwind1 N=3000 (open loop)          6000        1.07 s    0.55 s
 fig3 method=upwind1 N=10000 t_end=400           20000       10.6 s    12 s
 fig3 method=upwind1 N=20000 t_end=400           40000       74.2 s    32 s
 fig3 method=upwind2 N=5000 t_end=400            10000       18.4 s    5 s (*)
-fig3 characteristics N=3000 t_end=200           6000        15.0 s    15.0 s
-fig3 characteristics N=5000 t_end=400           10000       74.2 s    80 s
+fig3 characteristics N=3000 t_end=200           6000        15.0 s    16.2 s
+fig3 characteristics N=5000 t_end=400           10000       74.2 s    68.6 s
+characteristics N=200 t_end=1e4 (fbr, load 3)   400         35.4 s    30.2 s
 ==============================================  ==========  ========  ==========
 
 (*) upwind2 costs about four times upwind1; the model takes upwind1's
@@ -75,7 +76,7 @@ def _key(name, **over):
 # ---------------------------------------------------------------- budget
 
 def test_the_dashboard_budget_is_tighter_than_the_command_lines():
-    for f in ("stored", "sample_work", "reference_work"):
+    for f in ("stored", "sample_work", "reference_work", "reference_steps"):
         assert getattr(DASHBOARD_BUDGET, f) < getattr(CLI_BUDGET, f), f
 
 

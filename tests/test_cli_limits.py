@@ -69,6 +69,8 @@ def test_an_unwritable_out_is_refused_before_computing(tmp_path, make):
     (("--scenario", "fig5", "--set", "Ts=0.5", "--set", "delay=1e4"), "delay"),
     (("--set", "A=1e-300", "--set", "method=characteristics"), "A"),
     (("--set", "method=characteristics", "--set", "N=20000", "--set", "t_end=1000"), "dt_out"),
+    # issue 15's list: 2e6 steps of 0.05 h, about 6 min at 140 us per step although its cell-steps (8e8) fit
+    (("--set", "method=characteristics", "--set", "t_end=1e5", "--set", "dt_out=100"), "t_end"),
 ])
 def test_runs_beyond_the_budget_are_refused_naming_the_key(args, key):
     t0 = time.perf_counter()
@@ -113,3 +115,18 @@ def test_a_guard_that_fires_before_the_first_output_time_is_the_controllers_name
                      "--set", "p=3", "--set", "elements=4", "--set", "t_end=1", "--out", "-")
     assert code == 3
     assert "outlet gradient" in err and "internal error" not in err
+
+
+def test_the_reference_step_budget_names_a_t_end_that_fits_and_that_t_end_runs():
+    from fbr_core.errors import InputError
+    from fbr_core.experiment.budget import CLI_BUDGET, check_budget, estimate
+    from fbr_core.experiment.settings import Settings
+
+    s = Settings.from_mapping({"method": "characteristics", "t_end": 1e5, "dt_out": 100.0})
+    with pytest.raises(InputError) as err:
+        check_budget(s)
+    assert estimate(s).reference_steps == pytest.approx(2e6)  # t_end F0 N / (A H) = 1e5 * 0.002 * 200 / 0.02
+    fits = float(err.value.allowed.split("t_end <= ")[1].split(" h")[0])
+    assert fits == pytest.approx(1.25e4)
+    at_limit = check_budget(Settings.from_mapping({"t_end": fits}, base=s))
+    assert at_limit.reference_steps == pytest.approx(CLI_BUDGET.reference_steps)

@@ -10,7 +10,12 @@ seconds, so they do not depend on the machine:
   one integration between two samples);
 * ``sample_work`` — samples x states integrated per sample;
 * ``reference_work`` — cells x time steps of the characteristics reference
-  (its step is fixed by v dt = dz).
+  (its step is fixed by v dt = dz);
+* ``reference_steps`` — the reference's time steps alone: each costs about
+  140 us whatever the grid (two reaction half-steps of four rate
+  evaluations), so a long run on a coarse grid is bounded by its steps, not
+  by its cell-steps (N = 200 over t_end = 1e4 h: 2e5 steps, 33 s of CPU;
+  25 ns per cell-step comes on top).
 
 :data:`CLI_BUDGET` bounds what ``fbr`` and the API will start (minutes at
 most on this 2-core machine); the dashboard passes its own, tighter budget.
@@ -39,6 +44,7 @@ class Estimate:
     samples: int
     sample_work: int
     reference_work: float
+    reference_steps: float
 
 
 @dataclass(frozen=True)
@@ -48,6 +54,7 @@ class Budget:
     stored: float = 1.0e8
     sample_work: float = 5.0e7
     reference_work: float = 2.0e9
+    reference_steps: float = 2.5e5
 
 
 #: what the command line and the Python API start: about 800 MB of results and minutes of work at most
@@ -60,11 +67,12 @@ def estimate(s) -> Estimate:
     rows = int(math.floor(s.t_end / s.dt_out + 1e-9)) + 2
     sampled = CONTROLLERS[s.controller].closed_loop and s.Ts > 0
     samples = int(math.ceil(s.t_end / s.Ts - 1e-9)) if sampled else 0
-    ref = 0.0
+    ref = steps = 0.0
     if not SCHEMES[s.method].ode:
         cells = states  # the grid's nodes times components, as state_count counts them
-        ref = cells * s.t_end * s.F0 / (s.A * s.H / max(1, s.N))
-    return Estimate(states, rows, rows * states, samples, samples * states, ref)
+        steps = s.t_end * s.F0 / (s.A * s.H / max(1, s.N))
+        ref = cells * steps
+    return Estimate(states, rows, rows * states, samples, samples * states, ref, steps)
 
 
 def check_budget(s, budget: Budget = CLI_BUDGET) -> Estimate:
@@ -83,4 +91,11 @@ def check_budget(s, budget: Budget = CLI_BUDGET) -> Estimate:
         raise InputError(key, getattr(s, key), f"makes the characteristics reference take {e.reference_work:.3g} "
                          f"cell-steps (at most {budget.reference_work:.3g}; its step is dz A / F0): "
                          "lower N, raise A or lower F0")
+    if e.reference_steps > budget.reference_steps:
+        key = "A" if s.A < 1e-3 else "t_end"
+        fits = s.t_end * budget.reference_steps / e.reference_steps
+        raise InputError(key, getattr(s, key), f"makes the characteristics reference take {e.reference_steps:.3g} "
+                         f"time steps of dz A / F0 = {s.t_end / e.reference_steps:.3g} h (at most "
+                         f"{budget.reference_steps:.3g}): t_end <= {fits:.4g} h at this N, A and F0, or lower N, "
+                         "raise A or lower F0")
     return e
