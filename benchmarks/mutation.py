@@ -117,7 +117,7 @@ TESTS = {
                     _CORE + "::test_a_failed_sample_truncates_the_sampled_loop_before_its_output",
                     _CORE + "::test_the_loop_reports_the_integrators_evaluations_it_made", "tests/test_closed_loop.py",
                     "tests/test_radau.py"],  # test_radau.py also runs the BDF path that the banded one bypasses
-    "open_loop": ["tests/test_mutation_kills_core.py", "tests/test_open_loop.py"],
+    "open_loop": ["tests/test_open_loop_parts.py", "tests/test_mutation_kills_core.py", "tests/test_open_loop.py"],
     "stability": ["tests/test_mutation_kills_core.py", "tests/test_stability.py"],
     "radau": ["tests/test_radau.py", "tests/test_closed_loop.py"],
     "switched": ["tests/test_switched.py"],
@@ -339,6 +339,88 @@ EXPLAINED = [
      ("the upper bandwidth's floor c + 1 instead of c - 1: the band storage gets one or two more, all-zero, "
       "upper diagonals; the banded solvers' results agree to rounding")),
     ("system", "return out.reshape(values.shape[:-1] + (-2,))", "`1` -> `2`", "equivalent", _RESHAPE),
+    *[("closed_loop", "m[i] += 1e-6 * max(1.0, abs(m[i]))", c, "equivalent in effect",
+       "the size of the probe of each measurement: any nonzero change of a measurement the law reads moves F")
+      for c in ("`1e-6` -> `1.1e-06`", "`*` -> `/`", "`1.0` -> `1.1`")],
+    ("closed_loop", "idx = np.nonzero((self.t > a)", "`>` -> `>=`", "equivalent",
+     "the row at t = a is filled already (the first row, or by the segment before), and ~filled drops it"),
+    *[("closed_loop", "self.last = -1", c, "equivalent",
+       "the first sample (k = 0, t = 0) records before anything reads it; a run failing in that sample keeps "
+       "row 0 only, whatever last is (no other row is filled)") for c in ("`-` -> `+`", "`1` -> `2`")],
+    ("closed_loop", 'self.stats = {"nfev": 0, "njev": 0, "nlu": 0}', "`0` -> `1`", "equivalent",
+     "the constructor's counts: run() sets them to zero again before it integrates"),
+    ("closed_loop", "s_in = s_in.reshape(np.size(t), -2)", "`1` -> `2`", "equivalent", _RESHAPE),
+    ("closed_loop", "ys = np.reshape(np.asarray(sol.y, float), (self.y.size, -2))", "`1` -> `2`", "equivalent",
+     _RESHAPE),
+    *[("closed_loop", text, "`1e-9` -> `1.1000000000000001e-09`", "equivalent in effect",
+       "the slack of a floor or ceiling of t / Ts (1e-9 of a sample); no output or end time lies that close to a "
+       "sample time without being on it") for text in (
+        "k = np.floor(self.out.t / self.digital.Ts + 1e-9)", "K = int(np.ceil(t_end / Ts - 1e-9))",
+        "idx = np.clip(np.floor(t_out / digital.Ts + 1e-9)")],
+    ("closed_loop", "if b > a:", "`>` -> `>=`", "equivalent",
+     "the edges are sorted and unique (built from a set), so b > a always"),
+    ("closed_loop", "self.out.filled[(self.out.t > a) & (self.out.t <= b)] = False", "`<=` -> `<`",
+     "equivalent in effect", "the segment failed before b, so its row at b was never filled: it is pending anyway"),
+    ("closed_loop", "event.direction = -2", "`1` -> `2`", "equivalent", "solve_ivp reads only the sign of direction"),
+    *[("closed_loop", "abs(a - t_samp[k + 1])", c, "equivalent",
+       "the edges hold the sample times themselves (the same floats as t_samp): |a - t_k| is exactly 0 at a "
+       "sample, and any non-negative slack accepts it") for c in (
+        "`<=` -> `<`", "`1e-9` -> `1.1000000000000001e-09`", "`*` -> `/`", "`1.0` -> `1.1`")],
+    ("closed_loop", "if digital.noise > 0:", "`>` -> `>=`", "equivalent in effect",
+     "with noise 0 the draw adds 0.0 and max(m, 0) changes only a negative measurement, of a plant driven "
+     "below zero (a run the runner refuses, check_non_negative)"),
+    *[("closed_loop", "h = 1e-7 * max(1.0, abs(xc[j]))", c, "equivalent in effect",
+       "the step of the differences of the controller's own block; the held Jacobian only steers BDF's Newton "
+       "iteration, and it matches differences of the held rhs to 1e-4 with each step") for c in (
+        "`1e-7` -> `1.1e-07`", "`*` -> `/`", "`1.0` -> `1.1`")],
+    ("closed_loop", "dense = self.digital.delay > 0", "`>` -> `>=`", "equivalent in effect",
+     "a dense solution is kept that no delay reads (memory only)"),
+    ("closed_loop", "ks = np.nonzero((self.t_seen > a)", "`>` -> `>=`", "equivalent",
+     "an analyser time at t = a is recorded again with the same state (the segment's start, where the one "
+     "before ended); with delay >= 0 instead of > 0 the recorded states are never read (no delay)"),
+    *[("closed_loop", text, "`>` -> `>=`", "equivalent", "with stop == i (or j) the slices are empty")
+      for text in ("if stop > i:", "if stop > j:")],
+    ("closed_loop", "if ks.size else 1", "`0` -> `1`", "equivalent",
+     "with no analyser time in the segment ks is empty, so the zip over ks[j:stop] is empty whatever stop is"),
+    ("closed_loop", "return np.empty((t_eval.size, 1))", "`0` -> `1`", "equivalent",
+     "only for a controller without states, whose rows[:, n:] has no columns: numpy broadcasts (k, 1) into (k, 0)"),
+    ("closed_loop", "mxstep=50001", "`50000` -> `50001`", "equivalent in effect",
+     "LSODA's step limit per output interval, never reached"),
+    ("closed_loop", 'if self.method != "LSODA" and not self.digital.sampled:', "`==` -> `!=`",
+     "equivalent in effect", "the continuous loop on a dense plant runs by DOP853 instead of LSODA (and a sparse "
+     "one by LSODA instead of BDF): the same trajectory to the tolerance"),
+    ("closed_loop", 'if info["message"] == "Integration successful."', "`!=` -> `==`", "equivalent in effect",
+     "a successful LSODA segment is redone by DOP853 (cost only)"),
+    *[("closed_loop", 'self._count(int(info["nfe"][-1]), int(info["nje"]', c, "not killed (a statistic)",
+       "LSODA's Jacobian count in info['njev'] and info['nlu'] of the continuous loop: ODEPACK differences its "
+       "Jacobian inside, so no count outside can be compared; a wrong index under-reports that statistic only")
+      for c in ("`-` -> `+`", "`1` -> `2`")],
+    *[("closed_loop", "self._measure(rows[:, :n].T, t))", c, "equivalent in effect",
+       "the guard tested on LSODA's output rows only decides whether the segment is redone by DOP853 with the "
+       "guard as an event: a looser test redoes more segments (cost); a guard exactly 0 on a row is the event's")
+      for c in ("`<=` -> `<`", "`0` -> `1`")],
+    *[("closed_loop", text, "`*` -> `/`", "equivalent", "x / 1.0 == x * 1.0 exactly in IEEE arithmetic")
+      for text in ("R = np.asarray(self.setpoint(t_out), float) / np.ones(t_out.size)",
+                   "sig[key] = np.asarray(val, float) / np.ones(t_out.size)")],
+    *[("open_loop", "n = int(np.floor(t_end / dt_out + 1e-9))", c, "equivalent",
+       "n one lower where t_end / dt_out is within 1e-9 of an integer: t_end is then appended as the last time, "
+       "the grid it would have ended with") for c in ("`+` -> `-`", "`1e-9` -> `1.1000000000000001e-09`")],
+    *[("open_loop", "if t_end - t[-1] > 1e-9 * max(1.0, t_end):", c, "equivalent in effect",
+       "the slack under which the last multiple of dt_out counts as t_end: no grid has a gap that close to it")
+      for c in ("`>` -> `>=`", "`1e-9` -> `1.1000000000000001e-09`", "`*` -> `/`", "`1.0` -> `1.1`")],
+    *[("open_loop", "t1, t2 = a + 0.25 * (b - a), a + 0.75 * (b - a)", c, "equivalent in effect",
+       "any two points inside (a, b) give the same affine piece, to rounding")
+      for c in ("`0.25` -> `0.275`", "`0.75` -> `0.8250000000000001`")],
+    *[("switched", "h = 1e-6 * max(1.0, abs(t))", c, "equivalent in effect",
+       "the step of the setpoint's difference quotient: S* is piecewise linear, so any step inside a piece gives "
+       "its slope to rounding") for c in ("`1e-6` -> `1.1e-06`", "`*` -> `/`", "`1.0` -> `1.1`")],
+    *[("stability", "start = a * M if k >= 0 else b * M", c, "equivalent",
+       "the two branches differ only for k = b - a = 0, where a = b and a * M == b * M")
+      for c in ("`>=` -> `>`", "`0` -> `1`")],
+    ("open_loop", "if b <= a:", "`<=` -> `<`", "equivalent",
+     "the edges are 0, the breakpoints inside (0, t_end) from a sorted set, and t_end: b > a always"),
+    ("open_loop", "if t_eval.size == 1 or t_eval[-1] < b:", "`0` -> `1`", "equivalent in effect",
+     "a one-row segment ending at b gets b again; that extra row lies beyond stop - done and is not stored"),
 ]
 
 

@@ -17,9 +17,10 @@ from fbr_core.analysis.steady import discrete_steady_state
 from fbr_core.control.digital import Digital
 from fbr_core.control.pi import PIController
 from fbr_core.control.sensor import Sensor
+from fbr_core.errors import ControlLawError
 from fbr_core.experiment.build import controller_of, system_of
 from fbr_core.experiment.scenarios import scenario_settings
-from fbr_core.inputs import Constant, Inputs, Step
+from fbr_core.inputs import Constant, Inputs, PiecewiseLinear, Step
 from fbr_core.model.presets import Digester
 from fbr_core.solvers.closed_loop import ClosedLoop, SolverOptions, _breaks, _joint_sparsity, _law_columns, _Output
 from fbr_core.solvers.open_loop import segment_inlet, segment_input
@@ -180,3 +181,212 @@ def test_the_output_buffer_fills_pending_rows_and_keeps_the_prefix_before_a_gap(
     assert out.prefix(np.zeros(5, bool))[0].size == 1  # at least the first row
     out.store(np.array([3, 4]), np.ones((2, 2)))
     assert out.prefix(out.filled)[0].size == 5
+
+
+# ---------------------------------------------------------------- what the loop reads at its start and ends
+
+class _Recording(_Probed):
+    """The probed PI law, recording the (m, r) of its start and of every call at t = 0."""
+
+    def initial_state(self, m0, r0):
+        self.start = (np.array(m0, float), float(r0))
+        self.at_zero = []
+        return super().initial_state(m0, r0)
+
+    def law(self, t, xc, m, r):
+        if np.ndim(t) == 0 and t == 0.0:
+            self.at_zero.append((np.array(m, float), float(r)))
+        return super().law(t, xc, m, r)
+
+
+def test_the_start_reads_the_inputs_and_the_setpoint_at_t_0():
+    plant, x = _plant()
+    ctrl = _Recording(F0, 0.004, 4.0)
+    inputs = Inputs(F=Constant(F0), inlet=(Step(SIN, 2 * SIN, 0.5),))
+    loop = ClosedLoop(plant, Sensor(plant, plant.scheme.z), ctrl, inputs, Step(2.0, 1.0, 0.5), None,
+                      SolverOptions(method="BDF"))
+    res = loop.run(x, 1.0, 0.5)
+    m0 = Sensor(plant, plant.scheme.z).measure(x, SIN)
+    np.testing.assert_array_equal(ctrl.start[0], m0)
+    assert ctrl.start[1] == 2.0 and m0[0] == SIN
+    assert len(ctrl.at_zero) > plant.M  # the probe of each measurement, at t = 0
+    assert all(r == 2.0 for _, r in ctrl.at_zero)
+    np.testing.assert_array_equal(ctrl.at_zero[0][0], m0)  # unperturbed first, then one measurement each
+    probes = ctrl.at_zero[1 : 1 + m0.size]
+    assert [int(np.flatnonzero(m != m0)[0]) for m, _ in probes] == list(range(m0.size))
+    assert 0.0 <= res.info["wall_time"] < 60.0
+
+
+class _Guarded(PIController):
+    """The PI law with a guard that crosses zero, downwards, at 3.2 h."""
+
+    def guard(self, t, xc, m):
+        return 3.2 - np.asarray(t, float) * np.ones(np.shape(xc)[1:] or ())
+
+    def check(self, t, xc, m):
+        if np.any(3.2 - np.asarray(t) <= 1e-9):
+            raise ControlLawError(f"guard crossed at t = {float(np.max(t)):.9f} h")
+
+
+@pytest.mark.parametrize("method,params", [("collocation", {"p": 4}), ("upwind1", {"N": 6})])
+def test_a_guard_crossing_stops_the_continuous_loop_there(method, params):
+    plant, x = _plant(method, **params)
+    loop = _pi_loop(plant, Sensor(plant, plant.scheme.z), controller=_Guarded(F0, 0.004, 4.0))
+    assert loop.event.terminal
+    res = loop.run(x, 6.0, 0.5, on_failure="truncate")
+    assert res.info["failure"].startswith("guard crossed at t = 3.2000")
+    assert res.t[-1] <= 3.2 and res.t.size == 7
+
+
+def test_a_sampled_loop_with_an_inlet_change_after_its_last_sample():
+    # samples at 0, 0.5, 1, 1.5 h; the inlet steps at 1.8 h, between the last sample and t_end = 2 h
+    plant, x = _plant()
+    loop = ClosedLoop(plant, Sensor(plant, plant.scheme.z), PIController(F0, 0.004, 4.0),
+                      Inputs(F=Constant(F0), inlet=(Step(SIN, 2 * SIN, 1.8),)), Constant(2.0), Digital(Ts=0.5),
+                      SolverOptions())
+    res = loop.run(x, 2.0, 0.1)
+    assert res.info["samples"] == 4 and loop.samples.last == 3 and res.t[-1] == pytest.approx(2.0)
+    F = {round(t, 6): f for t, f in zip(res.t, res.F)}
+    assert len({F[0.0], F[0.5], F[1.0], F[1.5]}) == 4  # the integral moves F at every sample
+    assert np.all(res.F[res.t >= 1.5] == F[1.5])  # held from the last sample on
+    np.testing.assert_array_equal(loop.samples.F, [F[0.0], F[0.5], F[1.0], F[1.5]])
+
+
+def test_two_flowing_components_are_measured_at_many_times_at_once():
+    from fbr_core.model.presets import TwoStepDigester
+
+    plant = DiscreteSystem(TwoStepDigester().network(), make_scheme("upwind1", 1.0, N=5))
+    X = np.random.default_rng(1).uniform(0.5, 2.0, (plant.n, 3))
+    t = np.array([0.0, 1.0, 2.0])
+    inputs = Inputs(F=Constant(F0), inlet=(Step(3.0, 4.0, 0.5), Step(1.0, 0.5, 1.5)))
+    for comp in (0, 1):
+        sensor = Sensor(plant, plant.scheme.z, component=comp)
+        loop = ClosedLoop(plant, sensor, PIController(F0, 0.004, 4.0), inputs, Constant(1.0))
+        both = loop._measure(X, t)
+        one = np.column_stack([loop._measure(X[:, k], t[k]) for k in range(3)])
+        np.testing.assert_array_equal(both, one)
+        assert both[0, 2] == (4.0 if comp == 0 else 0.5)
+
+
+class _Seen(PIController):
+    """The PI law, recording the measurements of each sample."""
+
+    def initial_state(self, m0, r0):
+        self.seen = []
+        return super().initial_state(m0, r0)
+
+    def law(self, t, xc, m, r):
+        if np.ndim(t) == 0:
+            self.seen.append((float(t), np.array(m, float)))
+        return super().law(t, xc, m, r)
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.3])
+def test_a_sample_reads_the_inlet_when_the_analyser_saw_the_bed(delay):
+    # the inlet steps at 0.5 h; the sample at t reads it at t - delay (the feed at 0 before the start)
+    plant, x = _plant()
+    ctrl = _Seen(F0, 0.004, 4.0)
+    inputs = Inputs(F=Constant(F0), inlet=(Step(SIN, 2 * SIN, 0.5),))
+    loop = ClosedLoop(plant, Sensor(plant, plant.scheme.z), ctrl, inputs, Constant(2.0), Digital(Ts=0.25, delay=delay),
+                      SolverOptions())
+    loop.run(x, 1.5, 0.25)
+    inlet = {round(t, 6): m[0] for t, m in ctrl.seen}
+    assert inlet == {t: (SIN if t - delay < 0.5 else 2 * SIN) for t in (0.0, 0.25, 0.5, 0.75, 1.0, 1.25)}
+
+
+@pytest.mark.parametrize("delay", [0.5, 1.0])
+def test_a_delay_of_whole_samples_reads_the_same_states_on_both_paths(delay):
+    # the analyser's times t_k - delay fall on segment ends: the banded path must keep them all
+    plant, x = _plant()
+    runs = {}
+    for method in ("auto", "BDF"):
+        loop = ClosedLoop(plant, Sensor(plant, plant.scheme.z), PIController(F0, 0.004, 4.0),
+                          Inputs(F=Constant(F0), inlet=(Step(SIN, 1.5 * SIN, 0.7),)), Constant(2.0),
+                          Digital(Ts=0.5, delay=delay), SolverOptions(method=method, rtol=1e-9, atol=1e-11))
+        runs[method] = loop.run(x, 4.0, 0.25)
+    assert runs["auto"].info["method"] == "Radau (banded)" and runs["BDF"].info["method"] == "BDF"
+    np.testing.assert_allclose(runs["auto"].F, runs["BDF"].F, rtol=1e-7)
+    np.testing.assert_allclose(runs["auto"].S_out, runs["BDF"].S_out, rtol=1e-6)
+
+
+def test_the_banded_path_reports_the_integrator_s_counts():
+    plant, x = _plant()
+    loop = ClosedLoop(plant, Sensor(plant, plant.scheme.z), PIController(F0, 0.004, 4.0),
+                      Inputs(F=Constant(F0), inlet=(Step(SIN, 1.5 * SIN, 0.7),)), Constant(2.0), Digital(Ts=0.5),
+                      SolverOptions())
+    # the controller's integral apart, without counts of its own: what remains is the plant's Radau
+    loop._controller_held = lambda held, a, t_eval: np.broadcast_to(loop.y[loop.n:], (t_eval.size, loop.nc))
+    res = loop.run(x, 3.0, 0.25)
+    r = loop.radau
+    assert (res.info["nfev"], res.info["njev"], res.info["nlu"]) == (r.nfev, r.njev, r.nlu)
+    assert r.nfev > r.nlu >= r.njev > 0
+
+
+class _CountingPlant(DiscreteSystem):
+    calls = 0
+
+    def rhs(self, t, x, F, xi2_in):
+        type(self).calls += 1
+        return super().rhs(t, x, F, xi2_in)
+
+
+class _CountingPI(PIController):
+    calls = 0
+
+    def derivative(self, t, xc, m, r, F, F_law):
+        type(self).calls += 1
+        return super().derivative(t, xc, m, r, F, F_law)
+
+
+def test_the_continuous_lsoda_path_reports_every_evaluation():
+    base, x = _plant("collocation", p=4)
+    plant = _CountingPlant(base.network, base.scheme)
+    loop = ClosedLoop(plant, Sensor(plant, plant.scheme.z), _CountingPI(F0, 0.004, 4.0),
+                      Inputs(F=Constant(F0), inlet=(Step(SIN, 1.5 * SIN, 0.7),)), Constant(2.0), None, SolverOptions(),
+                      fused=False)
+    _CountingPlant.calls = _CountingPI.calls = 0
+    res = loop.run(x, 3.0, 0.25)
+    assert res.info["method"] == "LSODA"
+    assert res.info["nfev"] == _CountingPlant.calls == _CountingPI.calls > 0  # measured 138
+
+
+def test_the_banded_path_adds_the_controller_s_own_evaluations():
+    # per held segment the controller's derivative is called once to see whether it moves, then by LSODA
+    plant, x = _plant()
+    loop = ClosedLoop(plant, Sensor(plant, plant.scheme.z), _CountingPI(F0, 0.004, 4.0),
+                      Inputs(F=Constant(F0), inlet=(Step(SIN, 1.5 * SIN, 0.7),)), Constant(2.0), Digital(Ts=0.5),
+                      SolverOptions())
+    _CountingPI.calls = 0
+    res = loop.run(x, 3.0, 0.25)
+    segments = 7  # samples at 0, 0.5, ..., 2.5 h and the inlet's step at 0.7 h
+    r = loop.radau
+    assert res.info["nfev"] - r.nfev == _CountingPI.calls - segments > 0  # measured 383 - 349 = 41 - 7
+    assert (res.info["njev"], res.info["nlu"]) == (r.njev, r.nlu)  # the integral is not stiff: LSODA's Adams
+
+
+@pytest.mark.parametrize("delay", [0.5, 0.75])
+def test_a_delayed_sample_reads_the_outlet_the_run_had_delay_hours_before(delay):
+    # the run's own output rows (every 0.25 h) are the bed's states: the sample at t_k must read the outlet of
+    # the row at t_k - delay, the initial state before t = 0
+    plant, x = _plant()
+    ctrl = _Seen(F0, 0.004, 4.0)
+    loop = ClosedLoop(plant, Sensor(plant, plant.scheme.z), ctrl, Inputs(F=Constant(F0), inlet=(Constant(SIN),)),
+                      Constant(2.0), Digital(Ts=0.5, delay=delay), SolverOptions(rtol=1e-10, atol=1e-12))
+    res = loop.run(x, 4.0, 0.25)
+    row = {round(t, 6): s for t, s in zip(res.t, res.S_out)}
+    for t, m in ctrl.seen:
+        want = x[plant.outlet_index()] if t - delay <= 0 else row[round(t - delay, 6)]
+        assert m[-1] == pytest.approx(want, rel=1e-9, abs=1e-12), t
+    assert len(ctrl.seen) == 8 and np.ptp(res.S_out) > 1e-2  # the outlet moves: a stale state would show
+
+
+def test_a_saturated_continuous_loop_counts_its_rows_at_a_bound():
+    plant, x = _plant("collocation", p=4)
+    dig = Digital(Fmin=0.0019, Fmax=0.00205)
+    setpoint = PiecewiseLinear((2.0, 2.0, 3.5, 3.5), (x[plant.outlet_index()], 0.01, 0.01, 4.0))
+    loop = ClosedLoop(plant, Sensor(plant, plant.scheme.z), PIController(F0, 0.004, 4.0),
+                      Inputs(F=Constant(F0), inlet=(Constant(SIN),)), setpoint, dig, SolverOptions())
+    res = loop.run(x, 5.0, 0.25)  # at rest until S* steps at 2 h, then at one bound, from 3.5 h at the other
+    low, high = res.F == dig.Fmin, res.F == dig.Fmax
+    assert res.info["samples_at_bound"] == np.sum(low | high) and res.info["samples"] == 0
+    assert low.any() and high.any() and not (low | high)[res.t < 2.0].any()

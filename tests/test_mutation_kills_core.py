@@ -24,7 +24,7 @@ from scipy.optimize import minimize_scalar
 from scipy.special import roots_jacobi
 from linearisation import transmission_zeros
 
-from fbr_core.analysis.stability import STABILITY_MARGIN
+from fbr_core.analysis.stability import STABILITY_MARGIN, spectrum
 from fbr_core.analysis.steady import discrete_steady_state, exact_steady_state
 from fbr_core.analysis.zero_dynamics import zero_dynamics
 from fbr_core.control.digital import Digital
@@ -147,6 +147,21 @@ def test_element_collocation_is_dense_up_to_64_nodes_and_labels_every_element_co
     assert not ElementCollocation(p=7, elements=8).sparse and ElementCollocation(p=7, elements=9).sparse
     assert ElementCollocation(p=3, elements=2).label.endswith(", E=2")
     assert "E=" not in ElementCollocation(p=3, elements=1).label
+
+
+# --- the spectrum on the margin ---
+@pytest.mark.parametrize("rate,stable", [(1.0, False), (0.999, False), (1.001, True), (0.0, False)])
+def test_a_spectrum_is_stable_only_beyond_the_margin(rate, stable):
+    # X' = -r m X with m = STABILITY_MARGIN, decoupled from S (whose advection eigenvalues are -v/dz): the
+    # largest real part is -r m exactly, and "stable" needs it below -m strictly (r = 0: a zero eigenvalue)
+    m = STABILITY_MARGIN
+    net = ReactionNetwork(fixed=("X",), flowing=("S",), K1=[[-rate * m]], K2=[[0.0]],
+                          rates=lambda x1, x2: x1[:1] + 0.0 * x2[:1], A=0.02, H=1.0, name="decaying bed")
+    system = DiscreteSystem(net, FiniteDifferences("upwind1", N=8))
+    x = system.pack(np.ones((1, 8)), np.linspace(4.0, 2.0, 8)[None])
+    spec = spectrum(system, 0.002, [5.0], x=x)
+    assert spec.max_real == -rate * m and spec.stable is stable
+    assert spec.eigenvalues.size == 16 and np.sum(spec.eigenvalues.real < -1e-3) == 8
 
 
 # --- zero dynamics on the margin ---

@@ -75,3 +75,39 @@ def test_a_genuine_failure_still_exits_3(capsys):
     assert main(argv) == 3
     err = capsys.readouterr().err
     assert "negative concentration" in err and len(err.strip().splitlines()) == 1
+
+
+def test_the_error_rate_the_modes_are_chosen_by_is_the_derivative_of_the_error():
+    # de of a joint state is d/dt (S*(t) - S_out) along the loop's motion with the clipped flow: against central
+    # differences of e along that motion, with a sensor at several nodes (the outlet is its last) and a ramp of S*
+    from fbr_core.analysis.steady import discrete_steady_state
+    from fbr_core.control.digital import Digital
+    from fbr_core.control.pi import PIController
+    from fbr_core.control.sensor import Sensor
+    from fbr_core.inputs import Constant, Inputs, PiecewiseLinear
+    from fbr_core.model.presets import Digester
+    from fbr_core.solvers.open_loop import segment_inlet, segment_input
+    from fbr_core.solvers.switched import _point
+    from fbr_core.spatial.base import make_scheme
+    from fbr_core.system import DiscreteSystem
+
+    plant = DiscreteSystem(Digester().network(), make_scheme("upwind1", 1.0, N=12))
+    x = discrete_steady_state(plant, 0.002, [5.0]) * np.linspace(0.8, 1.1, plant.n)
+    sensor = Sensor(plant, [0.25, 0.5, 0.75, 1.0])
+    setpoint = PiecewiseLinear((0.0, 10.0), (0.3, 0.8))  # 0.05 g/l per h
+    inputs = Inputs(F=Constant(0.002), inlet=(Constant(5.0),))
+    ctrl = PIController(0.002, 0.004, 4.0)
+    loop = closed_loop.ClosedLoop(plant, sensor, ctrl, inputs, setpoint, Digital(Fmin=0.0019, Fmax=0.00205))
+    switching = ctrl.switching(0.0019, 0.00205)
+    point = _point(loop, switching, segment_inlet(inputs, 0.0, 10.0), segment_input(setpoint, 0.0, 10.0)[0], 0.0, 10.0)
+    t, y = 4.0, np.append(x, 0.02)
+    F_law, e, de, _ = point(t, y)
+    dx = plant.rhs(t, x, switching.clip(F_law), [5.0])
+    h = 1e-4
+
+    def error(s):
+        return float(setpoint(t + s)) - float(sensor.measure(x + s * dx, 5.0)[-1])
+
+    assert de == pytest.approx((error(h) - error(-h)) / (2 * h), rel=1e-6)
+    assert e == pytest.approx(error(0.0), rel=1e-15)
+    assert abs(de - 0.05) > 1e-3  # the outlet moves: de is not the setpoint's rate alone

@@ -59,11 +59,13 @@ LSODA_ATOL = 1e-10
 
 
 def output_times(t_end: float, dt_out: float) -> np.ndarray:
-    """Uniform output grid 0, dt_out, ..., t_end (t_end always included), h."""
+    """Uniform output grid 0, dt_out, ..., t_end (t_end always included, as the last time exactly), h."""
     n = int(np.floor(t_end / dt_out + 1e-9))
     t = np.arange(n + 1) * dt_out
     if t_end - t[-1] > 1e-9 * max(1.0, t_end):
         t = np.append(t, t_end)
+    else:  # n dt_out may round above t_end (7 * 0.1 = 0.7000000000000001): no segment would reach that row
+        t[-1] = t_end
     return t
 
 
