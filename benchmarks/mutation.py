@@ -414,9 +414,36 @@ EXPLAINED = [
     *[("switched", "h = 1e-6 * max(1.0, abs(t))", c, "equivalent in effect",
        "the step of the setpoint's difference quotient: S* is piecewise linear, so any step inside a piece gives "
        "its slope to rounding") for c in ("`1e-6` -> `1.1e-06`", "`*` -> `/`", "`1.0` -> `1.1`")],
+    *[("switched", "/ (hi - lo) if hi > lo else 0.0", c, "equivalent",
+       "hi <= lo only on a segment of zero length (a = b), which is never integrated")
+      for c in ("`>` -> `>=`", "`0.0` -> `1.0`")],
+    ("switched", "k = len(switching.surfaces(mode, ", "`0.0` -> `1.0`", "equivalent",
+     "only the number of a mode's surfaces is read here, and it does not depend on (e, de, F_law)"),
+    ("switched", "if F != clipped:", "`!=` -> `==`", "equivalent in effect",
+     "while sliding, F_law stays on the bound (the sliding motion keeps it there), so the clipped law and the "
+     "bound differ by its drift only, far below the tolerance"),
+    *[("switched", text, c, "equivalent in effect",
+       "the Zeno limit of 20000 switches per segment lowered by one or halved: no loop of the tests comes near it")
+      for text, c in (("switches = 0", "`0` -> `1`"), ("switches += 1", "`1` -> `2`"))],
+    ("switched", "rows = np.asarray(sol.y, float).reshape(y.size, -2)", "`1` -> `2`", "equivalent", _RESHAPE),
+    *[("switched", text, c, "not killed (untested path)",
+       "the nudge through a switch that makes no progress (a mode ending within 1e-7 h of its start) is reached "
+       "by none of the tests, nor by the issue's 400-cell limit cycle") for text, c in (
+        ("if te - t <= _NUDGE * max(1.0, t):", "`-` -> `+`"), ("if te - t <= _NUDGE * max(1.0, t):", "`<=` -> `<`"),
+        ("if te - t <= _NUDGE * max(1.0, t):", "`*` -> `/`"), ("if te - t <= _NUDGE * max(1.0, t):", "`1.0` -> `1.1`"),
+        ("te = min(b, t + _NUDGE * max(1.0, t))", "`+` -> `-`"), ("te = min(b, t + _NUDGE * max(1.0, t))", "`*` -> `/`"),
+        ("te = min(b, t + _NUDGE * max(1.0, t))", "`1.0` -> `1.1`"), ("ye = step.y[:, -1]", "`-` -> `+`"),
+        ("ye = step.y[:, -1]", "`1` -> `2`"))],
     *[("stability", "start = a * M if k >= 0 else b * M", c, "equivalent",
        "the two branches differ only for k = b - a = 0, where a = b and a * M == b * M")
       for c in ("`>=` -> `>`", "`0` -> `1`")],
+    ("open_loop", "rhs = lambda y, F, xin: system.rhs(0.0, y, F, xin)", "`0.0` -> `1.0`", "equivalent",
+     "the discretised system is autonomous: rhs does not read t"),
+    ("open_loop", "mxstep=50001", "`50000` -> `50001`", "equivalent in effect",
+     "LSODA's step limit per output interval, never reached"),
+    *[("open_loop", text, "`*` -> `/`", "equivalent", "x / 1.0 == x * 1.0 exactly in IEEE arithmetic") for text in (
+        "F = np.asarray(inputs.F(t_out), float) * np.ones(nt)",
+        "sig[key] = np.asarray(f(t_out) if callable(f) else f, float) * np.ones(nt)")],
     ("open_loop", "if b <= a:", "`<=` -> `<`", "equivalent",
      "the edges are 0, the breakpoints inside (0, t_end) from a sorted set, and t_end: b > a always"),
     ("open_loop", "if t_eval.size == 1 or t_eval[-1] < b:", "`0` -> `1`", "equivalent in effect",

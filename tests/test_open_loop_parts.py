@@ -102,3 +102,35 @@ def test_segments_that_end_between_output_times_continue_from_their_end(method):
     np.testing.assert_array_equal(a.t, b.t)
     np.testing.assert_allclose(a.xi2, b.xi2, rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(a.xi1, b.xi1, rtol=1e-6, atol=1e-9)
+
+
+class _CountingBanded(DiscreteSystem):
+    calls = jacobians = 0
+
+    def rhs_node_major(self, y, F, xi2_in):
+        type(self).calls += 1
+        return super().rhs_node_major(y, F, xi2_in)
+
+    def jacobian_banded(self, y, F):
+        type(self).jacobians += 1
+        return super().jacobian_banded(y, F)
+
+
+def test_lsoda_on_a_banded_system_reports_its_evaluations_and_jacobians():
+    base, x = _system(N=200)  # stiff (advection at -20 1/h): LSODA switches to BDF and its Jacobians
+    sy = _CountingBanded(base.network, base.scheme)
+    _CountingBanded.calls = _CountingBanded.jacobians = 0
+    res = simulate(sy, Inputs(F=Constant(F0), inlet=(Step(SIN, 1.2 * SIN, 1.3),)), x, 30.0, 0.5)
+    assert res.info["method"] == "LSODA"
+    assert res.info["nfev"] == _CountingBanded.calls > 0
+    assert res.info["njev"] == res.info["nlu"] == _CountingBanded.jacobians > 0
+
+
+def test_the_result_holds_time_first_arrays_of_each_component():
+    sy, x = _system("collocation", p=4)
+    res = simulate(sy, Inputs(F=Constant(F0), inlet=(Constant(SIN),)), x, 2.0, 0.5)
+    n1, n2, M = sy.network.n1, sy.network.n2, sy.M
+    assert res.xi1.shape == (5, n1, M) and res.xi2.shape == (5, n2, M)
+    X1, X2 = sy.unpack(x)
+    np.testing.assert_array_equal(res.xi1[0], X1)
+    np.testing.assert_array_equal(res.xi2[0], X2)

@@ -111,3 +111,64 @@ def test_the_error_rate_the_modes_are_chosen_by_is_the_derivative_of_the_error()
     assert de == pytest.approx((error(h) - error(-h)) / (2 * h), rel=1e-6)
     assert e == pytest.approx(error(0.0), rel=1e-15)
     assert abs(de - 0.05) > 1e-3  # the outlet moves: de is not the setpoint's rate alone
+
+
+def _small_loop(controller=None, setpoint=None):
+    """A PI loop on a 20-cell upwind1 bed whose flow hits its bounds; S* steps at 2 h and 5 h."""
+    from fbr_core.analysis.steady import discrete_steady_state
+    from fbr_core.control.digital import Digital
+    from fbr_core.control.pi import PIController
+    from fbr_core.control.sensor import Sensor
+    from fbr_core.inputs import Constant, Inputs, PiecewiseLinear
+    from fbr_core.model.presets import Digester
+    from fbr_core.spatial.base import make_scheme
+    from fbr_core.system import DiscreteSystem
+
+    plant = DiscreteSystem(Digester().network(), make_scheme("upwind1", 1.0, N=20))
+    x = discrete_steady_state(plant, 0.002, [5.0])
+    s0 = float(x[plant.outlet_index()])
+    sp = setpoint or PiecewiseLinear((2.0, 2.0, 5.0, 5.0), (s0, 0.6 * s0, 0.6 * s0, 1.5 * s0))
+    ctrl = controller or PIController(0.002, 0.02, 2.0)
+    loop = closed_loop.ClosedLoop(plant, Sensor(plant, plant.scheme.z), ctrl,
+                                  Inputs(F=Constant(0.002), inlet=(Constant(5.0),)), sp, Digital(Fmin=0.0015, Fmax=0.003),
+                                  closed_loop.SolverOptions(method="BDF", rtol=1e-8, atol=1e-10))
+    return loop, x
+
+
+def test_mode_by_mode_segments_continue_from_where_the_last_one_ended(monkeypatch):
+    # S* steps at 2 h and 5 h: three segments, each (forced mode by mode) starting from the state the one before
+    # returned; against plain BDF, which copes here
+    loop, x = _small_loop()
+    plain = loop.run(x, 8.0, 0.25)
+    assert np.any(plain.F == 0.003) and np.any(plain.F == 0.0015)
+
+    def give_up(self, fun, a, b, dense=False, use_events=False):
+        raise SimulationError("forced: every segment goes mode by mode")
+
+    monkeypatch.setattr(closed_loop.ClosedLoop, "_integrate", give_up)
+    loop, x = _small_loop()
+    switched = loop.run(x, 8.0, 0.25)
+    np.testing.assert_allclose(switched.S_out, plain.S_out, rtol=1e-5, atol=1e-8)
+    np.testing.assert_allclose(switched.F, plain.F, rtol=1e-5)
+
+
+def test_a_guard_crossing_in_mode_by_mode_integration_stops_the_loop_there(monkeypatch):
+    from fbr_core.control.pi import PIController
+    from fbr_core.errors import ControlLawError
+
+    class Guarded(PIController):
+        def guard(self, t, xc, m):
+            return 3.2 - np.asarray(t, float) * np.ones(np.shape(xc)[1:] or ())
+
+        def check(self, t, xc, m):
+            if np.any(3.2 - np.asarray(t) <= 1e-9):
+                raise ControlLawError(f"guard crossed at t = {float(np.max(t)):.9f} h")
+
+    def give_up(self, fun, a, b, dense=False, use_events=False):
+        raise SimulationError("forced: every segment goes mode by mode")
+
+    monkeypatch.setattr(closed_loop.ClosedLoop, "_integrate", give_up)
+    loop, x = _small_loop(Guarded(0.002, 0.02, 2.0))
+    res = loop.run(x, 8.0, 0.25, on_failure="truncate")
+    assert res.info["failure"].startswith("guard crossed at t = 3.2000")
+    assert res.t[-1] <= 3.2
