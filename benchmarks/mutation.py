@@ -12,14 +12,14 @@ swapped) and every number (int + 1, float x 1.1, 0.0 -> 1.0) inside the function
 
 A whole run is long (two scratch copies on this 2-core machine, ``nice -n 19``): the four first modules, 369
 mutants with the hand list, 13.8 min; collocation 226 in 18.7 min; system 167 in 21.8 min; steady and
-zero_dynamics 28 in 6.5 min.  (closed_loop, open_loop and stability are in :data:`AUTO` but
-were not run yet.)  So modules run one at a time, each run saved
-with ``--save run.json``; ``--merge a.json b.json ...`` writes the report from saved runs (those of the
-report are in benchmarks/results/mutation_runs/).  After new kill tests, ``--rerun run.json`` plants only
-that run's survivors again, and ``--skip-killed run.json`` plants a module again (its source changed)
-except the substitutions that run killed: both keep the killed ones, which is valid while the module's tests
-only grew (a test added can kill a mutant, never revive one).  This planter needs nothing outside the
-standard library; mutmut 3.10 (a maintained tool, see :data:`MUTMUT`) was compared on performance.py.
+zero_dynamics 28 in 6.5 min; closed_loop 184 in 18.2 min; open_loop 83 in 6.4 min; switched 48 in 9.8 min; radau
+139 in 20.3 min. So modules run one at a time, each run saved with ``--save run.json``; ``--merge a.json b.json
+...`` writes the report from saved runs (those of the report are in benchmarks/results/mutation_runs/). After
+new kill tests, ``--rerun run.json`` plants only that run's survivors again, and ``--skip-killed run.json``
+plants a module again (its source changed) except the substitutions that run killed: both keep the killed ones,
+which is valid while the module's tests only grew (a test added can kill a mutant, never revive one). This
+planter needs nothing outside the standard library; mutmut 3.10 (a maintained tool, see :data:`MUTMUT`) was
+compared on performance.py.
 
 Usage::
 
@@ -426,14 +426,53 @@ EXPLAINED = [
        "the Zeno limit of 20000 switches per segment lowered by one or halved: no loop of the tests comes near it")
       for text, c in (("switches = 0", "`0` -> `1`"), ("switches += 1", "`1` -> `2`"))],
     ("switched", "rows = np.asarray(sol.y, float).reshape(y.size, -2)", "`1` -> `2`", "equivalent", _RESHAPE),
-    *[("switched", text, c, "not killed (untested path)",
-       "the nudge through a switch that makes no progress (a mode ending within 1e-7 h of its start) is reached "
-       "by none of the tests, nor by the issue's 400-cell limit cycle") for text, c in (
+    ("switched", "ye = step.y[:, -1]", "`-` -> `+`", "equivalent",
+     "the nudge is one step of solve_ivp from t to te: step.y has two columns, and column 1 is the last"),
+    *[("switched", text, c, "equivalent in effect",
+       "the nudge through a switch that makes no progress (reached by a loop that starts on a bound, "
+       "test_switched.py): its threshold, its size and even its direction move the loop by about 1e-7 h of its "
+       "motion, below the integration's tolerance") for text, c in (
         ("if te - t <= _NUDGE * max(1.0, t):", "`-` -> `+`"), ("if te - t <= _NUDGE * max(1.0, t):", "`<=` -> `<`"),
         ("if te - t <= _NUDGE * max(1.0, t):", "`*` -> `/`"), ("if te - t <= _NUDGE * max(1.0, t):", "`1.0` -> `1.1`"),
         ("te = min(b, t + _NUDGE * max(1.0, t))", "`+` -> `-`"), ("te = min(b, t + _NUDGE * max(1.0, t))", "`*` -> `/`"),
-        ("te = min(b, t + _NUDGE * max(1.0, t))", "`1.0` -> `1.1`"), ("ye = step.y[:, -1]", "`-` -> `+`"),
-        ("ye = step.y[:, -1]", "`1` -> `2`"))],
+        ("te = min(b, t + _NUDGE * max(1.0, t))", "`1.0` -> `1.1`"))],
+    ("radau", "multiplier = 1.0", "`1.0` -> `1.1`", "equivalent",
+     "the multiplier enters as min(1.0, multiplier): 1.1 gives 1.0 as well"),
+    ("radau", "or error_norm == 0:", "`0` -> `1`", "equivalent in effect",
+     "at error_norm = 0 the other branch gives an infinite multiplier, which min(1.0, ...) caps to 1 as well; "
+     "the branch now also takes error_norm = 1.0 exactly, which no accepted step has"),
+    *[("radau", "self.newton_tol = max(10 * EPS / self.rtol, min(0.03, self.rtol ** 0.5))", c, "equivalent",
+       "for rtol between 1e-11 and 9e-4 (the loops use 1e-6 to 1e-10) max and min pick rtol ** 0.5, which "
+       "these constants do not touch") for c in ("`10` -> `11`", "`/` -> `*`", "`0.03` -> `0.033`")],
+    *[("radau", text, "`0.0` -> `1.0`", "equivalent", "restart() and step() set it before anything reads it")
+      for text in ("self.t = self.t_bound = 0.0", "self.t_old = 0.0")],
+    *[("radau", "self.h_abs = 1e-3 * (self.t_bound - self.t)", c, "equivalent in effect",
+       "the first step of the first interval when none is given (1e-3 of the interval; at t = 0, where the "
+       "loops start, t_bound + t is t_bound - t); the step-size control takes over after one step")
+      for c in ("`1e-3` -> `0.0011`", "`*` -> `/`", "`-` -> `+`")],
+    *[("radau", "if rate is not None and (rate >= 1 or rate ** (NEWTON_MAXITER - k)", c,
+       "not killed (untested path)",
+       "the early exit of a Newton iteration that diverges or is predicted to miss its tolerance: the test "
+       "problems and the loops converge in a few iterations and never take it (SciPy's Radau, compared step by "
+       "step, takes the same steps)") for c in ("`>=` -> `>`", "`/` -> `*`", "`1` -> `2`", "`-` -> `+`",
+                                                "`>` -> `>=`")],
+    *[("radau", "if dW_norm == 0 or rate is not None and rate / (1 - rate) * dW_norm < self.newton_tol:", c,
+       "equivalent in effect", "Newton's convergence test at exactly zero correction or exactly its tolerance, "
+       "values no iteration meets") for c in ("`0` -> `1`", "`<` -> `<=`")],
+    *[("radau", text, c, "equivalent in effect",
+       "the floor of the step size (10 ulps of t), which no integration comes near")
+      for text, c in (("min_step = 10 * abs(np.nextafter(t, np.inf) - t)", "`10` -> `11`"),
+                      ("if h_abs < min_step:", "`<` -> `<=`"))],
+    *[("radau", text, "`>` -> `>=`", "equivalent in effect",
+       "an error norm of exactly 1.0, which no step meets") for text in (
+        "if rejected and error_norm > 1:", "if error_norm > 1 or not np.isfinite(error_norm):")],
+    *[("radau", "recompute_jac = n_iter > 2 and rate > 1e-3", c, "equivalent in effect",
+       "when the Jacobian is evaluated again (cost only): the Newton iteration converges either way")
+      for c in ("`>` -> `>=`", "`1e-3` -> `0.0011`")],
+    ("radau", "if not recompute_jac and factor < 1.2:", "`<` -> `<=`", "equivalent in effect",
+     "a step-size factor of exactly 1.2, which no step meets"),
+    ("radau", "if x.ndim else np.tile(x, 3)", "`3` -> `4`", "equivalent (unreachable)",
+     "_dense is only called with arrays of times (step's Newton start, dense()), never a scalar"),
     *[("stability", "start = a * M if k >= 0 else b * M", c, "equivalent",
        "the two branches differ only for k = b - a = 0, where a = b and a * M == b * M")
       for c in ("`>=` -> `>`", "`0` -> `1`")],
@@ -617,6 +656,15 @@ Issue 15's last part (2026-12-19) added collocation, system, steady, zero_dynami
 | system | 120 / 167 (72 %) | with the first kill tests (rhs, Jacobians, node-major forms) |
 | steady | 5 / 20 (25 %) | with the first kill tests (Newton's root and its quadratic convergence) |
 | zero_dynamics | 8 / 8 (100 %) | with the kill test on the stability margin |
+| closed_loop | 91 / 184 (49 %) | the loop tests (hand-written PI loops; test_closed_loop.py) |
+| closed_loop | 108 / 184 (59 %) | + test_radau.py (the BDF path) and the first parts tests (pattern, columns, held Jacobian) |
+| open_loop | 32 / 83 (39 %) | test_open_loop.py and the kill tests of the core |
+| stability | 6 / 10 (60 %) | test_stability.py and the kill tests of the core |
+| switched | 20 / 48 (42 %) | test_switched.py (against plain BDF; the issue's limit cycle) |
+
+The survivors of those first runs pointed at a real defect: a closed loop whose output grid rounded above
+t_end (7 x 0.1 = 0.7000000000000001) left its last row as uninitialised memory (S_out = 5e241 at t = 0.7 h);
+output_times now ends exactly at t_end (tests/test_open_loop_parts.py).
 """
 
 
@@ -643,16 +691,24 @@ messages, keyword arguments and defaults, dtype arguments and constants the plan
 def scores(results) -> str:
     """Markdown: killed / planted per module over hand-planted and generated mutants together, and the score
     once the survivors explained as equivalent (or equivalent in effect) are set aside."""
-    lines = ["## Score per module", "", "| module | killed | planted | score | equivalent survivors | "
-             "score of the rest | other survivors |", "| --- | --- | --- | --- | --- | --- | --- |"]
+    lines = ["## Score per module", "", "killed / planted; then with the equivalent survivors set aside (the usual "
+             "mutation score), and with those equivalent in effect (a change below the code's own tolerance) set "
+             "aside too.", "", "| module | killed | planted | score | equivalent | score without them | "
+             "equivalent in effect | score without both | other survivors |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+
+    def pct(k, n):
+        return "100 %" if k == n else f"{100 * k / max(1, n):.1f} %"
 
     def row(name, rs):
         fates = [f for _, f, _ in rs if f != "stale"]
         killed = fates.count("killed")
-        eq = sum(1 for m, f, _ in rs if f == "survived" and explain(m)[0].startswith("equivalent"))
-        rest = len(fates) - eq
-        return (f"| {name} | {killed} | {len(fates)} | {100 * killed / max(1, len(fates)):.0f} % | {eq} | "
-                f"{100 * killed / max(1, rest):.0f} % | {rest - killed} |")
+        verdicts = [explain(m)[0] for m, f, _ in rs if f == "survived"]
+        eq = sum(1 for v in verdicts if v in ("equivalent", "equivalent (unreachable)"))
+        eff = verdicts.count("equivalent in effect")
+        rest = len(fates) - eq - eff
+        return (f"| {name} | {killed} | {len(fates)} | {pct(killed, len(fates))} | {eq} | "
+                f"{pct(killed, len(fates) - eq)} | {eff} | {pct(killed, rest)} | {rest - killed} |")
 
     for mod in sorted({m.module for m, _, _ in results}):
         lines.append(row(mod, [r for r in results if r[0].module == mod]))

@@ -45,6 +45,7 @@ def test_banded_radau_takes_scipys_radau_steps():
         assert ours.t == pytest.approx(ref.t, rel=1e-12, abs=1e-14)
         assert np.max(np.abs(ours.y - ref.y)) < 1e-12
     assert ours.t == 2.0 and steps == ours.nsteps and steps > 10
+    assert (ours.nfev, ours.njev, ours.nlu) == (ref.nfev, ref.njev, ref.nlu)  # measured 1458, 3, 50
 
 
 def test_restarts_keep_the_step_and_the_answer():
@@ -111,3 +112,86 @@ def test_gmv_and_mpc_loops_agree_with_bdf(controller, ds, dF):
     assert auto.info["method"] == "Radau (banded)"
     assert np.max(np.abs(auto.S_out - bdf.S_out)) < ds  # measured 2.2e-5 (gmv), 4.0e-5 (mpc) g/l
     assert np.max(np.abs(auto.F - bdf.F)) < dF  # measured 9.9e-9, 1.6e-7 m^3/h
+
+
+def _banded(A, ml, mu):
+    """A dense matrix in LAPACK band storage ``ab[mu + i - j, j]``."""
+    n = A.shape[0]
+    ab = np.zeros((ml + mu + 1, n), A.dtype)
+    for j in range(n):
+        for i in range(max(0, j - mu), min(n, j + ml + 1)):
+            ab[mu + i - j, j] = A[i, j]
+    return ab
+
+
+@pytest.mark.parametrize("c", [7.5, 7.5 - 2.0j])
+@pytest.mark.parametrize("ml,mu", [(2, 1), (1, 3), (0, 0)])
+def test_the_band_factors_solve_c_i_minus_j(c, ml, mu):
+    from fbr_core.solvers.radau import _BandLU
+
+    n, rng = 9, np.random.default_rng(4)
+    J = np.triu(np.tril(rng.normal(size=(n, n)), mu), -ml)
+    lu = _BandLU(c, _banded(J, ml, mu), ml, mu)
+    b = rng.normal(size=n) + (1j * rng.normal(size=n) if isinstance(c, complex) else 0.0)
+    np.testing.assert_allclose(lu.solve(b), np.linalg.solve(c * np.eye(n) - J, b), rtol=1e-12, atol=1e-12)
+
+
+def _fun_two_sided(t, y):
+    """Diffusion and upwind advection with a cubic sink: a Jacobian with one lower and one upper diagonal."""
+    left = np.concatenate(([np.sin(t)], y[:-1]))
+    right = np.concatenate((y[1:], [y[-1]]))
+    return 400.0 * (left - 2 * y + right) + 30.0 * (left - y) - y ** 3
+
+
+def _jac_two_sided_dense(t, y):
+    n = y.size
+    J = np.diag(-800.0 - 30.0 - 3 * y ** 2) + np.diag(np.full(n - 1, 430.0), -1) + np.diag(np.full(n - 1, 400.0), 1)
+    J[-1, -1] += 400.0
+    return J
+
+
+def test_banded_radau_takes_scipys_steps_on_an_upper_band_too():
+    y0 = np.linspace(1.0, 0.2, 40)
+    ref = Radau(_fun_two_sided, 0.0, y0, 1.0, rtol=1e-6, atol=1e-9, jac=_jac_two_sided_dense, first_step=1e-3)
+    ours = BandedRadau(1, 1, 1e-6, 1e-9, first_step=1e-3)
+    ours.restart(_fun_two_sided, lambda t, y: _banded(_jac_two_sided_dense(t, y), 1, 1), 0.0, y0, 1.0)
+    while ref.status == "running":
+        ref.step()
+        ours.step()
+        # the band LU and SciPy's sparse LU round differently: measured 1.3e-11 relative in t, 3.7e-12 in y
+        assert ours.t == pytest.approx(ref.t, rel=1e-9)
+        assert np.max(np.abs(ours.y - ref.y)) < 1e-9
+    assert ours.t == 1.0 and ours.nsteps > 5
+
+
+def _fun_rejecting(t, y):
+    """The test problem with a fast, rectified inflow sin(20 t)^2 and a stronger sink: steps get rejected."""
+    up = np.concatenate(([np.sin(20 * t) ** 2], y[:-1]))
+    return V * N * (up - y) - 50.0 * y / (1.0 + y * y)
+
+
+def _jac_rejecting_band(t, y):
+    band = np.zeros((2, N))
+    band[0] = -V * N - 50.0 * (1 - y * y) / (1 + y * y) ** 2
+    band[1, :-1] = V * N
+    return band
+
+
+def test_banded_radau_rejects_and_retries_steps_as_scipys_radau():
+    # a first step of 0.5 h and an inflow oscillating at 20 rad/h: 39 of 2234 steps are rejected (measured), so
+    # the refined error estimate after a rejection and the step-size factor are exercised
+    def dense(t, y):
+        band = _jac_rejecting_band(t, y)
+        return np.diag(band[0]) + np.diag(band[1, :-1], -1)
+
+    y0 = np.linspace(1.0, 0.0, N)
+    ref = Radau(_fun_rejecting, 0.0, y0, 3.0, rtol=1e-7, atol=1e-10, jac=dense, first_step=0.5)
+    ours = BandedRadau(1, 0, 1e-7, 1e-10, first_step=0.5)
+    ours.restart(_fun_rejecting, _jac_rejecting_band, 0.0, y0, 3.0)
+    while ref.status == "running":
+        ref.step()
+        ours.step()
+        assert ours.t == pytest.approx(ref.t, rel=1e-8)  # measured 1.2e-10
+        assert np.max(np.abs(ours.y - ref.y)) < 1e-7  # measured 3.8e-9
+    assert (ours.nfev, ours.njev, ours.nlu) == (ref.nfev, ref.njev, ref.nlu)  # measured 15955, 5, 224
+    assert ours.nsteps > 2000

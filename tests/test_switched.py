@@ -172,3 +172,29 @@ def test_a_guard_crossing_in_mode_by_mode_integration_stops_the_loop_there(monke
     res = loop.run(x, 8.0, 0.25, on_failure="truncate")
     assert res.info["failure"].startswith("guard crossed at t = 3.2000")
     assert res.t[-1] <= 3.2
+
+
+@pytest.mark.parametrize("bound", [0.003, 0.0015])
+def test_a_loop_that_starts_on_a_bound_steps_through_the_switch_it_starts_on(monkeypatch, bound):
+    # the integral chosen so that the law starts exactly on a bound: the first mode's surface is zero at its
+    # start, its event fires at once, and the loop is nudged 1e-7 h through it; against plain BDF from there
+    import fbr_core.solvers.switched as switched
+
+    loop, x = _small_loop()
+    e0 = float(loop.setpoint(0.0)) - float(x[loop.plant.outlet_index()])
+    xc0 = np.array([2.0 * ((bound - 0.002) / 0.02 - e0)])  # F0 + Kp (e0 + I0 / Ti) = bound
+    plain = loop.run(x, 8.0, 0.25, xc0=xc0)
+    nudges = []
+    solve = switched.solve_ivp
+    monkeypatch.setattr(switched, "solve_ivp", lambda *a, **k: (nudges.append(1) if "events" not in k else None,
+                                                                 solve(*a, **k))[1])
+
+    def give_up(self, fun, a, b, dense=False, use_events=False):
+        raise SimulationError("forced: every segment goes mode by mode")
+
+    monkeypatch.setattr(closed_loop.ClosedLoop, "_integrate", give_up)
+    loop, x = _small_loop()
+    res = loop.run(x, 8.0, 0.25, xc0=xc0)
+    assert len(nudges) >= 1 and res.F[0] == pytest.approx(bound, rel=1e-12)
+    np.testing.assert_allclose(res.S_out, plain.S_out, rtol=1e-5, atol=1e-8)
+    np.testing.assert_allclose(res.F, plain.F, rtol=1e-5)

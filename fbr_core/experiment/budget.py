@@ -15,7 +15,7 @@ seconds, so they do not depend on the machine:
   140 us whatever the grid (two reaction half-steps of four rate
   evaluations), so a long run on a coarse grid is bounded by its steps, not
   by its cell-steps (N = 200 over t_end = 1e4 h: 2e5 steps, 33 s of CPU;
-  25 ns per cell-step comes on top).
+  about 20 ns per cell-step comes on top).
 
 :data:`CLI_BUDGET` bounds what ``fbr`` and the API will start (minutes at
 most on this 2-core machine); the dashboard passes its own, tighter budget.
