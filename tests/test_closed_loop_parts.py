@@ -1,10 +1,12 @@
-"""The closed loop's parts, each against what it must be, not against the loop's own output.
+"""The closed loop's parts, each against what it must be, not against golden numbers of the loop.
 
 The joint Jacobian's pattern against the nonzeros of a difference Jacobian of the loop's right-hand side;
 the columns the law reads against perturbing each plant state; the held loop's Jacobian against
 differences of the held right-hand side; the output buffer, the breakpoints and the choice of integrator
 against their definitions.  These parts only steer SciPy's integrators (which converge with a wrong
 pattern or Jacobian, only slower), so a loop's trajectory cannot see their errors: these tests can.
+The loop's bookkeeping is checked against what it must equal: a delayed sample against the run's own row
+delay hours before, the reported evaluations against counted calls, the rows at a bound against F.
 """
 
 from types import SimpleNamespace
