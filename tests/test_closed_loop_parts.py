@@ -14,12 +14,12 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from instrumented import CountingSystem, GuardedPI
 
 from fbr_core.analysis.steady import discrete_steady_state
 from fbr_core.control.digital import Digital
 from fbr_core.control.pi import PIController
 from fbr_core.control.sensor import Sensor
-from fbr_core.errors import ControlLawError
 from fbr_core.experiment.build import controller_of, system_of
 from fbr_core.experiment.scenarios import scenario_settings
 from fbr_core.inputs import Constant, Inputs, PiecewiseLinear, Step
@@ -219,21 +219,10 @@ def test_the_start_reads_the_inputs_and_the_setpoint_at_t_0():
     assert 0.0 <= res.info["wall_time"] < 60.0
 
 
-class _Guarded(PIController):
-    """The PI law with a guard that crosses zero, downwards, at 3.2 h."""
-
-    def guard(self, t, xc, m):
-        return 3.2 - np.asarray(t, float) * np.ones(np.shape(xc)[1:] or ())
-
-    def check(self, t, xc, m):
-        if np.any(3.2 - np.asarray(t) <= 1e-9):
-            raise ControlLawError(f"guard crossed at t = {float(np.max(t)):.9f} h")
-
-
 @pytest.mark.parametrize("method,params", [("collocation", {"p": 4}), ("upwind1", {"N": 6})])
 def test_a_guard_crossing_stops_the_continuous_loop_there(method, params):
     plant, x = _plant(method, **params)
-    loop = _pi_loop(plant, Sensor(plant, plant.scheme.z), controller=_Guarded(F0, 0.004, 4.0))
+    loop = _pi_loop(plant, Sensor(plant, plant.scheme.z), controller=GuardedPI(F0, 0.004, 4.0))
     assert loop.event.terminal
     res = loop.run(x, 6.0, 0.5, on_failure="truncate")
     assert res.info["failure"].startswith("guard crossed at t = 3.2000")
@@ -324,14 +313,6 @@ def test_the_banded_path_reports_the_integrator_s_counts():
     assert r.nfev > r.nlu >= r.njev > 0
 
 
-class _CountingPlant(DiscreteSystem):
-    calls = 0
-
-    def rhs(self, t, x, F, xi2_in):
-        type(self).calls += 1
-        return super().rhs(t, x, F, xi2_in)
-
-
 class _CountingPI(PIController):
     calls = 0
 
@@ -342,14 +323,15 @@ class _CountingPI(PIController):
 
 def test_the_continuous_lsoda_path_reports_every_evaluation():
     base, x = _plant("collocation", p=4)
-    plant = _CountingPlant(base.network, base.scheme)
+    plant = CountingSystem(base.network, base.scheme)
     loop = ClosedLoop(plant, Sensor(plant, plant.scheme.z), _CountingPI(F0, 0.004, 4.0),
                       Inputs(F=Constant(F0), inlet=(Step(SIN, 1.5 * SIN, 0.7),)), Constant(2.0), None, SolverOptions(),
                       fused=False)
-    _CountingPlant.calls = _CountingPI.calls = 0
+    CountingSystem.reset()
+    _CountingPI.calls = 0
     res = loop.run(x, 3.0, 0.25)
     assert res.info["method"] == "LSODA"
-    assert res.info["nfev"] == _CountingPlant.calls == _CountingPI.calls > 0  # measured 138
+    assert res.info["nfev"] == CountingSystem.calls == _CountingPI.calls > 0  # measured 138
 
 
 def test_the_banded_path_adds_the_controller_s_own_evaluations():

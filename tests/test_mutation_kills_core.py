@@ -22,6 +22,7 @@ import scipy.sparse as sp
 from scipy.integrate import solve_ivp
 from scipy.optimize import minimize_scalar
 from scipy.special import roots_jacobi
+from instrumented import CountingSystem
 from linearisation import transmission_zeros
 
 from fbr_core.analysis.stability import STABILITY_MARGIN, spectrum
@@ -392,25 +393,15 @@ def test_the_profile_at_the_inlet_is_the_feed_in_plug_flow_and_danckwerts_value_
     assert abs(u0 - 4.0) > 1e-3  # a jump there is
 
 
-class _CountingSystem(DiscreteSystem):
-    """The plant, counting its right-hand-side evaluations."""
-
-    calls = 0
-
-    def rhs(self, t, x, F, xi2_in):
-        type(self).calls += 1
-        return super().rhs(t, x, F, xi2_in)
-
-
 def test_the_loop_reports_the_integrators_evaluations_it_made():
     # a sampled loop on a dense plant runs DOP853 segment by segment: its nfev is every call of the plant's
     # rhs (counted here), no Jacobian, no LU
     base, x0, sp = _pi_plant("collocation", dict(p=4))
-    plant = _CountingSystem(base.network, base.scheme)
-    _CountingSystem.calls = 0
+    plant = CountingSystem(base.network, base.scheme)
+    CountingSystem.reset()
     res = simulate_closed_loop(plant, Sensor(plant, plant.scheme.z), PIController(F0, KP, TI),
                                Inputs(F=Constant(F0), inlet=(Constant(SIN),)), sp, x0, 3.0, 0.5, Digital(Ts=0.5))
-    assert res.info["nfev"] == _CountingSystem.calls > 0
+    assert res.info["nfev"] == CountingSystem.calls > 0
     assert res.info["njev"] == res.info["nlu"] == 0
 
 

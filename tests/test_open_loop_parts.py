@@ -8,6 +8,7 @@ memory (S_out = 5e241 at t = 0.7 h of a continuous PI loop with dt_out = 0.1).
 
 import numpy as np
 import pytest
+from instrumented import CountingSystem
 
 from fbr_core.analysis.steady import discrete_steady_state
 from fbr_core.experiment.runner import run
@@ -61,22 +62,14 @@ def _system(method="upwind1", **params):
     return sy, discrete_steady_state(sy, F0, [SIN])
 
 
-class _Counting(DiscreteSystem):
-    calls = 0
-
-    def rhs(self, t, x, F, xi2_in):
-        type(self).calls += 1
-        return super().rhs(t, x, F, xi2_in)
-
-
 def test_a_run_reports_its_tolerances_and_every_evaluation():
     base, x = _system()
-    sy = _Counting(base.network, base.scheme)
+    sy = CountingSystem(base.network, base.scheme)
     inputs = Inputs(F=Constant(F0), inlet=(Step(SIN, 1.2 * SIN, 1.3),))
-    _Counting.calls = 0
+    CountingSystem.reset()
     res = simulate(sy, inputs, x, 4.0, 0.5, method="RK45")
     assert (res.info["rtol"], res.info["atol"]) == (DEFAULT_RTOL, DEFAULT_ATOL)
-    assert res.info["nfev"] == _Counting.calls > 0 and res.info["njev"] == res.info["nlu"] == 0
+    assert res.info["nfev"] == CountingSystem.calls > 0 and res.info["njev"] == res.info["nlu"] == 0
     assert 0.0 <= res.info["wall_time"] < 60.0
     auto = simulate(sy, inputs, x, 4.0, 0.5)
     assert (auto.info["method"], auto.info["rtol"], auto.info["atol"]) == ("LSODA", LSODA_RTOL, LSODA_ATOL)
@@ -84,10 +77,10 @@ def test_a_run_reports_its_tolerances_and_every_evaluation():
 
 def test_a_dense_system_runs_on_the_plain_float_kernel():
     base, x = _system("collocation", p=4)
-    sy = _Counting(base.network, base.scheme)
-    _Counting.calls = 0
+    sy = CountingSystem(base.network, base.scheme)
+    CountingSystem.reset()
     res = simulate(sy, Inputs(F=Constant(F0), inlet=(Step(SIN, 1.2 * SIN, 1.3),)), x, 4.0, 0.5)
-    assert res.info["nfev"] > 0 and _Counting.calls == 0  # the kernel, not DiscreteSystem.rhs
+    assert res.info["nfev"] > 0 and CountingSystem.calls == 0  # the kernel, not DiscreteSystem.rhs
 
 
 @pytest.mark.parametrize("method", ["auto", "BDF"])
@@ -104,26 +97,14 @@ def test_segments_that_end_between_output_times_continue_from_their_end(method):
     np.testing.assert_allclose(a.xi1, b.xi1, rtol=1e-6, atol=1e-9)
 
 
-class _CountingBanded(DiscreteSystem):
-    calls = jacobians = 0
-
-    def rhs_node_major(self, y, F, xi2_in):
-        type(self).calls += 1
-        return super().rhs_node_major(y, F, xi2_in)
-
-    def jacobian_banded(self, y, F):
-        type(self).jacobians += 1
-        return super().jacobian_banded(y, F)
-
-
 def test_lsoda_on_a_banded_system_reports_its_evaluations_and_jacobians():
     base, x = _system(N=200)  # stiff (advection at -20 1/h): LSODA switches to BDF and its Jacobians
-    sy = _CountingBanded(base.network, base.scheme)
-    _CountingBanded.calls = _CountingBanded.jacobians = 0
+    sy = CountingSystem(base.network, base.scheme)
+    CountingSystem.reset()
     res = simulate(sy, Inputs(F=Constant(F0), inlet=(Step(SIN, 1.2 * SIN, 1.3),)), x, 30.0, 0.5)
     assert res.info["method"] == "LSODA"
-    assert res.info["nfev"] == _CountingBanded.calls > 0
-    assert res.info["njev"] == res.info["nlu"] == _CountingBanded.jacobians > 0
+    assert res.info["nfev"] == CountingSystem.node_major_calls > 0
+    assert res.info["njev"] == res.info["nlu"] == CountingSystem.banded_jacobians > 0
 
 
 def test_the_result_holds_time_first_arrays_of_each_component():

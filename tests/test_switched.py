@@ -8,11 +8,11 @@ import io
 
 import numpy as np
 import pytest
+from instrumented import GuardedPI, force_mode_by_mode
 
 import fbr_core.solvers.closed_loop as closed_loop
 from fbr_core.cli import main
 from fbr_core.control.switching import FREE, FROZEN, SLIDE, IntegralAntiWindup
-from fbr_core.errors import SimulationError
 from fbr_core.experiment.runner import run_closed_loop
 from fbr_core.experiment.settings import Settings
 
@@ -45,10 +45,7 @@ def test_mode_by_mode_integration_agrees_with_plain_bdf_where_that_one_copes(mon
     plain = run_closed_loop(s)
     assert np.mean(plain.F >= 0.003 - 1e-12) > 0.1
 
-    def give_up(self, fun, a, b, dense=False, use_events=False):
-        raise SimulationError("forced: every segment goes mode by mode")
-
-    monkeypatch.setattr(closed_loop.ClosedLoop, "_integrate", give_up)
+    force_mode_by_mode(monkeypatch)
     switched = run_closed_loop(s)
     assert np.max(np.abs(switched.S_out - plain.S_out)) < 5e-5  # measured 6.5e-6 g/l
     assert np.max(np.abs(switched.F - plain.F)) < 1e-6  # measured 8.6e-8 m^3/h
@@ -142,10 +139,7 @@ def test_mode_by_mode_segments_continue_from_where_the_last_one_ended(monkeypatc
     plain = loop.run(x, 8.0, 0.25)
     assert np.any(plain.F == 0.003) and np.any(plain.F == 0.0015)
 
-    def give_up(self, fun, a, b, dense=False, use_events=False):
-        raise SimulationError("forced: every segment goes mode by mode")
-
-    monkeypatch.setattr(closed_loop.ClosedLoop, "_integrate", give_up)
+    force_mode_by_mode(monkeypatch)
     loop, x = _small_loop()
     switched = loop.run(x, 8.0, 0.25)
     np.testing.assert_allclose(switched.S_out, plain.S_out, rtol=1e-5, atol=1e-8)
@@ -153,22 +147,8 @@ def test_mode_by_mode_segments_continue_from_where_the_last_one_ended(monkeypatc
 
 
 def test_a_guard_crossing_in_mode_by_mode_integration_stops_the_loop_there(monkeypatch):
-    from fbr_core.control.pi import PIController
-    from fbr_core.errors import ControlLawError
-
-    class Guarded(PIController):
-        def guard(self, t, xc, m):
-            return 3.2 - np.asarray(t, float) * np.ones(np.shape(xc)[1:] or ())
-
-        def check(self, t, xc, m):
-            if np.any(3.2 - np.asarray(t) <= 1e-9):
-                raise ControlLawError(f"guard crossed at t = {float(np.max(t)):.9f} h")
-
-    def give_up(self, fun, a, b, dense=False, use_events=False):
-        raise SimulationError("forced: every segment goes mode by mode")
-
-    monkeypatch.setattr(closed_loop.ClosedLoop, "_integrate", give_up)
-    loop, x = _small_loop(Guarded(0.002, 0.02, 2.0))
+    force_mode_by_mode(monkeypatch)
+    loop, x = _small_loop(GuardedPI(0.002, 0.02, 2.0))
     res = loop.run(x, 8.0, 0.25, on_failure="truncate")
     assert res.info["failure"].startswith("guard crossed at t = 3.2000")
     assert res.t[-1] <= 3.2
@@ -186,13 +166,15 @@ def test_a_loop_that_starts_on_a_bound_steps_through_the_switch_it_starts_on(mon
     plain = loop.run(x, 8.0, 0.25, xc0=xc0)
     nudges = []
     solve = switched.solve_ivp
-    monkeypatch.setattr(switched, "solve_ivp", lambda *a, **k: (nudges.append(1) if "events" not in k else None,
-                                                                 solve(*a, **k))[1])
 
-    def give_up(self, fun, a, b, dense=False, use_events=False):
-        raise SimulationError("forced: every segment goes mode by mode")
+    def counting(*args, **kwargs):  # the nudge is the one solve_ivp call without events
+        if "events" not in kwargs:
+            nudges.append(1)
+        return solve(*args, **kwargs)
 
-    monkeypatch.setattr(closed_loop.ClosedLoop, "_integrate", give_up)
+    monkeypatch.setattr(switched, "solve_ivp", counting)
+
+    force_mode_by_mode(monkeypatch)
     loop, x = _small_loop()
     res = loop.run(x, 8.0, 0.25, xc0=xc0)
     assert len(nudges) >= 1 and res.F[0] == pytest.approx(bound, rel=1e-12)
