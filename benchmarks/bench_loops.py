@@ -1,6 +1,6 @@
 """Sampled closed loops on a 400-cell plant: the banded Radau path against BDF restarted at every sample.
 
-Issue 11 asks for Fig. 8's PI sampled on upwind1 N = 400 (200 h) in at most
+The target: Fig. 8's PI sampled on upwind1 N = 400 (200 h) in at most
 0.5 s.  Each case runs both integrators, alternating, ``--repeats`` times
 (default 3) and prints the median wall and CPU time, the steps and right-hand
 sides, and the largest difference of S_out between the two (g/l).  The CPU

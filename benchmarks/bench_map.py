@@ -4,7 +4,7 @@ Case: Fig. 5's scenario, ``controller=pi``, ``plant=upwind2``, ``plant_N=400``
 (800 plant states), Ts = 0.5 h (and Ts = 0), Kp = 1e-4 ... 1e-2 m^3/h per g/l
 and Ti = 0.5 ... 50 h, 40 log-spaced values each; measures
 ``closed_loop_stable`` and ``closed_loop_unstable`` (argument principle on the
-plant's response, computed once per worker: fbr_core.analysis.nyquist).
+plant's response, computed once per worker: fbr_core.loops.nyquist).
 
 Each sweep runs in a fresh Python process (imports done before the clock
 starts, caches cold); the time is the wall time of the ``sweep`` call with

@@ -1,4 +1,4 @@
-"""Issue 11's table: every controller on the 4-point model and on the faithful plant, Fig. 5's scenario at Ts = 0.5 h.
+"""The controllers' table: each controller on the 4-point model and the faithful plant, Fig. 5's scenario, Ts = 0.5 h.
 
 For each controller (the paper's adaptive law, the paper's PI, the best PI
 ``fbr tune --controller pi`` found, GMV and MPC with their defaults) x plant
@@ -50,9 +50,9 @@ def controllers(pi_for: dict) -> dict:
 
 
 def _timed_samples():
-    """Wrap ClosedLoop._sample to sum its wall time; returns the list [seconds, count]."""
+    """Wrap ClosedLoop.take_sample to sum its wall time; returns the list [seconds, count]."""
     acc = [0.0, 0]
-    sample = closed_loop.ClosedLoop._sample
+    sample = closed_loop.ClosedLoop.take_sample
 
     def timed(self, k, a):
         t0 = time.perf_counter()
@@ -62,7 +62,7 @@ def _timed_samples():
             acc[0] += time.perf_counter() - t0
             acc[1] += 1
 
-    closed_loop.ClosedLoop._sample = timed
+    closed_loop.ClosedLoop.take_sample = timed
     return acc
 
 

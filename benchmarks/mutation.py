@@ -10,16 +10,14 @@ With ``--auto`` it also generates a mutant from every operator (``+ - * / ** < <
 swapped) and every number (int + 1, float x 1.1, 0.0 -> 1.0) inside the function bodies of the modules of
 :data:`AUTO`.  Each survivor is explained in :data:`EXPLAINED` (its report says NOT EXPLAINED otherwise).
 
-A whole run is long (two scratch copies on this 2-core machine, ``nice -n 19``): the four first modules, 369
-mutants with the hand list, 13.8 min; collocation 226 in 18.7 min; system 167 in 21.8 min; steady and
-zero_dynamics 28 in 6.5 min; closed_loop 184 in 18.2 min; open_loop 83 in 6.4 min; switched 48 in 9.8 min; radau
-139 in 20.3 min. So modules run one at a time, each run saved with ``--save run.json``; ``--merge a.json b.json
-...`` writes the report from saved runs (those of the report are in benchmarks/results/mutation_runs/). After
-new kill tests, ``--rerun run.json`` plants only that run's survivors again, and ``--skip-killed run.json``
-plants a module again (its source changed) except the substitutions that run killed: both keep the killed ones,
-which is valid while the module's tests only grew (a test added can kill a mutant, never revive one). This
-planter needs nothing outside the standard library; mutmut 3.10 (a maintained tool, see :data:`MUTMUT`) was
-compared on performance.py.
+A whole run is long (tens of minutes per module with two scratch copies under ``nice -n 19``; the times
+measured: benchmarks/results/design_notes.md, Mutation runs). So modules run one at a time, each run saved
+with ``--save run.json``; ``--merge a.json b.json ...`` writes the report from saved runs (those of the report
+are in benchmarks/results/mutation_runs/). After new kill tests, ``--rerun run.json`` plants only that run's
+survivors again, and ``--skip-killed run.json`` plants a module again (its source changed) except the
+substitutions that run killed: both keep the killed ones, which is valid while the module's tests only grew
+(a test added can kill a mutant, never revive one). This planter needs nothing outside the standard library;
+mutmut 3.10 (a maintained tool, see :data:`MUTMUT`) was compared on performance.py.
 
 Usage::
 
@@ -88,39 +86,46 @@ _STRANG = """        xi1, xi2 = _react(network, xi1, xi2, 0.5 * dt)
         xi1, xi2 = _react(network, xi1, xi2, 0.5 * dt)
 """
 
-_CORE = "tests/test_mutation_kills_core.py"
+#: the kill tests once in tests/test_mutation_kills.py and tests/test_mutation_kills_core.py, now by subject
+_KILLS = ["tests/studies/test_performance_edges.py", "tests/core/test_kinetics_underflow.py",
+          "tests/schemes/test_characteristics_steps.py", "tests/control/test_zero_dynamics_margin.py"]
+_CORE = ["tests/core/test_collocation_checks.py", "tests/core/test_system_checks.py", "tests/core/test_steady_checks.py",
+         "tests/core/test_stability_margin.py", "tests/control/test_zero_dynamics_margin.py",
+         "tests/control/test_pi_loop_by_hand.py"]
+_STEADY = "tests/core/test_steady_checks.py"
+_PI = "tests/control/test_pi_loop_by_hand.py"
 
-#: the tests run against each module's mutants (files, or test ids of the file of kill tests)
+#: the tests run against each module's mutants (files, or test ids of the files of kill tests)
 TESTS = {
-    "performance": ["tests/test_independent_performance.py", "tests/test_mutation_kills.py", "tests/test_controllers.py"],
-    "kinetics": ["tests/test_independent_kinetics.py", "tests/test_mutation_kills.py"],
-    "finite_differences": ["tests/test_independent_schemes.py", "tests/test_convergence.py", "tests/test_dispersion.py"],
-    "characteristics": ["tests/test_independent_reference.py", "tests/test_mutation_kills.py",
-                        "tests/test_convergence.py"],
-    "digester_jacobian": ["tests/test_independent_kinetics.py"],
-    "bench_reference": ["tests/test_independent_bench.py"],
-    "zero_dynamics": ["tests/test_independent_zero_dynamics.py", "tests/test_mutation_kills.py",
-                      "tests/test_mutation_kills_core.py"],
-    "collocation": ["tests/test_mutation_kills_core.py", "tests/test_collocation.py", "tests/test_elements.py",
-                    "tests/test_independent_steady_bias.py", "tests/test_collocation_dispersion.py",
+    "performance": ["tests/studies/test_performance_indices.py", *_KILLS, "tests/control/test_controllers.py"],
+    "kinetics": ["tests/core/test_kinetics_checks.py", *_KILLS],
+    "finite_differences": ["tests/schemes/test_upwind_stencils.py", "tests/schemes/test_convergence.py",
+                           "tests/schemes/test_dispersion.py"],
+    "characteristics": ["tests/schemes/test_characteristics_order.py", *_KILLS, "tests/schemes/test_convergence.py"],
+    "digester_jacobian": ["tests/core/test_kinetics_checks.py"],
+    "bench_reference": ["tests/studies/test_bench_reference_error.py"],
+    "zero_dynamics": ["tests/control/test_zero_dynamics.py", *_KILLS, *_CORE],
+    "collocation": [*_CORE, "tests/core/test_collocation.py", "tests/schemes/test_elements.py",
+                    "tests/core/test_steady_outlet_closed_forms.py", "tests/schemes/test_collocation_dispersion.py",
                     "-k", "not test_cli_bad_values_exit_2 and not test_cli_simulate_with_dispersion "
                     "and not fine_upwind2_plant and not 400_points"],  # that file's CLI and long runs left out
-    "system": ["tests/test_mutation_kills_core.py", "tests/test_linear_terms.py", "tests/test_independent_kinetics.py",
-               "tests/test_independent_steady_bias.py"],
-    "steady": [_CORE + "::test_discrete_steady_state_of_two_substrates_is_a_root_reached_quadratically",
-               _CORE + "::test_discrete_steady_state_of_a_rich_feed_is_a_root",
-               _CORE + "::test_discrete_steady_state_on_a_fine_grid_stops_on_the_step_not_the_residual",
-               "tests/test_steady.py", "tests/test_independent_steady_bias.py"],
-    "closed_loop": ["tests/test_closed_loop_parts.py",
-                    _CORE + "::test_sampled_pi_loop_is_the_loop_written_out_by_hand",
-                    _CORE + "::test_continuous_pi_loop_is_the_joint_ode_written_out_by_hand",
-                    _CORE + "::test_a_failed_sample_truncates_the_sampled_loop_before_its_output",
-                    _CORE + "::test_the_loop_reports_the_integrators_evaluations_it_made", "tests/test_closed_loop.py",
-                    "tests/test_radau.py"],  # test_radau.py also runs the BDF path that the banded one bypasses
-    "open_loop": ["tests/test_open_loop_parts.py", "tests/test_mutation_kills_core.py", "tests/test_open_loop.py"],
-    "stability": ["tests/test_mutation_kills_core.py", "tests/test_stability.py"],
-    "radau": ["tests/test_radau.py", "tests/test_closed_loop.py"],
-    "switched": ["tests/test_switched.py"],
+    "system": [*_CORE, "tests/core/test_linear_terms.py", "tests/core/test_kinetics_checks.py",
+               "tests/core/test_steady_outlet_closed_forms.py"],
+    "steady": [_STEADY + "::test_discrete_steady_state_of_two_substrates_is_a_root_reached_quadratically",
+               _STEADY + "::test_discrete_steady_state_of_a_rich_feed_is_a_root",
+               _STEADY + "::test_discrete_steady_state_on_a_fine_grid_stops_on_the_step_not_the_residual",
+               "tests/core/test_steady.py", "tests/core/test_steady_outlet_closed_forms.py"],
+    "closed_loop": ["tests/control/test_closed_loop_internals.py",
+                    _PI + "::test_sampled_pi_loop_is_the_loop_written_out_by_hand",
+                    _PI + "::test_continuous_pi_loop_is_the_joint_ode_written_out_by_hand",
+                    _PI + "::test_a_failed_sample_truncates_the_sampled_loop_before_its_output",
+                    _PI + "::test_the_loop_reports_the_integrators_evaluations_it_made",
+                    "tests/control/test_closed_loop.py",
+                    "tests/control/test_radau.py"],  # test_radau.py also runs the BDF path that the banded one bypasses
+    "open_loop": ["tests/core/test_open_loop_bookkeeping.py", *_CORE, "tests/core/test_open_loop.py"],
+    "stability": [*_CORE, "tests/core/test_stability.py"],
+    "radau": ["tests/control/test_radau.py", "tests/control/test_closed_loop.py"],
+    "switched": ["tests/control/test_switched.py"],
 }
 
 MUTANTS = [
@@ -391,11 +396,11 @@ EXPLAINED = [
      "one by LSODA instead of BDF): the same trajectory to the tolerance"),
     ("closed_loop", 'if info["message"] == "Integration successful."', "`!=` -> `==`", "equivalent in effect",
      "a successful LSODA segment is redone by DOP853 (cost only)"),
-    *[("closed_loop", 'self._count(int(info["nfe"][-1]), int(info["nje"]', c, "not killed (a statistic)",
+    *[("closed_loop", '(int(info["nfe"][-1]), int(info["nje"]', c, "not killed (a statistic)",
        "LSODA's Jacobian count in info['njev'] and info['nlu'] of the continuous loop: ODEPACK differences its "
        "Jacobian inside, so no count outside can be compared; a wrong index under-reports that statistic only")
       for c in ("`-` -> `+`", "`1` -> `2`")],
-    *[("closed_loop", "self._measure(rows[:, :n].T, t))", c, "equivalent in effect",
+    *[("closed_loop", "measure(rows[:, :n].T, t))", c, "equivalent in effect",
        "the guard tested on LSODA's output rows only decides whether the segment is redone by DOP853 with the "
        "guard as an event: a looser test redoes more segments (cost); a guard exactly 0 on a row is the event's")
       for c in ("`<=` -> `<`", "`0` -> `1`")],
@@ -533,7 +538,7 @@ def generated(module: str) -> list[Mutant]:
         if in_fstring or row not in keep or row != erow or lines[row - 1].lstrip().startswith(("#", '"', "raise")):
             continue
         if row < len(lines) and lines[row].lstrip().startswith("raise"):
-            continue  # the condition of an argument check: validation, not numerics (tests/test_*.py cover it)
+            continue  # the condition of an argument check: validation, not numerics (tests/*/test_*.py cover it)
         new = _SWAP.get(tok.string) if tok.type == tokenize.OP else (
             _number_mutant(tok.string) if tok.type == tokenize.NUMBER else None)
         if new is None:
@@ -633,7 +638,7 @@ def report(results, title="Hand-planted mutants") -> str:
     return "\n".join(lines) + "\n"
 
 
-#: the scores of the partial run before issue 15's last part (2026-12-15, same planter, older tests)
+#: the scores of the partial run of 2026-12-15 (same planter, older tests), before five modules joined ``AUTO``
 BEFORE = """## Before
 
 The partial run before this pass (the hand list in full; generated mutants of characteristics 62 of 102):
@@ -647,8 +652,8 @@ The partial run before this pass (the hand list in full; generated mutants of ch
 | zero_dynamics | 2 / 3 | - |
 | digester_jacobian, collocation, bench_reference | 6 / 6 | - |
 
-Issue 15's last part (2026-12-19) added collocation, system, steady, zero_dynamics and closed_loop to
-`AUTO`.  Their first runs, before the kill tests of tests/test_mutation_kills_core.py they prompted:
+The pass of 2026-12-19 added collocation, system, steady, zero_dynamics and closed_loop to
+`AUTO`.  Their first runs, before the kill tests (then tests/test_mutation_kills_core.py) they prompted:
 
 | module | first run | tests then |
 | --- | --- | --- |
@@ -664,7 +669,7 @@ Issue 15's last part (2026-12-19) added collocation, system, steady, zero_dynami
 
 The survivors of those first runs pointed at a real defect: a closed loop whose output grid rounded above
 t_end (7 x 0.1 = 0.7000000000000001) left its last row as uninitialised memory (S_out = 5e241 at t = 0.7 h);
-output_times now ends exactly at t_end (tests/test_open_loop_parts.py).
+output_times now ends exactly at t_end (tests/core/test_open_loop_bookkeeping.py).
 """
 
 

@@ -1,4 +1,4 @@
-"""The Péclet study: from which dispersion on does the paper's plug-flow design stop holding?  (issue 12)
+"""The Péclet study: from which dispersion on does the paper's plug-flow design stop holding?
 
 Pe = (F/A) H / Dax (``fbr_core.model.dispersion.peclet``), here with F = F0 = 0.002 m^3/h, so Dax = 0.1 / Pe m^2/h.
 

@@ -56,7 +56,7 @@ def cancellable(token: CancelToken | None):
 
 def checkpoint() -> None:
     """Raise :class:`Cancelled` if this thread's current token was cancelled."""
-    token = getattr(_local, "token", None)
+    token: CancelToken | None = getattr(_local, "token", None)
     if token is not None and token._event.is_set():
         raise Cancelled(token.reason)
 

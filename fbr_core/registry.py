@@ -9,7 +9,7 @@ every change.
 
 from __future__ import annotations
 
-import sys
+import inspect
 from typing import Callable, Generic, Iterator, TypeVar
 
 __all__ = ["Registry"]
@@ -50,7 +50,7 @@ class Registry(Generic[T]):
                 self._items[name] = previous
             self._changed()
             raise
-        self._origins[name] = sys._getframe(1).f_globals.get("__name__", "")
+        self._origins[name] = _caller_module()
         return spec
 
     def origins(self) -> set[str]:
@@ -95,3 +95,17 @@ class Registry(Generic[T]):
 
     def values(self) -> tuple[T, ...]:
         return tuple(self._items.values())
+
+
+def _caller_module() -> str:
+    """The ``__name__`` of the module whose code called :meth:`Registry.register` ("" if it cannot be told).
+
+    Two frames up from here: ``register``'s caller (an interpreter without
+    frame objects gives "").
+    """
+    frame = inspect.currentframe()
+    try:
+        caller = frame.f_back.f_back if frame is not None and frame.f_back is not None else None
+        return caller.f_globals.get("__name__", "") if caller is not None else ""
+    finally:
+        del frame

@@ -1,7 +1,7 @@
 """Model + spatial scheme -> a system of ODEs (method of lines).
 
 The scheme is any :class:`~fbr_core.spatial.base.SpatialScheme` (the
-contract is written there, rule by rule).  The state vector is
+contract is written there, item by item).  The state vector is
 ``x = [xi1.ravel(), xi2.ravel()]`` with xi1 of shape (n1, M) and xi2 of
 shape (n2, M): component-major.
 
@@ -214,8 +214,13 @@ class DiscreteSystem:
         return (self.network.n1 + self.network.n2) * self.M
 
     @cached_property
-    def _layout(self):
-        """(n1, n2, M, n1 * M, n): the sizes of the right-hand side, looked up once."""
+    def layout(self) -> tuple[int, int, int, int, int]:
+        """The sizes of the state vector (read-only, computed once): ``(n1, n2, M, n1 * M, n)``.
+
+        ``n1`` fixed and ``n2`` flowing components, ``M`` nodes per
+        component; the flowing components' states start at index ``n1 * M``
+        and the vector has ``n`` entries.
+        """
         net = self.network
         return net.n1, net.n2, self.M, net.n1 * self.M, self.n
 
@@ -271,7 +276,7 @@ class DiscreteSystem:
         """w (M,) with ``xi2(0+) = xi2 @ w`` inside the bed (dimensionless), or None when it is the feed.
 
         None for plug flow (``Dax = 0``, the value at z = 0 is the feed) and for a
-        scheme without rule 10 of the contract; else the scheme's F-independent
+        scheme without the contract's dispersive inlet; else the scheme's F-independent
         weights (Danckwerts' inlet jump, collocation).
         """
         make = getattr(self.scheme, "dispersive_inlet_weights", None)
@@ -302,13 +307,13 @@ class DiscreteSystem:
         """d(rhs)/dF at state x, (n,), g/l/h per m^3/h: ``-(1/A) d xi2/dz`` on the flowing rows, 0 elsewhere."""
         _, xi2 = self.unpack(x)
         dF = np.zeros(self.n)
-        dF[self._layout[3] :] = self.transport_operator.flow_derivative(xi2, np.asarray(xi2_in, float)).ravel()
+        dF[self.layout[3] :] = self.transport_operator.flow_derivative(xi2, np.asarray(xi2_in, float)).ravel()
         return dF
 
     # --- right-hand side ---
     def rhs(self, t: float, x: np.ndarray, F: float, xi2_in: np.ndarray) -> np.ndarray:
         """dx/dt, g/l/h, for flow ``F`` (m^3/h) and inlet concentrations ``xi2_in`` (n2,), g/l."""
-        n1, n2, M, k, n = self._layout
+        n1, n2, M, k, n = self.layout
         xi2 = x[k:].reshape(n2, M)
         s1, s2 = self.network.source_terms(x[:k].reshape(n1, M), xi2)
         out = np.empty(n)
@@ -336,7 +341,7 @@ class DiscreteSystem:
 
     def rhs_node_major(self, y: np.ndarray, F: float, xi2_in: np.ndarray) -> np.ndarray:
         """:meth:`rhs` for a node-major state ``y = x[node_order]``, returned node-major."""
-        n1, n2, M, _, _ = self._layout
+        n1, n2, M, _, _ = self.layout
         Y = y.reshape(M, n1 + n2)
         xi2 = Y[:, n1:].T
         s1, s2 = self.network.source_terms(Y[:, :n1].T, xi2)
@@ -354,7 +359,7 @@ class DiscreteSystem:
         Returns ``(shape, reac, linear)`` with ``linear`` a list of
         ``(flow_scaled, index, values)``, one per diagonal and flowing component.
         """
-        n1, n2, M, _, width = self._layout
+        n1, n2, M, _, width = self.layout
         c = n1 + n2
         ml, mu = self.band_widths
         node = np.arange(M)
@@ -378,7 +383,7 @@ class DiscreteSystem:
         ``J[i - j + mu, j] = d rhs_i / d y_j`` with ``(ml, mu) = band_widths``;
         shape (ml + mu + 1, n).
         """
-        n1, n2, M, _, _ = self._layout
+        n1, n2, M, _, _ = self.layout
         Y = y.reshape(M, n1 + n2)
         blocks = self._reaction_blocks(Y[:, :n1].T, Y[:, n1:].T)
         shape, reac, linear = self._banded_index
@@ -400,7 +405,7 @@ class DiscreteSystem:
 
     def jacobian(self, x: np.ndarray, F: float):
         """d(rhs)/dx at x: dense ndarray for a dense operator (collocation), CSC sparse for a sparse one."""
-        n1, n2, M, _, n = self._layout
+        n1, n2, M, _, n = self.layout
         xi1, xi2 = self.unpack(x)
         blocks = self._reaction_blocks(xi1, xi2)  # (n1+n2, n1+n2, M)
         ncomp = n1 + n2
@@ -424,7 +429,7 @@ class DiscreteSystem:
     @cached_property
     def jac_sparsity(self):
         """Sparsity pattern of the Jacobian (for SciPy's finite-difference Jacobian)."""
-        n1, n2, M, _, _ = self._layout
+        n1, n2, M, _, _ = self.layout
         ncomp = n1 + n2
         eye = sp.identity(M, format="csr")
         P = self.transport_operator.pattern
@@ -437,7 +442,7 @@ class DiscreteSystem:
     def inlet_side(self, values: np.ndarray, inlet_values: np.ndarray, F=None) -> np.ndarray:
         """Value of a flowing field inside the bed at z = 0+, g/l, shape ``values.shape[:-1]``.
 
-        The feed ``inlet_values`` in plug flow (and for a scheme without rule 10).
+        The feed ``inlet_values`` in plug flow (and for a scheme without the contract's dispersive inlet).
         With dispersion, at flow F (m^3/h, scalar or shape ``values.shape[:-2]``)
         Danckwerts' ``v (u0 - u_in) = Dax (a0 u0 + a @ u)`` solved for u0 with the
         interpolant's inlet slope (``v - Dax a0 > 0``: a0 < 0 for increasing nodes);
@@ -492,7 +497,7 @@ class DiscreteSystem:
         return out.reshape(values.shape[:-1] + (-1,))
 
     def extrapolate_inlet(self, values: np.ndarray) -> np.ndarray:
-        """Value at z = 0 of a field known only at the state nodes (fixed components): the scheme's rule 5."""
+        """Value at z = 0 of a field known only at the state nodes (fixed components): the scheme's extrapolation."""
         return self.scheme.extrapolate_inlet(values)
 
 

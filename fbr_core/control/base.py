@@ -3,49 +3,58 @@
 A controller of the outlet concentration with the flow rate is any object
 with the attributes of :class:`Controller`; the closed loop
 (:mod:`fbr_core.solvers.closed_loop`) and the linearised verdict
-(:mod:`fbr_core.analysis.loop_spectrum`) treat every controller alike.
+(:mod:`fbr_core.loops.loop_spectrum`) treat every controller alike.
 Registering a :class:`ControllerSpec` in :data:`CONTROLLERS` makes it a
 choice of ``controller`` in the settings, the CLI and the dashboard (its
 fields, its colour, its verdict).
 
-The contract, rule by rule (``m = [S_in, S_1, ..., S_M]`` is the
+The contract, item by item (``m = [S_in, S_1, ..., S_M]`` is the
 measurement vector, g/l: the inlet and the substrate at the controller's own
-nodes, the last being the outlet; ``xc`` the controller's states):
+nodes, the last being the outlet; ``xc`` the controller's states; the code
+refers to the items by their names):
 
-1. ``label`` (str): what the controller is, with its tuning ("PI Kp=0.1, Ti=2 h").
-2. ``n_states`` (int) and ``state_names`` (tuple of str): its continuous states.
-3. ``initial_state(m0, r0)`` -> ndarray (n_states,): the states at t = 0
-   given the first measurement ``m0`` and setpoint ``r0`` (g/l).
-4. ``law(t, xc, m, r)`` -> F (m^3/h), the flow asked for before the actuator
-   bounds.  ``xc`` has shape (n_states,) or (n_states, nt) and ``m`` (nm,)
-   or (nm, nt): the law is vectorised along the last axis.
-5. ``derivative(t, xc, m, r, F, F_law)`` -> d xc/dt, with ``F`` the flow
-   applied (after the bounds) and ``F_law`` the one asked for.
-6. ``signals(xc, m, r)`` -> dict name -> values, vectorised like ``law``.
-7. ``guard`` -> None, or a callable ``guard(t, xc, m)`` that stays positive
-   while the law is defined (the loop stops with a terminal event at its
-   zero), and ``check(t, xc, m)`` which raises
-   :class:`~fbr_core.errors.ControlLawError` where the law is undefined.
-8. ``scalar_kernel(nm)`` -> :class:`~fbr_core.control.kernel.ScalarKernel`
-   or None: the law and the dynamics on plain floats for the fused
-   right-hand side (None: the loop is assembled from the methods above).
-9. ``update(t, xc, m, r, F)`` -> xc (optional): a discrete-time
-   controller's jump at each sample t_k of a sampled loop (Ts > 0), called
-   once the flow F (m^3/h, after the bounds) of sample k is known; the loop
-   then holds F and integrates the continuous states from the returned xc.
-   It is how a controller keeps F_{k-1} or any state updated at samples
-   (those states have derivative 0 in rule 5).  The default keeps xc: the
-   controller is continuous, and a sampled loop discretises its ODEs
-   exactly for held inputs.  A controller that overrides it
-   (:func:`updates_at_samples`) runs sampled only; its linearised verdict
-   is the sampled-data one (:mod:`fbr_core.analysis.loop_spectrum`).
-10. ``switching(Fmin, Fmax)`` -> None, or the modes of a saturated
-   integrator (:class:`~fbr_core.control.switching.IntegralAntiWindup`):
-   a continuous loop whose integration fails where the law chatters along a
-   bound is integrated again mode by mode, with the switches located
-   (:mod:`fbr_core.solvers.switched`).
+- **label**: ``label`` (str), what the controller is, with its tuning
+  ("PI Kp=0.1, Ti=2 h").
+- **states**: ``n_states`` (int) and ``state_names`` (tuple of str), its
+  continuous states.
+- **initial state**: ``initial_state(m0, r0)`` -> ndarray (n_states,), the
+  states at t = 0 given the first measurement ``m0`` and setpoint ``r0``
+  (g/l).
+- **law**: ``law(t, xc, m, r)`` -> F (m^3/h), the flow asked for before the
+  actuator bounds.  ``xc`` has shape (n_states,) or (n_states, nt) and ``m``
+  (nm,) or (nm, nt): the law is vectorised along the last axis.
+- **dynamics**: ``derivative(t, xc, m, r, F, F_law)`` -> d xc/dt, with
+  ``F`` the flow applied (after the bounds) and ``F_law`` the one asked for.
+- **signals**: ``signals(xc, m, r)`` -> dict name -> values, vectorised
+  like ``law``.
+- **guard**: ``guard`` -> None, or a callable ``guard(t, xc, m)`` that
+  stays positive while the law is defined (the loop stops with a terminal
+  event at its zero), and ``check(t, xc, m)`` which raises
+  :class:`~fbr_core.errors.ControlLawError` where the law is undefined.
+- **scalar kernel**: ``scalar_kernel(nm)`` ->
+  :class:`~fbr_core.control.kernel.ScalarKernel` or None, the law and the
+  dynamics on plain floats for the fused right-hand side (None: the loop is
+  assembled from the methods above).
+- **sample update** (optional): ``update(t, xc, m, r, F)`` -> xc, a
+  discrete-time controller's jump at each sample t_k of a sampled loop
+  (Ts > 0), called once the flow F (m^3/h, after the bounds) of sample k is
+  known; the loop then holds F and integrates the continuous states from
+  the returned xc.  It is how a controller keeps F_{k-1} or any state
+  updated at samples (those states have derivative 0 in its dynamics).  The
+  default keeps xc: the controller is continuous, and a sampled loop
+  discretises its ODEs exactly for held inputs.  A controller that
+  overrides it (:func:`updates_at_samples`) runs sampled only; its
+  linearised verdict is the sampled-data one
+  (:mod:`fbr_core.loops.loop_spectrum`).
+- **switching**: ``switching(Fmin, Fmax)`` -> None, or the modes of a
+  saturated integrator
+  (:class:`~fbr_core.control.switching.IntegralAntiWindup`): a continuous
+  loop whose integration fails where the law chatters along a bound is
+  integrated again mode by mode, with the switches located
+  (:mod:`fbr_core.solvers.switched`).
 
-:class:`ControllerBase` supplies rules 6-10 for a controller that needs none of them.
+:class:`ControllerBase` supplies the signals, guard, scalar kernel, sample
+update and switching items for a controller that needs none of them.
 """
 
 from __future__ import annotations
@@ -63,7 +72,7 @@ __all__ = ["Controller", "ControllerBase", "ControllerSpec", "ControlContext", "
 
 @runtime_checkable
 class Controller(Protocol):
-    """What the closed loop reads of a controller (see the module rules; rule 9, ``update``, is optional)."""
+    """What the closed loop reads of a controller (see the module's contract; the sample update is optional)."""
 
     label: str
     n_states: int
@@ -84,8 +93,7 @@ class Controller(Protocol):
 
 
 class ControllerBase:
-    """Defaults for rules 6-10 of the contract: no signals, no guard, no fast path, no state updated at samples, no
-    switching."""
+    """Defaults for five items of the contract: no signals, guard, scalar kernel, sample update or switching."""
 
     label = "controller"
     guard = None
@@ -100,16 +108,16 @@ class ControllerBase:
         return None
 
     def update(self, t, xc, m, r, F):
-        """Rule 9: the states after sample t (h) with applied flow F (m^3/h); the default keeps ``xc``."""
+        """The sample update: the states after sample t (h) with applied flow F (m^3/h); the default keeps ``xc``."""
         return xc
 
     def switching(self, Fmin: float, Fmax: float):
-        """Rule 10: the modes of a saturated integrator between the bounds (m^3/h); the default has none."""
+        """The switching: the modes of a saturated integrator between the bounds (m^3/h); the default has none."""
         return None
 
 
 def updates_at_samples(controller) -> bool:
-    """True when ``controller`` overrides rule 9 (a discrete-time controller: it needs Ts > 0)."""
+    """True when ``controller`` overrides the sample update ``update`` (a discrete-time controller: it needs Ts > 0)."""
     own = getattr(type(controller), "update", None)
     return own is not None and own is not ControllerBase.update
 

@@ -61,9 +61,9 @@ is a quadratic in F_k with curvature 2 (beta^2 + q) >= 0, minimised at
   outlet dynamics, which is what a non-minimum-phase bed allows.
 
 The controller's states are those of the linearizing law (Z^ and the
-estimator) and F_{k-1} (m^3/h), updated at each sample by rule 9 of the
-controller contract (``update``): it runs sampled only, so ``controller=gmv``
-refuses Ts = 0.
+estimator) and F_{k-1} (m^3/h), updated at each sample by the sample
+update of the controller contract (``update``): it runs sampled only, so
+``controller=gmv`` refuses Ts = 0.
 """
 
 from __future__ import annotations
@@ -248,14 +248,8 @@ def _linearised(ctx, m_op, F_op):
     return law, np.array([Zh, F_op])
 
 
-#: the default weight of the flow's moves, (g COD/l)^2 / (m^3/h)^2.  On Fig. 5 at Ts = 0.5 h, lam = 2 1/h, the
-#: sampled-data verdict (adaptation frozen, S* = 0.26, Sin = 5 and 6) on the 4-point model is stable for
-#: q <= 1e2 (q = 0: the sampled linearizing law) and unstable between (q = 1e3: +0.079 1/h, 1e4: +0.016);
-#: on the faithful plant (upwind2, N = 400) unstable for every q <= 1e4 (q = 0: +0.17 1/h); stable from
-#: about 2e4 on both, and beyond the loop only slows (q = 1e6: -0.0035 1/h).  q = 5e4 gave the smallest
-#: IAE after the Sin ramp on both plants among 2e4, 3e4, 5e4, 7e4, 1e5, 2e5 (0.82 and 0.78 g h/l), with
-#: max Re -0.032/-0.033 1/h on both: a factor 5 in q from the unstable band.  (beta^2 ~ 350 here, so
-#: each sample moves F by under 1 % of the step the linearizing law would take.)
+#: the default weight of the flow's moves, (g COD/l)^2 / (m^3/h)^2: the loop is stable on the 4-point model
+#: and the faithful plant from about 2e4 (its measurement: benchmarks/results/design_notes.md, Q_DEFAULT)
 Q_DEFAULT = 5e4
 
 CONTROLLERS.register(ControllerSpec(

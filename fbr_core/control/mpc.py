@@ -1,7 +1,7 @@
-"""Linear offset-free model-predictive control of the outlet substrate with the flow (issue 11).
+"""Linear offset-free model-predictive control of the outlet substrate with the flow.
 
-A sampled controller (Ts > 0, zero-order hold on F) built on rule 9 of the
-controller contract (``update``), like :mod:`fbr_core.control.gmv`.
+A sampled controller (Ts > 0, zero-order hold on F) built on the sample
+update of the controller contract (``update``), like :mod:`fbr_core.control.gmv`.
 
 The prediction model
 --------------------
@@ -87,11 +87,8 @@ __all__ = ["LinearModel", "MPCController", "prediction_model"]
 
 #: most flow values over the horizon (the horizon is cut into this many blocks at most)
 MAX_MOVES = 30
-#: default variance of the output disturbance's random walk per hour, (g/l)^2 / h (key ``mpc_drift``).  It
-#: sets how far the filter trusts one noisy sample: on Fig. 5 at Ts = 0.5 h on upwind2 N = 400 with analyser
-#: noise 0.002 g/l the IAE after the ramp was 0.278 g h/l at 1e-6 (the estimate d^ then wanders with the
-#: noise and the law follows it), 0.272 at 3e-7 and 0.265 at 1e-7; without noise (the filter then assumes
-#: QUIET_NOISE) and with kd 20 % wrong or a 0.5-h delay the three give the same IAE to 1e-3 g h/l.
+#: default variance of the output disturbance's random walk per hour, (g/l)^2 / h (key ``mpc_drift``): how far
+#: the filter trusts one noisy sample (its measurement: benchmarks/results/design_notes.md, DIST_VARIANCE)
 DIST_VARIANCE = 1e-7
 #: standard deviation of the measurement the filter assumes when the loop has no noise, g/l
 QUIET_NOISE = 1e-4
@@ -457,12 +454,8 @@ def _finite_difference_schemes() -> tuple:
     return SCHEMES.names(lambda s: s.family == "finite differences" and s.ode and "N" in s.keys)
 
 
-#: the default weight of the flow's moves, (g COD/l)^2 per (m^3/h)^2.  On Fig. 5 at Ts = 0.5 h on upwind2
-#: N = 400 (40 model cells, horizon 30 h) the Sin ramp's largest deviation and the IAE after it were
-#: 0.034 g/l and 0.239 g h/l at 1e4, 0.035 and 0.221 at 3e4, 0.036 and 0.214 at 1e5 (the best PI: about
-#: 0.076 and 0.65); 1e4 leaves a 1.1e-3 g/l wobble on 150-250 h, 3e4 1.9e-4.  On upwind2 N = 100 the loop
-#: is unstable at 300 and below (+0.012 1/h; 100: +0.024): it inverts too much of the non-minimum-phase
-#: bed; stable from 1e3 (-0.018 1/h).
+#: the default weight of the flow's moves, (g COD/l)^2 per (m^3/h)^2 (its measurement:
+#: benchmarks/results/design_notes.md, MOVE_PENALTY_DEFAULT)
 MOVE_PENALTY_DEFAULT = 3e4
 _G = "MPC"
 

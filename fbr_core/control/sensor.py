@@ -8,7 +8,7 @@ is linear in the plant state and the inlet, ``m = P @ [S_in, S(plant nodes)]``;
 :meth:`Sensor.profile_matrix` gives P and :meth:`Sensor.state_matrix`
 d m / d x_plant, for the linearised loop and the fused right-hand side.
 On a dispersive plant whose scheme gives the value inside the bed at z = 0+
-(rule 10 of :mod:`fbr_core.spatial.base`, collocation) the interpolant reads
+(the dispersive inlet of the contract in :mod:`fbr_core.spatial.base`: collocation) the interpolant reads
 that value, F-independent, at the inlet node instead of the feed (Danckwerts'
 jump); ``m[0]`` stays the feed.
 

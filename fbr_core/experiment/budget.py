@@ -11,14 +11,14 @@ seconds, so they do not depend on the machine:
 * ``sample_work`` — samples x states integrated per sample;
 * ``reference_work`` — cells x time steps of the characteristics reference
   (its step is fixed by v dt = dz);
-* ``reference_steps`` — the reference's time steps alone: each costs about
-  140 us whatever the grid (two reaction half-steps of four rate
+* ``reference_steps`` — the reference's time steps alone: each costs the
+  same whatever the grid (two reaction half-steps of four rate
   evaluations), so a long run on a coarse grid is bounded by its steps, not
-  by its cell-steps (N = 200 over t_end = 1e4 h: 2e5 steps, 33 s of CPU;
-  about 20 ns per cell-step comes on top).
+  by its cell-steps (the cost of a step and of a cell-step:
+  ``benchmarks/results/design_notes.md``, Budget.reference_steps).
 
-:data:`CLI_BUDGET` bounds what ``fbr`` and the API will start (minutes at
-most on this 2-core machine); the dashboard passes its own, tighter budget.
+:data:`CLI_BUDGET` bounds what ``fbr`` and the API will start (minutes of
+work at most); the dashboard passes its own, tighter budget.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 :func:`closed_loop_unstable_of` answers what
 :func:`~fbr_core.experiment.verdicts.closed_loop_verdict_of` answers (is the
 linearised loop of the settings' controller on their plant stable?) by the
-argument principle of :mod:`fbr_core.analysis.nyquist`: the plant's part
+argument principle of :mod:`fbr_core.loops.nyquist`: the plant's part
 (its linearisation at the operating point, its triangular form, its
 response on the boundary of the unstable region) depends on the plant, the
 controller's model (where it measures), the operating point and Ts, not on
@@ -17,7 +17,6 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from fbr_core.analysis.nyquist import PlantResponse, Unresolved, controller_partials, plant_response, unstable_count
 from fbr_core.analysis.operating import flow_derivative
 from fbr_core.control.base import CONTROLLERS
 from fbr_core.control.sensor import Sensor
@@ -26,6 +25,7 @@ from fbr_core.experiment.build import control_context, inlet_at_rest, plant_of, 
 from fbr_core.experiment.keys import keyed_cache
 from fbr_core.experiment.settings import Settings
 from fbr_core.experiment.verdicts import cached_operating_point, closed_loop_verdict_of, operating_point_keys
+from fbr_core.loops.nyquist import PlantResponse, Unresolved, controller_partials, plant_response, unstable_count
 
 __all__ = ["response_keys", "plant_response_of", "closed_loop_unstable_of"]
 

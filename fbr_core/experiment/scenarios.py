@@ -36,23 +36,18 @@ _OPEN_LOOP = dict(Sin0=5.0, Sin1=6.0, Sin_t0=5.0, Sin_t1=5.0, t_end=80.0, dt_out
 #: omega = 0.5 1/h: the filter's time constant (2 h) lies between the reference model's (1/lam = 0.5 h)
 #: and the observer's (1/kd = 20 h), so the filtered regression follows the process without
 #: differentiating noise.  gamma = 0.1 1/h: at steady excitation the adaptation rate Gamma Psi^2 tends to
-#: gamma, a memory of 10 h, the residence time; gamma = 0 leaves a bias (rho^ off by 1 % at 250 h) because
+#: gamma, a memory of 10 h, the residence time; gamma = 0 leaves a bias in rho^ because
 #: the gain dies out before the slow observer (error ~ exp(-kd t)) has converged.  Gamma0 = 1: the initial
-#: adaptation rate Gamma0 Psi^2 ~ 0.4 1/h once Psi ~ phi/omega has built up.  Over omega in 0.1..2,
-#: Gamma0 in 0.1..100, gamma in 0.05..0.2 the run looks the same (an initial dip of 0.004-0.007 g/l,
-#: one overshoot, convergence): the behaviour is set by lam and by the observer, not by these three.
+#: adaptation rate Gamma0 Psi^2 ~ 0.4 1/h once Psi ~ phi/omega has built up.  The run hardly depends on
+#: these three (the sweep: benchmarks/results/design_notes.md, _ADAPTIVE).
 #: The controller is continuous (Ts = 0), as in the paper's simulations.
 _ADAPTIVE = dict(controller="adaptive", init="exact", lam=2.0, omega=0.5, gamma=0.1, Gamma0=1.0, rho0=0.181,
                  Z0=1.59, Ts=0.0, Fmin=0.0, Fmax=0.01)
 
 #: the PI runs of Figs 8-9: the paper's disturbance (Sin ramp 5 -> 6 between 39 and 40 h), 200 h, from
 #: the paper's initial table (init = exact), setpoint the initial outlet (0.2489 g/l).  The controller is
-#: digital with Ts = 0.5 h (an online COD analyser), zero-order hold: on the 4-point model the continuous
-#: PI is stable at both of the paper's settings, and the sampled one at Ts = 0.5 h is stable for
-#: Kp = 0.1, Ti = 2 h at Sin = 5 and 6 g/l (linearised max Re = -0.025 1/h) while for Kp = 0.15,
-#: Ti = 0.8 h it is stable at Sin = 5 (-0.035 1/h) and unstable at Sin = 6 (+0.15 1/h): the instability
-#: appears after the disturbance, as in Fig. 9.  The sampling thresholds are 0.59 h (Fig. 8's gains) and
-#: 0.48 h (Fig. 9's) at Sin = 6.
+#: digital with Ts = 0.5 h (an online COD analyser), zero-order hold: sampled so, Fig. 9's gains turn
+#: unstable after the disturbance, as in the paper (the verdicts: benchmarks/results/design_notes.md, _PI).
 _PI = dict(controller="pi", init="exact", Sin0=5.0, Sin1=6.0, Sin_t0=39.0, Sin_t1=40.0, t_end=200.0,
            dt_out=0.1, Ts=0.5, Fmin=0.0, Fmax=0.01)
 

@@ -180,12 +180,20 @@ def spec_of(key: str) -> FieldSpec:
 
 
 def _dataclass_fields() -> dict:
-    """``dataclasses.Field`` objects for :data:`FIELDS`, so that ``dataclasses.fields`` and ``replace`` work."""
+    """``dataclasses.Field`` objects for :data:`FIELDS`, so that ``dataclasses.fields`` and ``replace`` work.
+
+    The fields are those of a dataclass made for the purpose (one field of
+    type ``object`` per key, so that they are marked as fields the way
+    ``dataclasses.fields`` selects them), renamed to the keys and given the
+    keys' defaults afterwards (any default, any key: ``make_dataclass``
+    itself would refuse a mutable default or a keyword).
+    """
+    specs = list(FIELDS)
+    holder = dataclasses.make_dataclass("SettingsFields", [(f"field{i}", object) for i in range(len(specs))],
+                                        init=False, repr=False, eq=False)
     out = {}
-    for f in FIELDS:
-        fld = dataclasses.field(default=f.default)
-        fld.name, fld.type = f.key, object
-        fld._field_type = dataclasses._FIELD  # what dataclasses.fields() selects on
+    for f, fld in zip(specs, dataclasses.fields(holder)):
+        fld.name, fld.default = f.key, f.default
         out[f.key] = fld
     return out
 
@@ -308,7 +316,7 @@ def plant_dispersion(s: Settings) -> float:
 
 
 def _check_dispersion(s: Settings) -> None:
-    """Dax > 0 needs a scheme with a dispersion operator (rule 9 of the scheme contract), the plant's too."""
+    """Dax > 0 needs a scheme with the scheme contract's dispersion operator, the plant's too."""
     if s.Dax > 0 and not SCHEMES[s.method].ode:
         raise InputError("method", s.method, f"a method-of-lines scheme for Dax = {s.Dax:g} m^2/h > 0: the "
                          f"{s.method} reference transports by exact shifts, without dispersion; as the reference "

@@ -18,7 +18,6 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from fbr_core.analysis.loop_spectrum import ClosedLoopSpectrum, closed_loop_spectrum
 from fbr_core.analysis.operating import operating_point
 from fbr_core.analysis.performance import performance
 from fbr_core.analysis.steady import discrete_steady_state
@@ -36,6 +35,7 @@ from fbr_core.experiment.build import (
 )
 from fbr_core.experiment.keys import keyed_cache, model_keys, plant_keys, scheme_keys
 from fbr_core.experiment.settings import Settings
+from fbr_core.loops.loop_spectrum import ClosedLoopSpectrum, closed_loop_spectrum
 from fbr_core.results import SimulationResult
 from fbr_core.spatial.base import SCHEMES
 from fbr_core.system import DiscreteSystem

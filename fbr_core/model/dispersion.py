@@ -1,6 +1,6 @@
 """Axial dispersion in the bed: the Péclet number and the closed forms of a first-order reaction.
 
-With dispersion Dax (m^2/h) every flowing component obeys (SPEC §10)::
+With dispersion Dax (m^2/h) every flowing component obeys::
 
     d xi2/dt = Dax d^2 xi2/dz^2 - (F/A) d xi2/dz + K2 phi(xi1, xi2)
     (F/A) (xi2(0+) - xi2_in) = Dax d xi2/dz (0+),    d xi2/dz (H) = 0

@@ -10,7 +10,7 @@ system in z::
 every z for the living root by :func:`living_fixed_root`), which for the
 paper's digester gives X = 15 S, S = Sin exp(-3 z).
 
-With axial dispersion Dax > 0 (SPEC §10) the flowing part is a two-point
+With axial dispersion Dax > 0 (m^2/h) the flowing part is a two-point
 boundary-value problem with Danckwerts conditions::
 
     Dax xi2'' - (F/A) xi2' + K2 phi(xi1, xi2) = 0,   0 = K1 phi(xi1, xi2)

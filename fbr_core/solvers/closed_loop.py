@@ -26,14 +26,14 @@ controller's own nodes (see :class:`~fbr_core.control.sensor.Sensor`).
   step size from one sample to the next (BDF would restart at order 1 at
   every sample: about 25 steps per 0.5-h sample on 400 cells); a segment it
   cannot do is redone by BDF.  A
-  discrete-time controller (rule 9 of :mod:`fbr_core.control.base`,
-  ``update``) has its states updated at each sample once F_k is known
+  discrete-time controller (one with the contract's sample update ``update``,
+  :mod:`fbr_core.control.base`) has its states updated at each sample once F_k is known
   (e.g. F_{k-1} := F_k, the flow applied); it runs sampled only.
 
 :class:`ClosedLoop` is the loop as an object with named steps (one
 integration segment, one sample, the result); :func:`simulate_closed_loop`
 builds it and runs it.  The linearised verdict of the same loop is
-:func:`fbr_core.analysis.loop_spectrum.closed_loop_spectrum`.
+:func:`fbr_core.loops.loop_spectrum.closed_loop_spectrum`.
 """
 
 from __future__ import annotations
@@ -273,8 +273,21 @@ class ClosedLoop:
     def label(self) -> str:
         return f"{self.plant.label} under {self.controller.label}"
 
-    def _measure(self, x_plant, t):
-        """The sensor's reading of plant state(s) ``x_plant`` at time(s) ``t``, without noise or delay."""
+    def measure(self, x_plant, t):
+        """The sensor's reading of plant state(s) ``x_plant`` at time(s) ``t``, without noise or delay.
+
+        Parameters
+        ----------
+        x_plant : ndarray
+            Plant state (n,) or states (n, k), g/l.
+        t : float or ndarray
+            Time, h (k times with k states); the inlet concentrations the sensor may read are taken there.
+
+        Returns
+        -------
+        ndarray
+            The measurements (nm,) or (nm, k), g/l.
+        """
         s_in = self.inputs.inlet_at(t)
         if np.ndim(t):
             s_in = s_in.reshape(np.size(t), -1)
@@ -294,13 +307,13 @@ class ClosedLoop:
         if self.x0.shape != (self.n,):
             raise ValueError(f"x0 must have {self.n} entries for {self.plant.label}, got shape {self.x0.shape}")
         if xc0 is None:
-            xc0 = self.controller.initial_state(self._measure(self.x0, 0.0), float(self.setpoint(0.0)))
+            xc0 = self.controller.initial_state(self.measure(self.x0, 0.0), float(self.setpoint(0.0)))
         xc0 = np.asarray(xc0, float)
         if xc0.shape != (self.nc,):
             raise ValueError(f"xc0 must have {self.nc} entries for {self.controller.label}, got shape {xc0.shape}")
         if self.method in ("BDF", "Radau", "LSODA") and self.plant.scheme.sparse:
             cols = None if self.digital.sampled else _law_columns(
-                self.sensor, self.controller, xc0, self._measure(self.x0, 0.0), float(self.setpoint(0.0)))
+                self.sensor, self.controller, xc0, self.measure(self.x0, 0.0), float(self.setpoint(0.0)))
             self.ivp_kwargs["jac_sparsity"] = _joint_sparsity(self.plant, self.nc, cols)
         self.out = _Output(output_times(t_end, dt_out), np.concatenate([self.x0, xc0]))
         self.y = self.out.Y[0].copy()
@@ -377,7 +390,7 @@ class ClosedLoop:
         guard = self.controller.guard
         if guard is None:
             return None
-        n, measure = self.n, self._measure
+        n, measure = self.n, self.measure
 
         def event(t, y):
             return guard(t, y[n:], measure(y[:n], t))
@@ -405,19 +418,32 @@ class ClosedLoop:
         for a, b in itertools.pairwise(edges):
             if k + 1 < K and abs(a - t_samp[k + 1]) <= 1e-9 * max(1.0, Ts):
                 k += 1
-                held = self._sample(k, a)
+                held = self.take_sample(k, a)
             if b > a:
                 self._hold(held, a, b)
 
-    def _sample(self, k: int, a: float):
+    def take_sample(self, k: int, a: float):
         """Sample k at t = a h: read the sensor, apply the law and the bounds; what is held: (m, r, F, F_law).
 
         A discrete-time controller's ``update`` is applied here; an output row at t = a keeps the states just before it.
+
+        Parameters
+        ----------
+        k : int
+            Index of the sample (0 at t = 0).
+        a : float
+            Its time, h.
+
+        Returns
+        -------
+        tuple
+            ``(m, r, F, F_law)``: the measurements (g/l), the setpoint (g/l), the flow held until the next sample
+            and the law's flow before the bounds (m^3/h).
         """
         digital, controller, n = self.digital, self.controller, self.n
         tau = a - digital.delay
         x_seen = self.y[:n] if digital.delay == 0 else self._plant_at(k, tau)
-        m = self._measure(x_seen, max(tau, 0.0))
+        m = self.measure(x_seen, max(tau, 0.0))
         if digital.noise > 0:
             m = np.maximum(m + self.rng.normal(0.0, digital.noise, m.shape), 0.0)
         r = float(self.setpoint(a))
@@ -465,7 +491,7 @@ class ClosedLoop:
     def _hold(self, held, a: float, b: float) -> None:
         """Integrate the held loop over [a, b], keeping what the analyser reads later when it has a delay.
 
-        ``held`` is :meth:`_sample`'s (m, r, F, F_law).  On a banded plant the
+        ``held`` is :meth:`take_sample`'s (m, r, F, F_law).  On a banded plant the
         step size is carried over from the previous sample (:meth:`_hold_banded`);
         a segment it cannot do is done again by :meth:`_integrate`.
         """
@@ -532,7 +558,7 @@ class ClosedLoop:
                     self.seen[int(k)] = x[inv]
                 j = stop
         rows[-1, :n] = radau.y[inv]
-        self._count(radau.nfev - counts[0], radau.njev - counts[1], radau.nlu - counts[2])
+        self.add_counts(radau.nfev - counts[0], radau.njev - counts[1], radau.nlu - counts[2])
         rows[:, n:] = self._controller_held(held, a, t_eval)
         self.out.store(idx, rows)
         self.y = rows[-1]
@@ -552,7 +578,7 @@ class ClosedLoop:
                                 full_output=True, tfirst=True, mxstep=50000)
         if info["message"] != "Integration successful." or not np.all(np.isfinite(rows)):
             raise SimulationError(f"{self.label}: the controller's states could not be integrated after t = {a:g} h")
-        self._count(int(info["nfe"][-1]), int(info["nje"][-1]), int(info["nje"][-1]))
+        self.add_counts(int(info["nfe"][-1]), int(info["nje"][-1]), int(info["nje"][-1]))
         return rows[1:]
 
     def _plant_at(self, k: int, tau: float) -> np.ndarray:
@@ -594,14 +620,14 @@ class ClosedLoop:
             return None
         if use_events and self._guard_crossed(t_eval, rows):
             return None
-        self._count(int(info["nfe"][-1]), int(info["nje"][-1]), int(info["nje"][-1]))
+        self.add_counts(int(info["nfe"][-1]), int(info["nje"][-1]), int(info["nje"][-1]))
         self.out.store(idx, rows)
         return rows[-1]
 
     def _guard_crossed(self, t: np.ndarray, rows: np.ndarray) -> bool:
         """Whether the controller's guard is <= 0 at any of the joint states ``rows`` (nt, n + nc) at times ``t``."""
         n = self.n
-        return bool(np.any(self.controller.guard(t, rows[:, n:].T, self._measure(rows[:, :n].T, t)) <= 0))
+        return bool(np.any(self.controller.guard(t, rows[:, n:].T, self.measure(rows[:, :n].T, t)) <= 0))
 
     def _integrate_ivp(self, fun, a: float, b: float, dense: bool, use_events: bool):
         """:func:`solve_ivp` over [a, b]; raises :class:`SimulationError` where the loop fails."""
@@ -612,12 +638,12 @@ class ClosedLoop:
             kwargs = {**kwargs, "jac": fun.jac}
         sol = solve_ivp(fun, (a, b), self.y, method=self.ivp_method, t_eval=t_eval, rtol=opts.rtol, atol=opts.atol,
                         dense_output=dense, events=self.event if use_events else None, **kwargs)
-        self._count(sol.nfev, sol.njev, sol.nlu)
+        self.add_counts(sol.nfev, sol.njev, sol.nlu)
         ys = np.reshape(np.asarray(sol.y, float), (self.y.size, -1))  # SciPy gives [] when no t_eval was reached
         self.out.store(idx[: ys.shape[1]], ys.T)
         if sol.status == 1:  # the guard's event: the controller raises its own error
             te, ye = float(sol.t_events[0][0]), sol.y_events[0][0]
-            self.controller.check(te, ye[n:], self._measure(ye[:n], te))
+            self.controller.check(te, ye[n:], self.measure(ye[:n], te))
         if sol.status != 0 or ys.shape[1] != t_eval.size:
             raise SimulationError(
                 f"{self.label}: the integrator ({self.ivp_method}) gave up between t = {a:g} h "
@@ -627,7 +653,8 @@ class ClosedLoop:
             raise SimulationError(f"{self.label}: the closed loop became non-finite before t = {b:g} h")
         return yb, sol
 
-    def _count(self, nfev: int, njev: int, nlu: int) -> None:
+    def add_counts(self, nfev: int, njev: int, nlu: int) -> None:
+        """Add one integration's counts to ``stats``: right-hand-side and Jacobian evaluations, LU factorisations."""
         self.stats["nfev"] += nfev
         self.stats["njev"] += njev
         self.stats["nlu"] += nlu
@@ -641,7 +668,7 @@ class ClosedLoop:
             held = self.samples
             idx = np.clip(np.floor(t_out / digital.Ts + 1e-9).astype(int), 0, held.F.size - 1)
             return held.m[idx].T, held.r[idx], held.F[idx], held.F.size, held.at_bound
-        M = self._measure(Y[:, : self.n].T, t_out)
+        M = self.measure(Y[:, : self.n].T, t_out)
         R = np.asarray(self.setpoint(t_out), float) * np.ones(t_out.size)
         F = digital.clip(self.controller.law(t_out, Y[:, self.n :].T, M, R))
         return M, R, F, 0, int(np.sum((F <= digital.Fmin) | (F >= digital.Fmax)))

@@ -137,7 +137,7 @@ def _fusable(system: DiscreteSystem) -> bool:
 
 def _generate(system: DiscreteSystem, loop: _Loop | None = None):
     """``build(inlet_0, ..., inlet_{n2-1}, setpoint or flow) -> fun``: the kernel of this shape bound to its numbers."""
-    _, n2, M, k, n = system._layout
+    _, n2, M, k, n = system.layout
     op = system.transport_operator
     lin = _plant_rows(system, n if loop is None else loop.reads.shape[1])
     if loop is not None:
@@ -166,7 +166,7 @@ def _plant_rows(system: DiscreteSystem, ncols: int) -> np.ndarray:
     Shape (groups * n2 * M, ncols): the flow-scaled group's ``Df xi2`` of
     components 0..n2-1, then (if present) the F-independent ``Dc xi2``.
     """
-    _, n2, M, k, _ = system._layout
+    _, n2, M, k, _ = system.layout
     groups = system.transport_operator.groups
     lin = np.zeros((len(groups) * n2 * M, ncols))
     for g, (_, op) in enumerate(groups):

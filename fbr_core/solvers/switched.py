@@ -92,7 +92,7 @@ def integrate_switched(loop, switching, inlet, setpoint, a: float, b: float) -> 
         idx, t_eval = loop.out.pending(t, b)
         sol = solve_ivp(lambda tt, yy, mode=mode: point(tt, yy, mode)[3], (t, b), y, method=loop.ivp_method,
                         t_eval=t_eval, rtol=opts.rtol, atol=opts.atol, events=events, **loop.ivp_kwargs)
-        loop._count(sol.nfev, sol.njev, sol.nlu)
+        loop.add_counts(sol.nfev, sol.njev, sol.nlu)
         rows = np.asarray(sol.y, float).reshape(y.size, -1)
         loop.out.store(idx[: rows.shape[1]], rows.T)
         if sol.status == -1:
@@ -104,7 +104,7 @@ def integrate_switched(loop, switching, inlet, setpoint, a: float, b: float) -> 
             hit = next(i for i, te in enumerate(sol.t_events) if te.size)
             te, ye = float(sol.t_events[hit][0]), sol.y_events[hit][0]
             if loop.event is not None and hit == len(events) - 1:
-                loop.controller.check(te, ye[loop.n:], loop._measure(ye[: loop.n], te))
+                loop.controller.check(te, ye[loop.n:], loop.measure(ye[: loop.n], te))
             if te - t <= _NUDGE * max(1.0, t):  # no progress: step through the switch without events
                 te = min(b, t + _NUDGE * max(1.0, t))
                 step = solve_ivp(lambda tt, yy, mode=mode: point(tt, yy, mode)[3], (t, te), y,

@@ -7,42 +7,46 @@ finite set of state nodes.  Any object with the attributes of
 in :data:`SCHEMES` makes it a choice of ``method`` (and of ``plant``) in the
 settings, the CLI and the dashboard, with its own fields.
 
-The contract, rule by rule:
+The contract, item by item (the code refers to the items by their names):
 
-1. ``z`` (M,): positions of the state nodes (inlet excluded), increasing, m;
-   the last is the outlet ``z[-1] = H``.
-2. ``D`` (M x M, dense ndarray or scipy sparse) and ``d0`` (M,):
-   ``d xi/dz ~ D xi + d0 xi_in`` at the state nodes, 1/m; constants are
-   differentiated exactly (``D 1 + d0 = 0``).
-3. ``nodes`` (M + 1,): the inlet 0 followed by ``z``, m.
-4. ``interpolation_matrix(z_eval)`` -> (nz, M + 1): values at ``nodes`` to
-   values at ``z_eval`` (m) through the scheme's interpolant.
-5. ``extrapolate_inlet(values)``: the value at z = 0 of a field known only
-   at the state nodes (the fixed components), shape ``values.shape[:-1]``.
-6. ``quadrature_weights`` (M + 1,): weights on ``nodes`` for integrals
-   over [0, H], m.
-7. ``sparse`` (bool): True when ``D`` is sparse (finite differences);
-   ``name`` (the registry name) and ``label`` (e.g. "upwind1 N=200").
-8. ``H`` (float): the bed height the scheme spans, m.
-9. Optional, for axial dispersion (``Dax > 0``): ``dispersion()`` ->
-   ``(D2, d20)``, shaped like ``D`` and ``d0``, 1/m^2, F-independent, such that
-   ``-(F/A) (D xi + d0 xi_in) + Dax (D2 xi + d20 xi_in)`` approximates
-   ``Dax xi'' - (F/A) xi'`` at the state nodes for every smooth xi obeying the
-   Danckwerts conditions ``(F/A) (xi(0+) - xi_in) = Dax xi'(0+)`` and
-   ``xi'(H) = 0``, at every F.  The inlet's F-coupled part stays in the
-   advection (``d0 xi_in``), so F enters only through ``-(F/A)``.  A scheme
-   without it is refused for ``Dax > 0`` (:func:`dispersion_operator`).
-   Finite differences (:mod:`~fbr_core.spatial.finite_differences`) and
-   collocation, global and on elements (:mod:`~fbr_core.spatial.collocation_dispersion`),
-   give it; both keep the outlet a state node.
-10. Optional, with rule 9, for the value inside the bed at z = 0+ (Danckwerts'
-   jump), which the interpolant (rule 4) then reads at the inlet node instead
-   of the feed: ``inlet_slope_weights()`` -> ``(a0, a)``, 1/m, the interpolant's
-   slope at z = 0 ``a0 xi(0) + a @ xi`` (a profile at a known F solves Danckwerts'
-   condition with it), and ``dispersive_inlet_weights()`` -> w (M,), an
-   F-independent ``xi(0+) = w @ xi`` (the sensor's, a constant linear map).
-   Without them the interpolant reads the feed there (the upwind schemes: the
-   error stays in the first cell).
+- **state nodes**: ``z`` (M,), positions of the state nodes (inlet
+  excluded), increasing, m; the last is the outlet ``z[-1] = H``.
+- **derivative**: ``D`` (M x M, dense ndarray or scipy sparse) and ``d0``
+  (M,): ``d xi/dz ~ D xi + d0 xi_in`` at the state nodes, 1/m; constants are
+  differentiated exactly (``D 1 + d0 = 0``).
+- **nodes**: ``nodes`` (M + 1,), the inlet 0 followed by ``z``, m.
+- **interpolant**: ``interpolation_matrix(z_eval)`` -> (nz, M + 1), values
+  at ``nodes`` to values at ``z_eval`` (m) through the scheme's interpolant.
+- **inlet extrapolation**: ``extrapolate_inlet(values)``, the value at
+  z = 0 of a field known only at the state nodes (the fixed components),
+  shape ``values.shape[:-1]``.
+- **quadrature**: ``quadrature_weights`` (M + 1,), weights on ``nodes`` for
+  integrals over [0, H], m.
+- **identity**: ``sparse`` (bool), True when ``D`` is sparse (finite
+  differences); ``name`` (the registry name) and ``label`` (e.g.
+  "upwind1 N=200").
+- **bed height**: ``H`` (float), the bed height the scheme spans, m.
+- **dispersion operator** (optional, for axial dispersion ``Dax > 0``):
+  ``dispersion()`` -> ``(D2, d20)``, shaped like ``D`` and ``d0``, 1/m^2,
+  F-independent, such that
+  ``-(F/A) (D xi + d0 xi_in) + Dax (D2 xi + d20 xi_in)`` approximates
+  ``Dax xi'' - (F/A) xi'`` at the state nodes for every smooth xi obeying the
+  Danckwerts conditions ``(F/A) (xi(0+) - xi_in) = Dax xi'(0+)`` and
+  ``xi'(H) = 0``, at every F.  The inlet's F-coupled part stays in the
+  advection (``d0 xi_in``), so F enters only through ``-(F/A)``.  A scheme
+  without it is refused for ``Dax > 0`` (:func:`dispersion_operator`).
+  Finite differences (:mod:`~fbr_core.spatial.finite_differences`) and
+  collocation, global and on elements (:mod:`~fbr_core.spatial.collocation_dispersion`),
+  give it; both keep the outlet a state node.
+- **dispersive inlet** (optional, with the dispersion operator): the value
+  inside the bed at z = 0+ (Danckwerts' jump), which the interpolant then
+  reads at the inlet node instead of the feed: ``inlet_slope_weights()`` ->
+  ``(a0, a)``, 1/m, the interpolant's slope at z = 0 ``a0 xi(0) + a @ xi``
+  (a profile at a known F solves Danckwerts' condition with it), and
+  ``dispersive_inlet_weights()`` -> w (M,), an F-independent
+  ``xi(0+) = w @ xi`` (the sensor's, a constant linear map).  Without them
+  the interpolant reads the feed there (the upwind schemes: the error stays
+  in the first cell).
 """
 
 from __future__ import annotations
@@ -62,7 +66,7 @@ __all__ = ["SpatialScheme", "SchemeSpec", "SCHEMES", "make_scheme", "gradient_we
 
 @runtime_checkable
 class SpatialScheme(Protocol):
-    """What :class:`~fbr_core.system.DiscreteSystem` and the analyses read of a scheme (see the module rules)."""
+    """What :class:`~fbr_core.system.DiscreteSystem` and the analyses read of a scheme (see the module's contract)."""
 
     name: str
     label: str
@@ -203,7 +207,7 @@ def gradient_weights(scheme) -> np.ndarray:
 
 
 def dispersive_methods() -> tuple[str, ...]:
-    """The registered method-of-lines schemes that give the dispersion operator (rule 9)."""
+    """The registered method-of-lines schemes that give the contract's dispersion operator."""
     def gives(spec):
         built = spec.build({f.key: f.default for f in spec.fields}, 1.0)
         return callable(getattr(built, "dispersion", None))
@@ -212,7 +216,7 @@ def dispersive_methods() -> tuple[str, ...]:
 
 
 def dispersion_operator(scheme):
-    """``(D2, d20)`` of rule 9 (1/m^2), or :class:`InputError` naming ``method`` and the schemes that have it."""
+    """The contract's dispersion operator ``(D2, d20)``, 1/m^2 (InputError naming the schemes that have one if none)."""
     make = getattr(scheme, "dispersion", None)
     if not callable(make):
         raise InputError("method", scheme.name, "one of " + ", ".join(dispersive_methods())

@@ -1,4 +1,4 @@
-"""Orthogonal collocation on Jacobi nodes (paper §3, eqs 6-9), global or on finite elements (SPEC §11).
+"""Orthogonal collocation on Jacobi nodes (paper §3, eqs 6-9), global or on equal finite elements of the bed.
 
 The interior nodes are the roots of the Jacobi polynomial P_p^(alpha, beta)
 orthogonal on [0, 1] for the weight ``z**beta * (1 - z)**alpha`` (paper §5);
@@ -12,7 +12,7 @@ With ``elements = E > 1`` (:class:`ElementCollocation`) the bed is cut into
 E equal elements, each an instance of that global scheme on its own length,
 chained by continuity: each element's inlet is the upstream element's outlet.
 
-Both give the axial-dispersion operator of the scheme contract's rule 9
+Both give the scheme contract's dispersion operator
 (``dispersion()``, Danckwerts conditions, F-independent, the outlet still a
 state): :mod:`fbr_core.spatial.collocation_dispersion` says how and why.
 """
@@ -240,7 +240,10 @@ class Collocation:
         return np.asarray(values, float) @ self._inlet_weights
 
     def dispersion(self):
-        """``(D2, d20)`` of contract rule 9 (1/m^2): :func:`~fbr_core.spatial.collocation_dispersion.dispersion_matrices`."""
+        """The contract's dispersion operator ``(D2, d20)``, 1/m^2.
+
+        See :func:`~fbr_core.spatial.collocation_dispersion.dispersion_matrices`.
+        """
         return self._dispersion
 
     @cached_property
@@ -248,17 +251,17 @@ class Collocation:
         return dispersion_matrices(self.full_matrix, self.nodes, self.d0, 1, False)
 
     def dispersive_inlet_weights(self) -> np.ndarray:
-        """Contract rule 10: w (p+1,) with ``u(0+) = w @ u`` under dispersion (dimensionless)."""
+        """The contract's dispersive inlet: w (p+1,) with ``u(0+) = w @ u`` under dispersion (dimensionless)."""
         return inlet_side_weights(self.full_matrix, self.nodes, 1)
 
     def inlet_slope_weights(self):
-        """Contract rule 10: ``(a0, a)``, 1/m, the interpolant's slope at z = 0 is ``a0 u(0) + a @ u``."""
+        """The contract's dispersive inlet: ``(a0, a)``, 1/m, the interpolant's slope at z = 0, ``a0 u(0) + a @ u``."""
         return float(self.full_matrix[0, 0]), self.full_matrix[0, 1:].copy()
 
 
 @dataclass(frozen=True)
 class ElementCollocation:
-    """Orthogonal collocation on E equal finite elements of the bed (SPEC §11).
+    """Orthogonal collocation on E equal finite elements of the bed.
 
     Each element [z_e, z_{e+1}] of length h = H / E carries the p interior
     Jacobi(alpha, beta) nodes of :class:`Collocation` mapped onto it plus its
@@ -422,8 +425,11 @@ class ElementCollocation:
         return np.asarray(values, float)[..., :self.p + 1] @ self._inlet_weights
 
     def dispersion(self):
-        """``(D2, d20)`` of contract rule 9 (1/m^2), CSR when :attr:`sparse`: value and slope continuous at the
-        interfaces (:func:`~fbr_core.spatial.collocation_dispersion.dispersion_matrices`)."""
+        """The contract's dispersion operator ``(D2, d20)``, 1/m^2, CSR when :attr:`sparse`.
+
+        Value and slope are continuous at the interfaces
+        (:func:`~fbr_core.spatial.collocation_dispersion.dispersion_matrices`).
+        """
         return self._dispersion
 
     @cached_property
@@ -433,11 +439,11 @@ class ElementCollocation:
         return dispersion_matrices(self.element.full_matrix, self.element.nodes, d0, self.elements, self.sparse)
 
     def dispersive_inlet_weights(self) -> np.ndarray:
-        """Contract rule 10: w (M,) with ``u(0+) = w @ u`` under dispersion (dimensionless)."""
+        """The contract's dispersive inlet: w (M,) with ``u(0+) = w @ u`` under dispersion (dimensionless)."""
         return inlet_side_weights(self.element.full_matrix, self.element.nodes, self.elements)
 
     def inlet_slope_weights(self):
-        """Contract rule 10: ``(a0, a)``, 1/m, the interpolant's slope at z = 0 is ``a0 u(0) + a @ u``."""
+        """The contract's dispersive inlet: ``(a0, a)``, 1/m, the interpolant's slope at z = 0, ``a0 u(0) + a @ u``."""
         A = self.element.full_matrix
         a = np.zeros(self.elements * (self.p + 1))
         a[:self.p + 1] = A[0, 1:]

@@ -1,7 +1,7 @@
-"""The axial-dispersion operator of orthogonal collocation, global or on elements (contract rule 9, SPEC §10-11).
+"""The axial-dispersion operator of orthogonal collocation, global or on elements (the scheme contract's item).
 
-The choice: keep rule 9 (an F-independent ``D2``), keep the outlet a state
-----------------------------------------------------------------------------
+The choice: an F-independent ``D2`` (the scheme contract's dispersion operator), the outlet a state
+--------------------------------------------------------------------------------------------------
 The textbook elimination (Villadsen & Michelsen 1978; Finlayson 1980) makes
 the p interior values the states and eliminates the inlet value ``u(0+)``
 and the outlet value ``u(H)`` from the two Danckwerts conditions.  The
@@ -99,7 +99,7 @@ def dispersion_blocks(A: np.ndarray, x: np.ndarray) -> dict:
 
 
 def dispersion_matrices(A: np.ndarray, x: np.ndarray, d0: np.ndarray, elements: int, sparse: bool):
-    """``(D2, d20)`` of rule 9 for collocation on ``elements`` equal elements (see the module docstring), 1/m^2.
+    """The dispersion operator ``(D2, d20)`` for collocation on ``elements`` equal elements (module docstring), 1/m^2.
 
     Parameters
     ----------

@@ -10,7 +10,7 @@ collocation scheme.
   the first-order formula at i = 1 (where u_{-1} does not exist); a one-point
   first-order closure keeps the global order two, which the tests check.
 
-Both give the axial-dispersion operator of the scheme contract's rule 9
+Both give the scheme contract's dispersion operator
 (:meth:`FiniteDifferences.dispersion`: central second differences with the
 Danckwerts conditions folded in F-independently), measured at orders one and
 two with both boundary conditions (``tests/test_dispersion.py``).
@@ -113,7 +113,7 @@ class FiniteDifferences:
         return np.asarray(self._full[:, 0].toarray()).ravel()
 
     def dispersion(self):
-        """The axial-dispersion operator with Danckwerts conditions (contract rule 9), 1/m^2.
+        """The contract's axial-dispersion operator with Danckwerts conditions, 1/m^2.
 
         Returns ``(D2, d20)``, D2 sparse N x N and d20 (N,) (zeros), such that
         ``-(F/A) (D u + d0 u_in) + Dax (D2 u + d20 u_in)`` approximates

@@ -4,7 +4,7 @@ One open-loop experiment (the settings' model, inputs and horizon, with the
 flow held at F0) is simulated three ways: orthogonal collocation with the
 settings' (p, alpha, beta), a finite-difference scheme on the settings' N
 points, and the reference: the method of characteristics (the yardstick,
-paper §5 and SPEC §4) for plug flow, and for axial dispersion (``Dax > 0``,
+paper §5) for plug flow, and for axial dispersion (``Dax > 0``,
 which the characteristics solver refuses) upwind2 on doubled grids,
 Richardson-extrapolated to an estimated relative RMS error of S_out below
 1e-6 (:mod:`fbr_core.studies.dispersive_reference`).  Errors are always

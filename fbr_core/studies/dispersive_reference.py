@@ -33,19 +33,11 @@ is second order in space, so the outlet of the grid with spacing h is
   (1e-13 g/l), so that the time error is far below the space error: at
   Pe = 10 the extrapolation from N = 800/1600 moves by 3.1e-10 g/l at most
   (relative RMS 2.3e-10) when the tolerances go to 1e-12 / 1e-15.
-* **Measured** (Figs 3-4 experiment, 80 h, dt_out 0.05 h; a shared 2-core
-  machine with other jobs running): Pe = 10 (Dax = 0.01 m^2/h) stops at
-  N = 400/800/1600 with an estimate of 1.3e-7 (observed order 1.97) in
-  2.8 s (5.8 s beside another run); Pe = 100 (Dax = 0.001) needs
-  N = 400 ... 6400, estimate 2.5e-7 from 1600/3200/6400 (order 1.94 on the
-  three finest grids) in 12 s.  The true error is smaller than the estimate:
-  at Pe = 10 collocation on elements (Radau p = 4, E = 64, tolerances 1e-11)
-  meets the reference at 1.7e-8, E = 128 at 1.9e-8, while E = 64 and 128
-  differ by 2e-9; at Pe = 100 E = 128 meets it at 8.1e-8 (E = 64 and 128
-  differ by 1.6e-6, E = 128 is still converging).  Before the step the bed is at rest and the reference's
-  outlet agrees with the closed form of
-  :func:`fbr_core.model.dispersion.first_order_outlet` to 6.5e-10, 8.2e-9
-  and 2.0e-8 g/l at Pe = 2, 10, 50 (tests/test_dispersive_reference.py).
+* **Measured.** The estimates, the observed orders and the wall times at
+  Pe = 10 and 100 on the Figs 3-4 experiment, and the agreement with
+  collocation on elements and with the closed form of
+  :func:`fbr_core.model.dispersion.first_order_outlet` before the step:
+  benchmarks/results/design_notes.md, "The dispersive reference".
 * **Profiles.** upwind2's profile reads the feed at z = 0; the reference's
   reads the bed side of Danckwerts' jump instead (:func:`_bed_side`), as
   collocation's does.

@@ -8,13 +8,14 @@ multipliers of the one-period map (zero-order hold, exact matrix
 exponential) for Ts > 0.  The loop it linearises is the one
 :func:`fbr_core.solvers.closed_loop.simulate_closed_loop` integrates.
 
-A discrete-time controller (one that updates its states at samples, rule 9
-of :mod:`fbr_core.control.base`) has a sampled-data verdict only: with
-``T`` the linearised sample (the state at t_k to the held loop's start
-``[x, xc+, F_k, m_k]``, ``xc+ = update(xc, m_k, F_k)``) and ``Phi`` the
-exact exponential of the held loop over Ts (the plant's zero-order-hold
-discretisation and the controller's continuous states), the one-period map
-is ``Phi T``; stable when its eigenvalues lie inside the unit circle.
+A discrete-time controller (one that updates its states at samples: the
+sample update ``update`` of the contract in :mod:`fbr_core.control.base`)
+has a sampled-data verdict only: with ``T`` the linearised sample (the state
+at t_k to the held loop's start ``[x, xc+, F_k, m_k]``,
+``xc+ = update(xc, m_k, F_k)``) and ``Phi`` the exact exponential of the
+held loop over Ts (the plant's zero-order-hold discretisation and the
+controller's continuous states), the one-period map is ``Phi T``; stable
+when its eigenvalues lie inside the unit circle.
 """
 
 from __future__ import annotations
@@ -25,10 +26,10 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from fbr_core.analysis.nyquist import controller_partials
 from fbr_core.analysis.operating import flow_derivative
 from fbr_core.control.base import updates_at_samples
 from fbr_core.control.sensor import Sensor
+from fbr_core.loops.nyquist import controller_partials
 from fbr_core.system import DiscreteSystem
 
 __all__ = ["ClosedLoopSpectrum", "LinearLoop", "closed_loop_spectrum", "linearise_loop"]
