@@ -7,13 +7,16 @@ spatial scheme, a controller, a model preset, a study measure) needs only
 (:data:`SCHEMES`, :data:`CONTROLLERS`, :data:`MODELS`, :data:`MEASURES`) and
 :class:`FieldSpec` for the settings a part declares are all here.
 
+Parts installed from outside the repository are found through the
+``fbr.parts`` entry points by :func:`load_plugins`; importing ``fbr_core``
+does not load them (the ``fbr`` command and the dashboard call it at start).
+
 No name exported here is also a module directly under ``fbr_core`` (the
 functions ``run``, ``simulate`` and ``zero_dynamics`` live in
 ``experiment/``, ``solvers/`` and ``analysis/``), so importing a submodule
 never replaces one of them.
 """
 
-from fbr_core.analysis.loop_spectrum import closed_loop_spectrum
 from fbr_core.analysis.operating import operating_point
 from fbr_core.analysis.performance import indices as performance_indices
 from fbr_core.analysis.stability import Spectrum, spectrum
@@ -31,9 +34,11 @@ from fbr_core.experiment.settings import FIELDS, Settings
 from fbr_core.experiment.verdicts import assess
 from fbr_core.fields import FieldSpec
 from fbr_core.inputs import Constant, Inputs, PiecewiseLinear, Ramp, Step
+from fbr_core.loops.loop_spectrum import closed_loop_spectrum
 from fbr_core.model.base import MODELS, ModelPreset, ModelSpec
 from fbr_core.model.network import ReactionNetwork
 from fbr_core.model.presets import Digester, TwoStepDigester
+from fbr_core.plugins import load_plugins
 from fbr_core.registry import Registry
 from fbr_core.results import SimulationResult
 from fbr_core.solvers.characteristics import characteristics_simulate
@@ -60,7 +65,7 @@ __all__ = [
     "Registry", "FieldSpec", "FIELDS",
     "SCHEMES", "SchemeSpec", "SpatialScheme",
     "CONTROLLERS", "ControllerSpec", "Controller", "ControllerBase", "ControlContext",
-    "MODELS", "ModelSpec", "ModelPreset",
+    "MODELS", "ModelSpec", "ModelPreset", "load_plugins",
     # studies
     "MEASURES", "Measure", "Study", "evaluate", "evaluate_many", "sweep",
 ]

@@ -23,6 +23,7 @@ from fbr_core.experiment.scenarios import SCENARIOS, scenario_settings
 from fbr_core.experiment.settings import FIELDS, GROUP_ORDER, Settings, parse_assignment, settings_from_json, spec_of
 from fbr_core.experiment.verdicts import assess
 from fbr_core.model.base import MODELS
+from fbr_core.plugins import load_plugins
 from fbr_core.spatial.base import SCHEMES
 from fbr_core.spatial.collocation import Collocation, ElementCollocation
 from fbr_core.studies import bench as wp
@@ -534,9 +535,17 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
+def _load_plugins() -> None:
+    """Load the installed plug-ins (``fbr.parts``) before the parser lists the parts; one line per failed one."""
+    with warnings.catch_warnings():  # a plug-in's own import warnings are not messages for the user either
+        warnings.simplefilter("ignore")
+        load_plugins(on_failure=lambda message: print(f"fbr: warning: {message}", file=sys.stderr))
+
+
 def main(argv=None) -> int:
     """Entry point of the ``fbr`` console script; returns the exit code."""
     try:
+        _load_plugins()
         args = _parser().parse_args(argv)
         # numerical warnings (ill-conditioned steps, overflow in a diverging trial) are not messages for the
         # user: what matters is reported once, as the result or as the one-line error
