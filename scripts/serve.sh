@@ -5,7 +5,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 # Each session computes in its own worker thread; glibc gives every thread its own malloc arena, which keeps
-# freed result arrays resident. Two arenas keep the server's memory flat (tests/test_soak.py measures it).
+# freed result arrays resident. Two arenas keep the server's memory flat (tests/browser/test_soak.py measures it).
 export MALLOC_ARENA_MAX=${MALLOC_ARENA_MAX:-2}
 # The sessions' arrays are small: OpenBLAS's worker threads only compete with the Python threads for the
 # two cores (benchmarks/results/speed_after.md: same speed when quiet, up to 3x slower under load).

@@ -1,7 +1,7 @@
 """Hypothesis profiles of the suite.
 
 * ``ci`` (the default): hundreds of examples per property (``max_examples = 500``; the
-  properties that run a simulation take a fraction, see ``tests/test_properties.py``).
+  properties that run a simulation take a fraction, see ``tests/core/test_properties.py``).
 * ``dev``: a quick pass while editing (``max_examples = 40``).
 
 Pick one with ``pytest --hypothesis-profile=dev`` or ``HYPOTHESIS_PROFILE=dev``.
