@@ -15,7 +15,7 @@ import numpy as np
 from fbr_core.control.base import CONTROLLERS
 from fbr_core.experiment.settings import Settings
 
-from .plots import display_order
+from .plotting import display_order
 
 __all__ = ["closed_loop_html", "comparison_html", "performance_html", "plant_html", "zero_dynamics_html"]
 
@@ -103,7 +103,7 @@ def closed_loop_html(s: Settings, spectrum, checks: dict, companions: dict) -> s
 
 def plant_html(s: Settings, label: str, checks: dict | None, runs: dict) -> str:
     """The verdict lines of the plant view: each linearised loop on the faithful plant ``label`` (``checks`` from
-    :func:`app.state.compute_verdicts` of the plant's settings; None while they compute) and the runs that failed.
+    :func:`app.stages.compute_verdicts` of the plant's settings; None while they compute) and the runs that failed.
     """
     parts = [f"<b>On the faithful plant ({_esc(label)})</b>, the controllers unchanged (designed on their own "
              "model):"]

@@ -1,9 +1,9 @@
-"""Speed table of the core: each target of issue 5 against its measurement.
+"""Speed table of the core: each speed target (``TARGETS_MS``, ms per run) against its measurement.
 
 Every case is timed in-process: one warm-up, then ``--repeats`` runs
 (default 15); the table gives the median and the spread (min - max), in ms.
-The machine has 2 cores and other processes may run at the same time, so
-look at the minimum as well as the median.
+Other processes may run on the machine at the same time, so look at the
+minimum as well as the median.
 
 Cases
 -----
@@ -18,7 +18,7 @@ Cases
   fbr_core's caches (the spectrum of the discretisation, operating points)
   before each run, as for the first run of new settings.
 * ``dashboard``: what the dashboard computes on one slider move of its
-  default view (scenario fig5), ``app.state.DashboardState.recompute``
+  default view (scenario fig5), ``app.session.DashboardState.recompute``
   with the reference solution cached, as in a live session; target 50 ms
   (only when ``app/`` is importable).  "lam move" sets a new lambda before
   each recompute (the adaptive run and the verdicts are recomputed, the
@@ -35,9 +35,8 @@ Cases
   receives afterwards.
 
 The header gives the load average before and after and the BLAS thread
-setting: on 2 shared cores OpenBLAS's worker threads compete with the
-Python thread, and ``OPENBLAS_NUM_THREADS=1`` gives steadier (and here
-faster) timings.
+setting: on a few shared cores OpenBLAS's worker threads compete with the
+Python thread, and ``OPENBLAS_NUM_THREADS=1`` gives steadier timings.
 
 Run from the repository root: ``.venv/bin/python benchmarks/bench_core.py``
 (``--json`` for machine-readable output, ``--only NAME`` to run one case).
@@ -63,7 +62,7 @@ TARGETS_MS = {"upwind1_N500 run": 150.0, "fig5 run": 10.0, "dashboard lam move":
 
 
 def _load(new: str, old: str, *names):
-    """``names`` from module ``new`` (the layout of fbr_core since issue 10) or, on an older checkout, ``old``."""
+    """``names`` from module ``new`` (fbr_core split into subpackages, 86015e1) or, on an older checkout, ``old``."""
     import importlib
 
     try:
@@ -131,11 +130,8 @@ def _fig5(repeats: int) -> dict:
 def _dashboard(repeats: int) -> dict:
     if ROOT not in sys.path:
         sys.path.insert(0, ROOT)
-    try:
-        from app.state import DashboardState
-    except ImportError:
-        return {}
-    from app import state as app_state
+    from app.runtime import cache
+    from app.session import DashboardState
 
     state = DashboardState()
     state.recompute()  # the reference solution of the comparison view is computed once per session
@@ -148,11 +144,7 @@ def _dashboard(repeats: int) -> dict:
     clear_caches = _clear_caches()
 
     def fresh_runs():
-        if hasattr(app_state, "RUNS"):
-            runs = app_state.RUNS
-            app_state.RUNS = app_state.ResultCache(runs.max_bytes, runs.max_items)
-        else:  # an older dashboard: one lru_cache of runs
-            app_state._cached_run.cache_clear()
+        cache.RUNS.clear()
         clear_caches()
 
     def uncached_move():
@@ -161,18 +153,19 @@ def _dashboard(repeats: int) -> dict:
 
     out = {"dashboard lam move": _time(lam_move, repeats),
            "dashboard any move, runs uncached": _time(uncached_move, repeats)}
-    if hasattr(app_state, "SCHEMES"):
-        out.update(_dashboard_moves(state, app_state, fresh_runs, repeats))
+    out.update(_dashboard_moves(state, fresh_runs, repeats))
     for v in out.values():
         v["scenario"] = state.scenario
     return out
 
 
-def _dashboard_moves(state, app_state, fresh_runs, repeats: int) -> dict:
+def _dashboard_moves(state, fresh_runs, repeats: int) -> dict:
     """A move of p and a move of a model value, each finding in the caches only what it does not change."""
     from dataclasses import replace
 
-    from app.state import compute_companions, compute_comparison, compute_main, compute_performance, compute_verdicts
+    from app.comparison import comparison_keys, compute_comparison
+    from app.runtime import cache
+    from app.stages import compute_companions, compute_main, compute_performance, compute_verdicts
 
     def closed_loop_view(s):  # stages 1 and 2: what the default tab shows
         main = compute_main(s)
@@ -186,12 +179,11 @@ def _dashboard_moves(state, app_state, fresh_runs, repeats: int) -> dict:
     def p_move():
         # every run, verdict and the collocation row are new; the reference and the FD row do not read p
         s = replace(base, p=next(ps))
-        old = app_state.SCHEMES
-        fd_key = app_state.comparison_keys(s, state.fd_scheme)[1]
-        fd_row = old.get(fd_key, lambda: compute_comparison(s, state.fd_scheme).fd)
+        fd_key = comparison_keys(s, state.fd_scheme)[1]
+        fd_row = cache.SCHEME_ROWS.get(fd_key, lambda: compute_comparison(s, state.fd_scheme).fd)
         fresh_runs()
-        app_state.SCHEMES = app_state.ResultCache(old.max_bytes, old.max_items)
-        app_state.SCHEMES.get(fd_key, lambda: fd_row)
+        cache.SCHEME_ROWS.clear()
+        cache.SCHEME_ROWS.store(fd_key, fd_row)
         closed_loop_view(s)
         compute_comparison(s, state.fd_scheme)
 
@@ -203,9 +195,8 @@ def _dashboard_moves(state, app_state, fresh_runs, repeats: int) -> dict:
 
     def model_move_comparison():
         s = replace(base, kd=float(next(kds)))
-        for name in ("SCHEMES", "REFERENCES"):
-            c = getattr(app_state, name)
-            setattr(app_state, name, app_state.ResultCache(c.max_bytes, c.max_items))
+        cache.SCHEME_ROWS.clear()
+        cache.REFERENCES.clear()
         compute_comparison(s, state.fd_scheme)
 
     return {"dashboard p move, all stages": _time(p_move, repeats),

@@ -1,4 +1,4 @@
-"""The dashboard's "Map" view: a two-key closed-loop stability map around the current settings.
+"""The computation of the map view: a two-key closed-loop stability map around the current settings.
 
 The map judges the linearised closed loop of the settings' controller on
 the faithful plant (:data:`FAITHFUL_PLANT` when the settings simulate the
@@ -11,19 +11,18 @@ response, computed once per plant and Ts, no time integration).
 * :func:`map_settings`, :func:`map_axes`: what the map is computed on;
 * :func:`compute_map` -> :class:`MapData`: the columns of the ``map``
   source (one quad per grid point) and what the view says about them;
-* :class:`MapFigure`: the Bokeh figure (log axes, one quad per point, the
-  current point marked); a click picks the nearest grid point;
 * :func:`map_note`: one line of plain text about the map.
 
-Cost on this machine (fig5, Ts = 0.5 h, upwind2 N = 400, one process): the
-plant's response is built once (about 3 s), then a PI, GMV or adaptive
-point costs a few milliseconds; an MPC point costs about half a second
-(its own prediction model is large), so a 20 x 20 MPC map takes minutes.
+The plant's response is built once per plant and Ts, then a PI, GMV or
+adaptive point costs milliseconds; an MPC point costs about half a second
+(its own prediction model is large): its map is coarser (measured in
+benchmarks/results/dashboard_notes.md).
 
 :func:`compute_map` is a plain function of picklable arguments (it can
-run in :func:`app.state.in_child`); in the caller's thread it stops at the
-next point with :class:`~fbr_core.errors.Cancelled` once the token of
-:func:`fbr_core.cancel.cancellable` (:func:`app.state.working`) is cancelled.
+run in a child process: :class:`app.runtime.children.ChildPool`); in the
+caller's thread it stops at the next point with
+:class:`~fbr_core.errors.Cancelled` once the token of
+:func:`fbr_core.cancel.cancellable` is cancelled.
 """
 
 from __future__ import annotations
@@ -35,7 +34,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from app.state import FAITHFUL_PLANT, plant_settings
+from app.stages import FAITHFUL_PLANT, plant_settings
 from fbr_core.cancel import checkpoint
 from fbr_core.control.base import CONTROLLERS
 from fbr_core.errors import Cancelled, InputError
@@ -46,8 +45,9 @@ from fbr_core.studies.evaluate import FAILURES, evaluate
 from fbr_core.studies.sweep import sweep
 
 __all__ = ["FAILED_COLOR", "FAITHFUL_PLANT", "MAP_COLUMNS", "MAP_KEYS", "MAP_MEASURES", "MOST_UNSTABLE",
-           "STABLE_COLOR", "UNSTABLE_COLORS", "MapData", "MapFigure", "axis_edges", "cell_color", "compute_map",
-           "map_axes", "map_keys", "map_note", "map_settings", "plant_label", "snap"]
+           "STABLE_COLOR", "UNSTABLE_COLORS", "MapData", "axis_edges", "cell_color", "compute_map",
+           "map_axes", "map_keys", "map_note", "map_settings", "picked_value", "plant_label", "snap",
+           "unique_values"]
 
 
 #: controller name -> the two settings keys its map spans (x, y).  The adaptive law's verdict freezes the
@@ -162,7 +162,7 @@ def map_keys(controller: str) -> tuple[str, str] | None:
 
 
 def map_settings(s: Settings) -> Settings:
-    """The settings a map is computed on: those of the plant view (:func:`app.state.plant_settings`).
+    """The settings a map is computed on: those of the plant view (:func:`app.stages.plant_settings`).
 
     A continuous loop (Ts = 0) stays continuous (the verdict supports it for
     the continuous controllers; a discrete-time law refuses Ts = 0 and
@@ -438,120 +438,13 @@ def snap(values, v: float):
     return int(out) if isinstance(out, (int, np.integer)) else float(out)
 
 
-def _empty_columns() -> dict:
-    cols = {k: np.zeros(0) for k in MAP_COLUMNS}
-    cols["color"], cols["verdict"] = [], []
-    return cols
-
-
-def _tooltips(kx: str, ky: str) -> list:
-    """The hover's lines: the two keys' values (4 significant digits) and the verdict."""
-    return [(kx, "@x{%0.4g}"), (ky, "@y{%0.4g}"), ("verdict", "@verdict")]
-
-
-def _axis_label(key: str) -> str:
-    unit = FIELDS.spec(key).unit if FIELDS.has(key) else ""
-    return f"{key} ({unit})" if unit else key
-
-
-class MapFigure:
-    """The Bokeh figure of a stability map: log axes, one quad per grid point, the current point marked.
-
-    Attributes
-    ----------
-    figure : bokeh.plotting.figure
-        640 x 480 pixels (fixed size).
-    source : ColumnDataSource
-        Named ``map``: the columns of :attr:`MapData.columns`.
-    point : ColumnDataSource
-        Named ``map_point``: ``x``, ``y`` of the current point (one entry, or none).
-    data : MapData or None
-        The map shown (None until :meth:`update`).
-    """
-
-    WIDTH, HEIGHT = 640, 480
-
-    def __init__(self):
-        from bokeh.events import Tap
-        from bokeh.models import ColumnDataSource, HoverTool, Range1d
-        from bokeh.plotting import figure
-
-        self.data: MapData | None = None
-        self._callbacks: list[Callable] = []
-        self._axes: tuple = ((), ())
-        self.source = ColumnDataSource(_empty_columns(), name="map")
-        self.point = ColumnDataSource({"x": np.zeros(0), "y": np.zeros(0)}, name="map_point")
-        f = figure(title="Closed-loop stability map (no map computed yet)", x_axis_type="log", y_axis_type="log",
-                   width=self.WIDTH, height=self.HEIGHT, sizing_mode="fixed", x_range=Range1d(0.1, 10.0),
-                   y_range=Range1d(0.1, 10.0), tools="pan,wheel_zoom,box_zoom,reset,save")
-        f.toolbar.logo = None
-        self.quads = f.quad(left="left", right="right", bottom="bottom", top="top", source=self.source,
-                            fill_color="color", line_color="white", line_width=0.5)
-        f.scatter("x", "y", source=self.point, marker="circle_x", size=16, fill_color="white", fill_alpha=0.6,
-                  line_color="black", line_width=2)
-        self.hover = HoverTool(renderers=[self.quads], tooltips=_tooltips("x", "y"),
-                               formatters={"@x": "printf", "@y": "printf"})
-        f.add_tools(self.hover)
-        f.on_event(Tap, self._on_tap)
-        self.figure = f
-
-    def update(self, data: MapData) -> None:
-        """Show ``data``: the ``map`` source, the marker, the ranges, the axis labels, the title and the hover."""
-        kx, ky = data.keys
-        cols = data.columns
-        self.data = data
-        self._axes = (_unique(cols["x"]), _unique(cols["y"]))
-        self.source.data = dict(cols)
-        f = self.figure
-        if len(cols["x"]):
-            f.x_range.update(start=float(np.min(cols["left"])), end=float(np.max(cols["right"])))
-            f.y_range.update(start=float(np.min(cols["bottom"])), end=float(np.max(cols["top"])))
-        f.xaxis.axis_label, f.yaxis.axis_label = _axis_label(kx), _axis_label(ky)
-        label = CONTROLLERS[data.controller].label if data.controller in CONTROLLERS else data.controller
-        f.title.text = f"Closed-loop stability of {label} on {data.plant}: {kx} x {ky} (green: stable)"
-        self.hover.tooltips = _tooltips(kx, ky)
-        self.mark(*data.point)
-
-    def mark(self, x: float, y: float) -> None:
-        """Mark the current point (x, y) in the keys' units; a value <= 0 (not drawable on log axes) hides it."""
-        if x is None or y is None or not (x > 0 and y > 0):
-            self.point.data = {"x": np.zeros(0), "y": np.zeros(0)}
-        else:
-            self.point.data = {"x": np.array([float(x)]), "y": np.array([float(y)])}
-
-    def on_pick(self, callback: Callable) -> None:
-        """Call ``callback(x, y)`` with the grid point nearest (in log space) to a click inside the map."""
-        self._callbacks.append(callback)
-
-    def contains(self, x: float, y: float) -> bool:
-        """Whether the point (x, y), in the two keys' units, lies inside the map's cells (False without a map)."""
-        if self.data is None or not len(self.data.columns["x"]) or x is None or y is None:
-            return False
-        cols = self.data.columns
-        return bool(np.min(cols["left"]) <= x <= np.max(cols["right"])
-                    and np.min(cols["bottom"]) <= y <= np.max(cols["top"]))
-
-    def pick(self, x: float, y: float):
-        """The grid point (x, y) a click at data coordinates (x, y) picks, or None (no map, or outside it)."""
-        if not self.contains(x, y):
-            return None
-        return tuple(_typed(k, snap(axis, v)) for k, axis, v in zip(self.data.keys, self._axes, (x, y)))
-
-    def _on_tap(self, event) -> None:
-        picked = self.pick(event.x, event.y)
-        if picked is None:
-            return
-        for callback in list(self._callbacks):
-            callback(*picked)
-
-
-def _typed(key: str, value):
+def picked_value(key: str, value):
     """A picked value as the key's kind (int for an integer key)."""
     if value is not None and FIELDS.has(key) and FIELDS.spec(key).kind == "int":
         return round(value)
     return value
 
 
-def _unique(values) -> list:
+def unique_values(values) -> list:
     """The distinct values of a column, increasing."""
     return sorted(set(np.asarray(values, float).tolist()))

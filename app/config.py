@@ -1,0 +1,25 @@
+"""How a dashboard server is configured: what ``app/main.py`` reads, once, from ``panel serve`` and the environment."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["AppConfig"]
+
+
+@dataclass(frozen=True)
+class AppConfig:
+    """The server's switches, the same for every session.
+
+    Attributes
+    ----------
+    children : bool
+        Heavy computations run in child processes (low priority, bounded in CPU time and memory); False keeps
+        them in the sessions' threads.
+    plant_view : bool
+        Every design is also run on the faithful plant (one more heavy stage per change); False on a server whose
+        cores are scarce.
+    """
+
+    children: bool = True
+    plant_view: bool = True

@@ -1,0 +1,218 @@
+"""What a dashboard run may cost, and the key that names it.
+
+Every run is budgeted before it starts (:func:`check_dashboard_budget`:
+fbr_core's counts against :data:`DASHBOARD_BUDGET`, and the seconds of
+:func:`predicted_seconds` against :data:`DASHBOARD_SECONDS`), refused with
+an :class:`OverBudget` (an :class:`~fbr_core.errors.InputError`) naming the
+key that drives the cost.  A run is named by :func:`run_key`: the settings
+with every key it does not read reset, so equal keys mean equal runs.
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+import threading
+from dataclasses import replace
+
+import numpy as np
+
+from fbr_core.control.base import CONTROLLERS
+from fbr_core.errors import InputError
+from fbr_core.experiment import build, keys
+from fbr_core.experiment.budget import Budget, check_budget, estimate
+from fbr_core.experiment.settings import FIELDS, PLANT_PREFIX, Settings
+from fbr_core.spatial.base import SCHEMES
+
+__all__ = ["CHILD_CPU_SECONDS", "CHILD_MEMORY_BYTES", "DASHBOARD_BUDGET", "DASHBOARD_SECONDS", "MAX_CHILDREN",
+           "MAX_STORED_VALUES", "REFUSED", "THREAD_SECONDS", "OverBudget", "check_dashboard_budget", "cost_key",
+           "limit_refusal", "model_states", "output_interval", "predicted_seconds", "run_key", "run_seconds",
+           "state_count", "thinning_note"]
+
+#: the one state count (ODE states a run integrates): :func:`fbr_core.experiment.build.state_count`
+state_count = build.state_count
+
+
+def run_key(s: Settings) -> Settings:
+    """``s`` with every key a run of it does not read reset to the default: equal keys, equal runs.
+
+    The unread keys come from the registries
+    (:func:`fbr_core.experiment.keys.unused_keys`): a change of lam re-runs
+    the adaptive loop but finds the PI and the open-loop runs in the cache,
+    a change of p leaves every finite-difference run and the reference
+    where they are, and a two_step parameter does not touch a digester run.
+    """
+    key = replace(s, **{k: FIELDS.spec(k).default for k in keys.unused_keys(s)})
+    return replace(key, dt_out=output_interval(key))
+
+#: most stored values (output times x states) one dashboard run may hold: 1.5e6 floats = 12 MB
+MAX_STORED_VALUES = 1_500_000
+
+
+def output_interval(s: Settings) -> float:
+    """``dt_out``, widened (to a whole multiple of it) when the run would store more than MAX_STORED_VALUES.
+
+    A 250-h run on 5000 finite-difference points at the paper's 0.1 h would
+    hold 250 MB; the dashboard shows it at a coarser output grid instead and
+    says so (:func:`thinning_note`).
+    """
+    samples = s.t_end / s.dt_out + 1
+    factor = int(np.ceil(samples * state_count(s) / MAX_STORED_VALUES))
+    if factor <= 1:
+        return s.dt_out
+    return min(s.dt_out * factor, s.t_end)
+
+
+def thinning_note(s: Settings) -> str:
+    """A warning when :func:`output_interval` widened the output grid of ``s``; empty otherwise."""
+    dt = output_interval(s)
+    if dt == s.dt_out:
+        return ""
+    return (f"Output every {dt:.3g} h instead of {s.dt_out:g} h: {state_count(s)} states at every {s.dt_out:g} h "
+            f"would hold more than {MAX_STORED_VALUES * 8 / 1e6:.0f} MB for this session; lower N or plant_N for "
+            "a finer output grid.")
+
+
+#: fbr_core's counts (:mod:`fbr_core.experiment.budget`) a dashboard run may reach, tighter than its CLI_BUDGET:
+#: 160 MB of values before a run is compacted (a main run's output grid is widened to MAX_STORED_VALUES, the
+#: comparison's reference keeps the common grid); the sampled work and the reference's cell-steps of about
+#: DASHBOARD_SECONDS of computing (:func:`predicted_seconds`)
+DASHBOARD_BUDGET = Budget(stored=2e7, sample_work=2e6, reference_work=6e8, reference_steps=1.5e5)
+
+#: seconds of computing a dashboard run may be predicted to take (:func:`predicted_seconds`); more is refused
+DASHBOARD_SECONDS = 25.0
+
+#: a computation predicted to take more seconds than this runs in a child process (:mod:`app.runtime.children`)
+THREAD_SECONDS = 0.5
+
+#: CPU seconds and bytes of memory (beyond its start) a child may use; past them it is stopped and the run refused
+CHILD_CPU_SECONDS = 30
+CHILD_MEMORY_BYTES = 2 * 2**30
+
+#: children computing at once, server-wide: one core fewer than the machine has (at least one, at most two), so
+#: that one core stays with the event loop and the cheap work of every session (measured in
+#: benchmarks/results/dashboard_notes.md); more wait for a slot
+MAX_CHILDREN = max(1, min(2, (os.cpu_count() or 1) - 1))
+
+
+def model_states(s: Settings) -> int:
+    """ODE states of the controller's model (the plant's when the loop runs on its own model)."""
+    return state_count(s) if s.plant == "same" else state_count(replace(s, plant="same"))
+
+
+def predicted_seconds(s: Settings) -> float:
+    """Seconds of computing a run of ``s`` is expected to take on one core of this machine.
+
+    A cost model of the counts of :func:`fbr_core.experiment.budget.estimate`,
+    fitted to measured runs (2-core machine, one core per run; the
+    measurements are in tests/app/test_app_limits.py's docstring):
+
+    * the characteristics reference: 0.6 s + 140 us per time step + 20 ns per cell-step;
+    * a sampled loop, per sample: 1 ms, 5 ms more on a plant other than the
+      model, 13 us per plant state and 0.12 us per squared model state;
+    * a continuous loop, per hour: 7 us per plant state and 20 ns per squared model state;
+    * an open loop by the method of lines, per hour: 1 us per state and 25 ps per squared state.
+    """
+    e = estimate(s)
+    if not SCHEMES[s.method].ode:
+        return 0.6 + 1.4e-4 * e.reference_steps + 2e-8 * e.reference_work
+    n = e.states
+    if not CONTROLLERS[s.controller].closed_loop:
+        return s.t_end * (1e-6 * n + 2.5e-11 * n * n)
+    m = model_states(s)
+    if e.samples:
+        return e.samples * (1e-3 + (5e-3 if s.plant != "same" else 0.0) + 1.3e-5 * n + 1.2e-7 * m * m)
+    return s.t_end * (7e-6 * n + 2e-8 * m * m)
+
+
+def cost_key(s: Settings) -> str:
+    """The setting that drives the cost of a run of ``s``.
+
+    ``Ts`` for a sampled loop whose samples themselves cost most, ``A`` for
+    a reference on a bed narrower than 1e-3 m^2 (its time step is dz A / F0),
+    else the grid of the system the run integrates (``N``, ``plant_N``,
+    ``p``: the scheme's integer field), else ``t_end``.
+    """
+    e = estimate(s)
+    if e.reference_work and s.A < 1e-3:
+        return "A"
+    if e.samples and e.samples * 1e-3 >= 0.5 * predicted_seconds(s):
+        return "Ts"
+    spec, _ = build.simulated_system_spec(s)
+    grid = next((f.key for f in spec.fields if f.kind == "int"), None)
+    if grid is None:
+        return "t_end"
+    on_plant = CONTROLLERS[s.controller].closed_loop and s.plant != "same"
+    return PLANT_PREFIX + grid if on_plant else grid
+
+
+class OverBudget(InputError):
+    """A run the dashboard does not start (or stopped): too heavy for it, not a bad value (fbr simulate runs it)."""
+
+
+def lighter(key: str) -> str:
+    """What to change to make a run lighter."""
+    return "raise Ts or shorten t_end" if key == "Ts" else f"lower {key} or shorten t_end"
+
+
+class Refusals:
+    """Runs refused after they were started (a child stopped at its limits): refused at once next time."""
+
+    def __init__(self, max_items: int = 256):
+        self._data: collections.OrderedDict = collections.OrderedDict()
+        self._lock = threading.Lock()
+        self.max_items = max_items
+
+    def add(self, key: Settings, error: InputError) -> None:
+        with self._lock:
+            self._data[key] = (error.key, error.value, error.allowed)
+            while len(self._data) > self.max_items:
+                self._data.popitem(last=False)
+
+    def check(self, key: Settings) -> None:
+        with self._lock:
+            found = self._data.get(key)
+        if found is not None:
+            raise OverBudget(*found)
+
+
+#: the runs a child could not finish within CHILD_CPU_SECONDS or CHILD_MEMORY_BYTES
+REFUSED = Refusals()
+
+
+def check_dashboard_budget(s: Settings) -> float:
+    """The predicted seconds of a run of ``s`` (a run key); :class:`OverBudget` naming the key when it is too heavy.
+
+    :func:`predicted_seconds` against :data:`DASHBOARD_SECONDS` first (the
+    message names the key that drives the cost, :func:`cost_key`), then
+    fbr_core's counts against :data:`DASHBOARD_BUDGET` (its messages name
+    dt_out, Ts, A or N), then the runs a child already failed to finish.
+    """
+    seconds = predicted_seconds(s)
+    if seconds > DASHBOARD_SECONDS:
+        key = cost_key(s)
+        raise OverBudget(key, getattr(s, key), f"makes this run take about {seconds:.3g} s of computing, more than "
+                         f"the dashboard's {DASHBOARD_SECONDS:g} s: {lighter(key)} (fbr simulate runs it)")
+    try:
+        check_budget(s, DASHBOARD_BUDGET)
+    except InputError as exc:
+        raise OverBudget(exc.key, exc.value, exc.allowed) from None
+    REFUSED.check(s)
+    return seconds
+
+
+def run_seconds(s: Settings) -> float | None:
+    """Predicted seconds of the run of ``s`` in the dashboard (its run key); None when the budget refuses it."""
+    try:
+        return check_dashboard_budget(run_key(s))
+    except InputError:
+        return None
+
+
+def limit_refusal(key: Settings, what: str, limit: float) -> OverBudget:
+    """The refusal of the run ``key`` once a child computing it was stopped at its ``"cpu"`` limit (``limit`` s) or
+    its ``"memory"`` limit (``limit`` bytes)."""
+    k = cost_key(key)
+    text = f"{limit:g} s of computing" if what == "cpu" else f"{limit / 2**30:g} GB of memory"
+    return OverBudget(k, getattr(key, k), f"makes this run need more than {text}, the dashboard's limit: "
+                      f"{lighter(k)} (fbr simulate runs it)")

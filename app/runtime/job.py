@@ -1,0 +1,70 @@
+"""One piece of withdrawable work: what a computation is told, as an argument, about the work it does."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+from fbr_core.cancel import CancelToken
+
+__all__ = ["Job", "PROGRESS"]
+
+
+class _ProgressSlot:
+    """Marks the argument of a computation that receives a progress callback ``(done, total)`` (see :data:`PROGRESS`)."""
+
+    def __repr__(self) -> str:
+        return "PROGRESS"
+
+    def __reduce__(self):
+        return "PROGRESS"  # unpickled as this module's one instance, in a child process too
+
+
+#: put in the arguments of :meth:`Job.compute`: replaced by a callable ``progress(done, total)`` that reaches
+#: :attr:`Job.progress`, in this thread or from a child process
+PROGRESS = _ProgressSlot()
+
+
+@dataclass(frozen=True)
+class Job:
+    """What a dashboard computation may need to know about the work it is part of.
+
+    Attributes
+    ----------
+    token : CancelToken or None
+        Cancelled when a newer setting, a closed page or a stopping server withdraws the work.
+    wanted : callable or None
+        ``wanted()`` is False once the page that asked for the work is gone.
+    progress : callable or None
+        ``progress(done, total)``: how far a long computation is.
+    background : bool
+        The work stands behind a view (the plant view, the map): a child process of it takes the
+        background slot, so that a main run never waits for it.
+    children : bool
+        Heavy computations may run in a child process (False keeps them in the caller's thread).
+    """
+
+    token: CancelToken | None = None
+    wanted: Callable[[], bool] | None = None
+    progress: Callable[[int, int], None] | None = None
+    background: bool = False
+    children: bool = True
+
+    def withdrawn(self) -> bool:
+        """True when the work was withdrawn: its token cancelled, or no longer wanted (which cancels the token)."""
+        if self.token is not None and self.token.cancelled:
+            return True
+        if self.wanted is not None and not self.wanted():
+            if self.token is not None:
+                self.token.cancel("the session is gone")
+            return True
+        return False
+
+    def report(self, done: int, total: int) -> None:
+        """Pass ``done`` of ``total`` to :attr:`progress` (nothing without one)."""
+        if self.progress is not None:
+            self.progress(done, total)
+
+    def behind_a_view(self, progress: Callable[[int, int], None] | None = None) -> Job:
+        """The same work in the background slot, its progress to ``progress`` (when given)."""
+        return replace(self, background=True, progress=progress if progress is not None else self.progress)

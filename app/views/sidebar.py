@@ -1,0 +1,258 @@
+"""The sidebar: the scenario preset, the comparison's scheme, the downloads, and one card of controls per group.
+
+Every slider carries the CSS class ``fbr-<key>`` with the key of ``fbr simulate --set``.  A control writes its
+value into the session's state (:meth:`app.session.DashboardState.set_values`) and shows the state's values back
+(after a preset, a link or a click on the map); it computes nothing itself.
+"""
+
+from __future__ import annotations
+
+import html
+import io
+from functools import partial
+
+import panel as pn
+import param
+
+from app.comparison import FD_SCHEMES
+from app.fields import CONTROLS, GROUPS, SPECS, available, label, model_field_keys, rounded, step_decimals
+from app.messages import alert_html
+from app.runtime.budget import run_seconds, state_count
+from app.session import DashboardState
+from app.shims import PromptFloatSlider, PromptIntSlider
+from app.stages import peclet_note
+from app.styles import ALERT_CSS, PECLET_CSS
+from fbr_core.experiment.build import preset_of, steady_profile_of
+from fbr_core.experiment.scenarios import SCENARIOS
+
+__all__ = ["COLLAPSED_GROUPS", "FOLLOW_SECONDS", "FOLLOW_STATES", "Sidebar"]
+
+#: the control groups shown collapsed when the page opens
+COLLAPSED_GROUPS = ("Model", "Plant", "Run", "GMV (discrete)", "MPC", "Digital implementation and flow bounds")
+
+#: the dispersion coefficients whose Péclet number shows beside their slider
+PECLET_KEYS = ("Dax", "plant_Dax")
+
+#: a drag runs each value it passes when the settings' run is predicted to take at most this long (s) on at most
+#: FOLLOW_STATES states; else it runs the value where the drag ends
+FOLLOW_SECONDS = 0.1
+FOLLOW_STATES = 200
+
+_MISSING = object()
+
+
+class Sidebar(pn.viewable.Viewer):
+    """The controls of one session.
+
+    Parameters
+    ----------
+    state : DashboardState
+        The session's state: the controls write its values and show them.
+    live : bool
+        On a served page a collapsed card gets its widgets when first opened.
+    """
+
+    state = param.ClassSelector(class_=DashboardState)
+    live = param.Boolean(default=False)
+
+    def __init__(self, **params):
+        super().__init__(**params)
+        st = self.state
+        self.controls, self.cards, self.card_keys, self.peclet = {}, [], [], {}
+        self.preset_keys = model_field_keys()
+        self._showing_state = False  # the widgets are being set from the state (their events are not the user's)
+        self._build_cards()
+        self.preset = pn.widgets.Select(name="Scenario preset (sets every control)",
+                                        options={f"{n}: {sc.figure}": n for n, sc in SCENARIOS.items()},
+                                        value=st.scenario, css_classes=["fbr-scenario"], sizing_mode="stretch_width")
+        self.preset.param.watch(self._on_preset, "value")
+        self.fd_select = pn.widgets.Select(name="finite-difference scheme (comparison view)", options=list(FD_SCHEMES),
+                                           value=st.fd_scheme, css_classes=["fbr-fd_scheme"],
+                                           sizing_mode="stretch_width")
+        self.fd_select.param.watch(self._on_fd, "value")
+        self.download_csv = pn.widgets.FileDownload(callback=self._csv_file, filename="fbr_run.csv",
+                                                    label="Download run (CSV)", button_type="primary",
+                                                    css_classes=["fbr-download-csv"], sizing_mode="stretch_width")
+        self.download_json = pn.widgets.FileDownload(callback=self._json_file, filename="fbr_settings.json",
+                                                     label="Download settings (JSON)",
+                                                     css_classes=["fbr-download-json"], sizing_mode="stretch_width")
+        self.downloads_note = pn.pane.HTML("", visible=False, css_classes=["fbr-downloads-note"],
+                                           sizing_mode="stretch_width", stylesheets=[ALERT_CSS])
+        st.param.watch(self._show_state, ["values", "scenario", "fd_scheme"], onlychanged=False)
+        st.param.watch(self._on_settings, ["settings"], onlychanged=False)
+        st.param.watch(self._on_message, ["message", "result_settings"], onlychanged=False)
+        self._on_message()
+
+    def __panel__(self):
+        return pn.Column(pn.pane.Markdown("### fbr: fixed-bed bioreactor\nDochain, Babary & Tali-Maamar (1992)"),
+                         self.preset, self.fd_select,
+                         pn.Row(self.download_csv, self.download_json, sizing_mode="stretch_width"),
+                         self.downloads_note, *self.cards, width=360, scroll=True, height_policy="max",
+                         css_classes=["fbr-sidebar"])
+
+    # ---- widgets
+    def _build_cards(self):
+        """One card per control group (:data:`app.fields.GROUPS`): a select per choice, a slider per ``ui``."""
+        for title, group in GROUPS:
+            keys = [k for k in group if available(k) and (SPECS[k].kind == "choice" or k in CONTROLS)]
+            if not keys:
+                continue
+            collapsed = title in COLLAPSED_GROUPS
+            card = pn.Card(title=title, collapsed=collapsed, sizing_mode="stretch_width")
+            # a collapsed card of a served page gets its widgets when first opened: until then they cost nothing
+            if collapsed and self.live:
+                card.param.watch(partial(self._on_card, card, keys), "collapsed")
+            else:
+                self._fill_card(card, keys)
+            self.cards.append(card)
+            self.card_keys.append(keys)
+        self._show_visibility()
+
+    def _fill_card(self, card, keys):
+        objects = []
+        for key in keys:
+            self.controls[key] = w = self._widget(key)
+            w.visible = self._shown(key)
+            objects.append(w)
+            if key in PECLET_KEYS:  # the Péclet number the dispersion coefficient makes, beside its slider
+                self.peclet[key] = pn.pane.HTML(html.escape(peclet_note(self.state.settings, key)),
+                                                css_classes=[f"fbr-pe-{key}"], sizing_mode="stretch_width",
+                                                stylesheets=[PECLET_CSS])
+                objects.append(self.peclet[key])
+        card.objects = objects
+
+    def _on_card(self, card, keys, event):
+        if not event.new and not card.objects:
+            self._fill_card(card, keys)
+
+    def _widget(self, key):
+        spec = SPECS[key]
+        value = self.state.values.get(key, spec.default)
+        common = dict(name=label(key), css_classes=[f"fbr-{key}"], sizing_mode="stretch_width")
+        if spec.kind == "choice":
+            w = pn.widgets.Select(options=list(spec.choices), value=value, description=spec.doc, **common)
+            w.param.watch(partial(self._on_value, key), "value")
+            return w
+        start, end, step = CONTROLS[key]
+        shown = self.display_value(key, value)
+        start, end = min(start, shown), max(end, shown)
+        if spec.kind == "int":
+            w = PromptIntSlider(start=int(start), end=int(end), step=int(step), value=int(shown), **common)
+        else:
+            decimals = step_decimals(step)
+            w = PromptFloatSlider(start=float(start), end=float(end), step=float(step), value=float(shown),
+                                  format="0." + "0" * decimals if decimals else "0", **common)
+        w.param.watch(partial(self._on_slide, key), ["value", "value_throttled"])
+        return w
+
+    def display_value(self, key, value):
+        """The value a control shows for ``value``: an 'auto' (None) setting shows what it stands for, from the
+        settings' model preset; an unparsable value from the URL shows the default (the message names it)."""
+        spec = SPECS[key]
+        if spec.kind == "choice":
+            return value if value in spec.choices else spec.default
+        if value is not None and not isinstance(value, str):
+            return value
+        if isinstance(value, str) and spec.default is not None:
+            return spec.default
+        s = self.state.settings
+        if key == "kd_ctrl":  # the observer's death rate: the preset's, of the biomass on the controlled substrate
+            return preset_of(s).outlet_death_rate
+        if key == "S_star1" and s.S_star0 is not None:
+            return s.S_star0
+        if key in ("S_star0", "S_star1"):  # the outlet of the steady state at F0 and Sin0
+            _, xi2 = steady_profile_of(s, [s.H])
+            return float(xi2[0, -1])
+        return CONTROLS[key][0]
+
+    def _shown(self, key) -> bool:
+        """Whether ``key``'s control shows: a model preset's field only while that preset is selected."""
+        model = self.state.values.get("model", self.state.settings.model)
+        return key not in self.preset_keys or model in self.preset_keys[key]
+
+    def _show_visibility(self):
+        """Show a model preset's fields only while that preset is selected (a card with none shown hides)."""
+        for key, w in self.controls.items():
+            w.visible = self._shown(key)
+        for card, keys in zip(self.cards, self.card_keys):
+            card.visible = any(self._shown(k) for k in keys)
+
+    # ---- the user's changes
+    def _on_slide(self, key, event):
+        """A slider moved: while dragging (``value``) the run follows the hand when it is quick, else it waits for
+        the release (``value_throttled``); a value already applied is not run again."""
+        if self._showing_state or (event.name == "value" and not self.follows_hand()):
+            return
+        if rounded(key, event.new) == self.state.values.get(key, _MISSING) and not self.state.message:
+            return
+        self.state.set_values(**{key: rounded(key, event.new)})
+
+    def _on_value(self, key, event):
+        if not self._showing_state:
+            self.state.set_values(**{key: event.new})
+
+    def follows_hand(self) -> bool:
+        """Whether a drag runs each value it passes: the settings' run is predicted quick and small."""
+        s = self.state.settings
+        seconds = run_seconds(s)
+        return seconds is not None and seconds <= FOLLOW_SECONDS and state_count(s) <= FOLLOW_STATES
+
+    def _on_preset(self, event):
+        if not self._showing_state:
+            self.state.apply_scenario(event.new)
+
+    def _on_fd(self, event):
+        if not self._showing_state:
+            self.state.fd_scheme = event.new
+
+    # ---- the state shown
+    def _show_state(self, *events):
+        """The controls show the state's values that changed (after a preset, a link, a click on the map), and an
+        'auto' value anew when the model changed."""
+        st = self.state
+        changed = self._changed_keys(events)
+        self._showing_state = True
+        try:
+            for key in changed & set(self.controls):
+                w, v = self.controls[key], self.display_value(key, st.values.get(key))
+                if isinstance(w, pn.widgets.Select) or w.value != v:
+                    w.param.update(**({} if isinstance(w, pn.widgets.Select) else
+                                      {"start": min(w.start, v), "end": max(w.end, v)}), value=v)
+            self.fd_select.value = st.fd_scheme
+            self.preset.value = st.scenario
+        finally:
+            self._showing_state = False
+        if "model" in changed:
+            self._show_visibility()
+
+    def _changed_keys(self, events) -> set:
+        """The keys whose control may show another value after ``events``."""
+        values = next((e for e in events if e.name == "values"), None)
+        if values is None:
+            return set()
+        old, new = values.old or {}, values.new or {}
+        changed = {k for k in new if k not in old or old[k] != new[k]}
+        if "model" in changed:
+            changed |= {k for k, v in new.items() if v is None}
+        return changed
+
+    def _on_settings(self, event):
+        s = event.new
+        for key, pane in self.peclet.items():
+            pane.object = html.escape(peclet_note(s, key))
+
+    def _on_message(self, *events):
+        """Beside a refusal only (a note on every change flickers): which run the downloads describe."""
+        note = self.state.downloads_note() if self.state.message else ""
+        self.downloads_note.object = alert_html(note, "info")
+        self.downloads_note.visible = bool(note)
+
+    # ---- downloads
+    def _csv_file(self):
+        self.download_csv.filename = f"fbr_{self.state.scenario}.csv"
+        return io.StringIO(self.state.run_csv())
+
+    def _json_file(self):
+        """The settings of the run the CSV holds (the last good run after a refused change)."""
+        self.download_json.filename = f"fbr_{self.state.scenario}_settings.json"
+        return io.StringIO(self.state.settings_json() + "\n")
