@@ -58,9 +58,10 @@ class Dashboard(pn.viewable.Viewer):
                             css_classes=["fbr-tabs"], dynamic=True)
         # only the open tab is in the browser (dynamic): a hidden view costs the page nothing
         self.tabs.param.watch(self._on_tab, "active")
+        # the address bar first: the pipeline's work then starts with the page's own changes made
+        state.param.watch(self._show_url, ["settings", "fd_scheme"], onlychanged=False)
         self.pipeline = Pipeline(state, self.views, ui, self.workers, self.wanted, self.active_view,
                                  plant_view=config.plant_view and ui.live, children=config.children)
-        state.param.watch(self._show_url, ["settings", "fd_scheme"], onlychanged=False)
         self.layout = pn.Row(self.sidebar, pn.Column(self.status, self.messages.message, self.messages.warning,
                                                      self.tabs, sizing_mode="stretch_width"),
                              sizing_mode="stretch_both")

@@ -215,11 +215,12 @@ class Sidebar(pn.viewable.Viewer):
         try:
             for key in changed & set(self.controls):
                 w, v = self.controls[key], self.display_value(key, st.values.get(key))
-                if isinstance(w, pn.widgets.Select) or w.value != v:
+                if w.value != v:
                     w.param.update(**({} if isinstance(w, pn.widgets.Select) else
                                       {"start": min(w.start, v), "end": max(w.end, v)}), value=v)
-            self.fd_select.value = st.fd_scheme
-            self.preset.value = st.scenario
+            for widget, value in ((self.fd_select, st.fd_scheme), (self.preset, st.scenario)):
+                if widget.value != value:  # an equal value set again would still go to the browser
+                    widget.value = value
         finally:
             self._showing_state = False
         if "model" in changed:
