@@ -85,8 +85,11 @@ DASHBOARD_SECONDS = 25.0
 #: a computation predicted to take more seconds than this runs in a child process (:mod:`app.runtime.children`)
 THREAD_SECONDS = 0.5
 
-#: CPU seconds and bytes of memory (beyond its start) a child may use; past them it is stopped and the run refused
-CHILD_CPU_SECONDS = 30
+#: CPU seconds a child may use: twice what a run may be predicted to take, so that the heaviest run the budget
+#: admits finishes on a loaded machine (fig9 at Ts = 0.01 h, predicted 23 s, took 24-27 s of CPU beside other
+#: sessions; the limit stops a run the prediction got wrong, past it the run is refused from then on)
+CHILD_CPU_SECONDS = int(2 * DASHBOARD_SECONDS)
+#: bytes of memory (beyond its start) a child may use; past them it is stopped and the run refused
 CHILD_MEMORY_BYTES = 2 * 2**30
 
 #: children computing at once, server-wide: one core fewer than the machine has (at least one, at most two), so
