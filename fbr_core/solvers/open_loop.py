@@ -69,6 +69,14 @@ def output_times(t_end: float, dt_out: float) -> np.ndarray:
     return t
 
 
+def _checked_times(times, t_end: float) -> np.ndarray:
+    t = np.asarray(times, float)
+    if t.ndim != 1 or t.size < 2 or t[0] != 0.0 or abs(t[-1] - t_end) > 1e-12 * max(1.0, t_end) \
+            or np.any(np.diff(t) <= 0):
+        raise ValueError(f"output times must increase strictly from 0 to t_end = {t_end!r} h")
+    return t
+
+
 def _choose_method(system: DiscreteSystem, method: str) -> str:
     return "LSODA" if method == "auto" else method
 
@@ -101,7 +109,7 @@ def segment_input(u, a: float, b: float):
 
 def simulate(system: DiscreteSystem, inputs: Inputs, x0: np.ndarray, t_end: float, dt_out: float, *,
              rtol: float | None = None, atol: float | None = None, method: str = "auto", nz: int = 101,
-             signals: dict | None = None) -> SimulationResult:
+             signals: dict | None = None, times: np.ndarray | None = None) -> SimulationResult:
     """Open-loop simulation.
 
     Parameters
@@ -125,12 +133,15 @@ def simulate(system: DiscreteSystem, inputs: Inputs, x0: np.ndarray, t_end: floa
         Number of points of the fine grid for the continuous profiles.
     signals : dict, optional
         Extra time series callables ``f(t) -> values`` to evaluate on the output grid.
+    times : ndarray, optional
+        The output times instead of the uniform grid of ``dt_out``, h: strictly increasing, from 0 to
+        ``t_end`` (a plant log's rows).
 
     Returns
     -------
     SimulationResult
     """
-    t_out = output_times(t_end, dt_out)
+    t_out = output_times(t_end, dt_out) if times is None else _checked_times(times, t_end)
     meth = _choose_method(system, method)
     if rtol is None:
         rtol = LSODA_RTOL if meth == "LSODA" else DEFAULT_RTOL
