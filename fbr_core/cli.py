@@ -16,7 +16,9 @@ import warnings
 
 import numpy as np
 
+from fbr_core.cli_data import add_data_arguments, add_fit_parser, cmd_fit, log_of
 from fbr_core.control.base import CONTROLLERS
+from fbr_core.data.driven import run_on_log
 from fbr_core.errors import InputError, SimulationError, SteadyStateError
 from fbr_core.experiment.runner import run, spectrum_of
 from fbr_core.experiment.scenarios import SCENARIOS, scenario_settings
@@ -161,10 +163,11 @@ def _cmd_simulate(args):
     if args.repeat < 1 or args.repeat > 10000:
         raise InputError("--repeat", args.repeat, "an integer from 1 to 10000")
     _check_out(args.out)
+    log = log_of(args) if args.data else None
     times = []
     for _ in range(args.repeat):
         t0 = time.perf_counter()
-        res = run(s)
+        res = run(s) if log is None else run_on_log(s, log, args.interp).result
         times.append(time.perf_counter() - t0)
     if not res.is_finite():
         raise SimulationError(f"{res.label}: the solution is not finite; choose a stable discretisation")
@@ -499,6 +502,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_settings_arguments(s, "a named experiment")
     s.add_argument("--out", default="-", help="output file (.csv or .json) or - for CSV on stdout")
     s.add_argument("--repeat", type=int, default=1, help="run N times (timing); writes the last")
+    add_data_arguments(s)
     s.set_defaults(func=_cmd_simulate)
 
     sp_ = sub.add_parser("spectrum", help="stability of the discretised system at its steady state", **keys)
@@ -528,6 +532,7 @@ def _parser() -> argparse.ArgumentParser:
     rp.set_defaults(func=_cmd_reproduce)
     _add_sweep_parser(sub, keys)
     _add_tune_parser(sub, keys)
+    add_fit_parser(sub, keys, _add_settings_arguments, run=lambda args: cmd_fit(args, _settings, _bar))
     return p
 
 
@@ -568,8 +573,8 @@ def main(argv=None) -> int:
         return EXIT_NUMERICAL
     except BrokenPipeError:
         return EXIT_OK
-    except KeyboardInterrupt:
-        print("fbr: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        print(str(exc) or "fbr: interrupted", file=sys.stderr)
         return 130
     except Exception as exc:  # the promise is: never a traceback
         print(f"fbr: internal error ({type(exc).__name__}): {_one_line(exc)}", file=sys.stderr)

@@ -371,6 +371,9 @@ def parse_assignment(text: str) -> tuple[str, str]:
 def settings_from_json(text: str, base: Settings | None = None, source: str | None = None) -> Settings:
     """Settings from JSON text (an object of key -> value); malformed JSON names its line and column.
 
+    A fit's JSON report (``fbr fit --json``: an object with ``estimates`` and ``settings``) gives its
+    ``settings``, the start settings with the estimates.
+
     ``source`` (e.g. the file name) is what the error message quotes; by default the text's start.
     """
     shown = source if source is not None else text[:40]
@@ -386,4 +389,6 @@ def settings_from_json(text: str, base: Settings | None = None, source: str | No
         raise InputError("settings", shown, f"valid JSON with numbers of sensible size ({exc})") from None
     if not isinstance(data, dict):
         raise InputError("settings", shown, f"a JSON object of KEY: VALUE pairs, not a {type(data).__name__}")
+    if isinstance(data.get("settings"), dict) and "estimates" in data:  # a fit's report: its fitted settings
+        data = data["settings"]
     return Settings.from_mapping(data, base)
