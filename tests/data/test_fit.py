@@ -162,7 +162,11 @@ def test_fbr_fit_json_has_the_report_keys_and_its_settings_load(log_file, tmp_pa
     s = settings_from_json(out.read_text())
     assert s.kd == pytest.approx(report["estimates"]["kd"])
     assert s.method == Settings().method  # the fitted bed on the user's discretisation, not the fit's
-    for command in (["simulate", "--out", str(tmp_path / "run.csv")], ["spectrum"]):
+    for command in (["simulate", "--out", str(tmp_path / "run.csv")], ["spectrum"],
+                    ["sweep", "--scenario", "fig5", "--vary", "lam=1,2", "--out", str(tmp_path / "sweep.csv"),
+                     "--workers", "1", "--quiet"],
+                    ["tune", "--scenario", "fig5", "--controller", "pi", "--grid", "2", "--refine", "0",
+                     "--workers", "1", "--quiet"]):
         code, _, err = cli(*command, "--settings", str(out))
         assert code == 0, (command, err)
 
