@@ -33,6 +33,7 @@ from fbr_core.studies.reproduce import STAGES as REPRODUCE_STAGES
 from fbr_core.studies.reproduce import reproduce
 from fbr_core.studies.sweep import (
     DEFAULT_MEASURES,
+    check_grid,
     OUT_FORMATS,
     cell_measures,
     parse_spec,
@@ -391,7 +392,7 @@ def _cmd_sweep(args):
 
 
 def _cmd_tune(args):
-    from fbr_core.studies.tune import tune
+    from fbr_core.studies.tune import MAX_TUNE_POINTS, tune
 
     s = _settings(args)
     axes = _vary_axes(args) if args.vary else None
@@ -399,6 +400,8 @@ def _cmd_tune(args):
         raise InputError("--grid", args.grid, "an integer from 2 to 40")
     if args.refine < 0 or args.refine > 500:
         raise InputError("--refine", args.refine, "an integer from 0 to 500")
+    if axes:
+        check_grid(axes, MAX_TUNE_POINTS)  # before the bar: a refusal is the one line printed
     bar = _bar(args, None, "fbr tune", "run")
     try:
         result = tune(s, controller=args.controller, vary=axes, n=args.grid, refine=args.refine,

@@ -43,7 +43,7 @@ from fbr_core.studies.evaluate import MEASURES, STATUSES, Study
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["Axis", "parse_spec", "points_of", "sweep", "sweep_measures", "point_key", "read_rows", "write_rows",
+__all__ = ["Axis", "parse_spec", "check_grid", "MAX_POINTS", "points_of", "sweep", "sweep_measures", "point_key", "read_rows", "write_rows",
            "connect", "cell_measures", "write_plot", "DERIVED", "DEFAULT_MEASURES", "OUT_FORMATS"]
 
 #: measures whose value is an object, not a table cell
@@ -156,7 +156,29 @@ def _check_log(key: str, spec: str, log: bool, lo: float, hi: float) -> None:
         raise InputError(key, spec, "a, b > 0 for a logarithmic range")
 
 
-def points_of(axes: Sequence[Axis], samples: int | None = None, seed: int = 0) -> list[dict]:
+#: points a sweep's grid may have (as many as ``--samples`` may draw)
+MAX_POINTS = 1_000_000
+
+
+def check_grid(axes: Sequence[Axis], limit: int = MAX_POINTS, flag: str = "--vary") -> int:
+    """The number of points of the full grid of ``axes``, counted before any is built; InputError above ``limit``.
+
+    The message names every axis with its length and the longest one's key, with a length that fits.
+    """
+    n = math.prod(len(a.values) for a in axes)
+    if n > limit:
+        longest = max(axes, key=lambda a: len(a.values))
+        rest = n // len(longest.values)
+        shape = " x ".join(f"{a.key} ({len(a.values)} values)" for a in axes)
+        if rest <= limit:
+            fix = f"fewer values of {longest.key}, at most {limit // rest} with the other axes as they are"
+        else:
+            fix = f"fewer values on every axis, at most {math.floor(limit ** (1 / len(axes)))} each"
+        raise InputError(flag, shape, f"a grid of at most {limit} points (this one has {n:.4g}): {fix}")
+    return n
+
+
+def points_of(axes: Sequence[Axis], samples: int | None = None, seed: int = 0, limit: int = MAX_POINTS) -> list[dict]:
     """The points of a sweep: the full grid of ``axes`` (last axis fastest) or ``samples`` seeded draws.
 
     Parameters
@@ -166,8 +188,11 @@ def points_of(axes: Sequence[Axis], samples: int | None = None, seed: int = 0) -
         Number of draws; each sampled axis is uniform (log-uniform) on [lo, hi].
     seed : int
         Seed of :func:`numpy.random.default_rng` (same seed, same points).
+    limit : int
+        Points the grid may have (:func:`check_grid`, refused before it is built).
     """
     if samples is None:
+        check_grid(axes, limit)
         return [dict(zip([a.key for a in axes], combo)) for combo in itertools.product(*[a.values for a in axes])]
     rng = np.random.default_rng(seed)
     columns = {}
@@ -446,7 +471,10 @@ def _dispatch(study, points, todo, workers, scheduler, chunk, timeout, on_rows) 
         workers = (os.cpu_count() or 1) if workers is None else workers
         if not isinstance(workers, int) or workers < 1:
             raise InputError("--workers", workers, "an integer >= 1")
-        _run_local(study, points, _chunks(todo, workers, chunk), workers, on_rows)
+        workers = min(workers, os.cpu_count() or 1)  # more processes than cores only share them
+        chunks = _chunks(todo, workers, chunk)
+        workers = min(workers, len(chunks))  # a process with no chunk to compute is not started
+        _run_local(study, points, chunks, workers, on_rows)
         return
     client = connect(scheduler, timeout) if isinstance(scheduler, str) else scheduler
     try:

@@ -37,12 +37,14 @@ from fbr_core.experiment.response import closed_loop_unstable_of
 from fbr_core.experiment.settings import FIELDS, Settings
 from fbr_core.experiment.verdicts import after_disturbance
 from fbr_core.studies.evaluate import FAILURES
-from fbr_core.studies.sweep import Axis, parse_spec, points_of, sweep
+from fbr_core.studies.sweep import Axis, check_grid, parse_spec, points_of, sweep
 
-__all__ = ["TuneResult", "tune", "default_axes", "MAX_TUNED_KEYS"]
+__all__ = ["TuneResult", "tune", "default_axes", "MAX_TUNED_KEYS", "MAX_TUNE_POINTS"]
 
 #: a controller with more tunable fields than this needs the keys named (``vary``)
 MAX_TUNED_KEYS = 3
+#: grid points a tuning may judge (each is a closed-loop stability verdict on plant and model, milliseconds)
+MAX_TUNE_POINTS = 4096
 
 _MEASURES = ("iae_after", "max_dev_after", "F_tv")
 
@@ -167,7 +169,8 @@ def tune(base: Settings, controller: str | None = None, vary=None, n: int = 8, r
         axes = [x if isinstance(x, Axis) else parse_spec(*x) for x in items]
     else:
         axes = default_axes(name, n)
-    grid = points_of(axes)
+    check_grid(axes, MAX_TUNE_POINTS, "--vary" if vary else "--grid")
+    grid = points_of(axes, limit=MAX_TUNE_POINTS)
     stable = [p for p in grid if _stable_on_both(Settings.from_mapping(p, base=s))]
     table = sweep(s, measures=_MEASURES, points=stable, workers=workers, progress=progress) if stable else None
     best, simulations = _best_row(table), len(stable)
