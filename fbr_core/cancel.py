@@ -11,13 +11,18 @@ attribute look-up and never raises.
 
 from __future__ import annotations
 
+import os
 import threading
+import time
 import weakref
 from contextlib import contextmanager
 
 from fbr_core.errors import Cancelled
 
-__all__ = ["CancelToken", "cancellable", "checkpoint", "cancel_all"]
+__all__ = ["CancelToken", "cancellable", "checkpoint", "cancel_all", "exit_with_parent", "PARENT_POLL"]
+
+#: seconds between a worker process's looks at its parent (:func:`exit_with_parent`)
+PARENT_POLL = 1.0
 
 _local = threading.local()
 _live: "weakref.WeakSet[CancelToken]" = weakref.WeakSet()
@@ -68,3 +73,15 @@ def cancel_all(reason: str = "the server is stopping") -> int:
     for t in tokens:
         t.cancel(reason)
     return len(tokens)
+
+
+def exit_with_parent(parent: int) -> None:
+    """In a pool's worker process: exit within :data:`PARENT_POLL` s once ``parent`` (the process that started
+    the pool) is gone, killed or timed out, instead of computing on for nobody."""
+    def watch():
+        while True:
+            time.sleep(PARENT_POLL)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="fbr-parent-watch", daemon=True).start()

@@ -34,6 +34,8 @@ from fbr_core.studies.reproduce import reproduce
 from fbr_core.studies.sweep import (
     DEFAULT_MEASURES,
     check_grid,
+    check_resume,
+    fingerprint,
     OUT_FORMATS,
     cell_measures,
     parse_spec,
@@ -41,6 +43,7 @@ from fbr_core.studies.sweep import (
     read_rows,
     sweep,
     sweep_measures,
+    write_fingerprint,
     write_plot,
     write_rows,
 )
@@ -373,8 +376,12 @@ def _cmd_sweep(args):
     plotted = args.plot_measure or measures[0]
     if plotted not in measures:
         raise InputError("--plot-measure", plotted, "one of the sweep's measures: " + ", ".join(measures))
-    done = read_rows(args.out) if args.resume else None
     total = len(points_of(axes, args.samples, args.seed))
+    fp = fingerprint(s, [a.key for a in axes], measures)
+    if args.resume:
+        check_resume(args.out, fp)
+    done = read_rows(args.out) if args.resume else None
+    write_fingerprint(args.out, fp)
     progress, checkpoint, close = _sweep_progress(args, total)
     try:
         table = sweep(s, axes, measures, samples=args.samples, seed=args.seed, workers=args.workers,

@@ -47,6 +47,7 @@ from typing import Callable
 import numpy as np
 from scipy import optimize, stats
 
+from fbr_core.cancel import exit_with_parent
 from fbr_core.data.driven import run_on_log
 from fbr_core.data.log import PlantLog
 from fbr_core.errors import InputError, SimulationError, SteadyStateError
@@ -230,8 +231,9 @@ def _predicted_or_failure(job):
         return exc
 
 
-def _quiet_worker() -> None:
+def _quiet_worker(parent: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C stops the fit in the main process, which ends the pool
+    exit_with_parent(parent)
 
 
 class _Problem:
@@ -344,7 +346,8 @@ def fit(s: Settings, log: PlantLog, keys, *, sigma: dict | None = None, interp: 
         return _fit(s, log, keys, sigma, interp, profile, progress, None)
     # fork is safe (and starts at once) from a single thread; a threaded caller gets a fresh interpreter
     context = multiprocessing.get_context("fork" if threading.active_count() == 1 else "forkserver")
-    with ProcessPoolExecutor(min(workers, len(keys)), mp_context=context, initializer=_quiet_worker) as pool:
+    with ProcessPoolExecutor(min(workers, len(keys)), mp_context=context, initializer=_quiet_worker,
+                             initargs=(os.getpid(),)) as pool:
         return _fit(s, log, keys, sigma, interp, profile, progress, pool)
 
 

@@ -24,16 +24,19 @@ between the points of its chunks, so what does not change across points
 from __future__ import annotations
 
 import itertools
+import json
 import math
 import os
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fbr_core.analysis.performance import performance
+from fbr_core.cancel import exit_with_parent
 from fbr_core.errors import InputError
 from fbr_core.experiment.keys import input_keys, model_keys
 from fbr_core.experiment.settings import FIELDS, Settings
@@ -43,8 +46,9 @@ from fbr_core.studies.evaluate import MEASURES, STATUSES, Study
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["Axis", "parse_spec", "check_grid", "MAX_POINTS", "points_of", "sweep", "sweep_measures", "point_key", "read_rows", "write_rows",
-           "connect", "cell_measures", "write_plot", "DERIVED", "DEFAULT_MEASURES", "OUT_FORMATS"]
+__all__ = ["Axis", "parse_spec", "check_grid", "MAX_POINTS", "points_of", "sweep", "sweep_measures", "point_key",
+           "read_rows", "write_rows", "connect", "cell_measures", "write_plot", "fingerprint", "fingerprint_path", "write_fingerprint",
+           "check_resume", "LOST", "DERIVED", "DEFAULT_MEASURES", "OUT_FORMATS"]
 
 #: measures whose value is an object, not a table cell
 _OBJECT_MEASURES = frozenset(("spectrum", "zero_dynamics", "closed_loop", "verdicts", "result", "performance"))
@@ -302,26 +306,57 @@ def _chunks(indices: list[int], workers: int, chunk: int | None) -> list[list[in
     return [indices[i:i + size] for i in range(0, len(indices), size)]
 
 
+#: the start of the message of a row whose worker process died under it (not the point's own failure)
+LOST = "worker lost"
+#: times a chunk whose worker died is run again on its own, before its rows are failed rows
+LOST_RETRIES = 2
+
 def _failed_rows(plan: _Plan, points: list[dict], exc: BaseException) -> list[dict]:
-    message = f"worker lost ({type(exc).__name__}): {exc}"
+    message = f"{LOST} ({type(exc).__name__}): {exc}"
     return [{**p, **{m: None for m in plan.names}, "status": "failed", "message": message} for p in points]
 
 
 def _run_local(study, points, chunks, workers, on_rows):
-    """Evaluate ``chunks`` (lists of indices into ``points``) here or on ``workers`` processes."""
+    """Evaluate ``chunks`` (lists of indices into ``points``) here or on ``workers`` processes.
+
+    A worker that dies (killed, out of memory) breaks the pool and every chunk not yet returned: they go to a
+    fresh pool.  If that one breaks too, the chunks left run one by one, each in a pool of its own, so that the
+    chunk that kills its worker is found; it is tried :data:`LOST_RETRIES` more times, then its rows are failed
+    rows saying the worker was lost.
+    """
     if workers == 1:
         for idx in chunks:
             on_rows(idx, _rows_of(study, [points[i] for i in idx]))
         return
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    pending = [idx for idx, _ in _one_pool(study, points, chunks, workers, on_rows)]
+    if pending:
+        pending = [idx for idx, _ in _one_pool(study, points, pending, workers, on_rows)]
+    for idx in pending:
+        for _ in range(LOST_RETRIES):
+            lost = _one_pool(study, points, [idx], 1, on_rows)
+            if not lost:
+                break
+        else:
+            on_rows(idx, _failed_rows(study, [points[i] for i in idx], lost[0][1]))
+
+
+def _one_pool(study, points, chunks, workers, on_rows) -> list:
+    """Run ``chunks`` on one pool; returns (chunk, exception) of the chunks lost with a worker that died."""
+    lost = []
+    with ProcessPoolExecutor(max_workers=min(workers, len(chunks)), initializer=exit_with_parent,
+                             initargs=(os.getpid(),)) as pool:
         futures = {pool.submit(_rows_of, study, [points[i] for i in idx]): idx for idx in chunks}
         for fut in as_completed(futures):
             idx = futures[fut]
             try:
                 rows = fut.result()
-            except Exception as exc:  # a crashed worker process: its points are failed rows
+            except BrokenProcessPool as exc:  # a worker died: this chunk goes to a fresh pool
+                lost.append((idx, exc))
+                continue
+            except Exception as exc:  # the chunk could not be sent or returned: its points are failed rows
                 rows = _failed_rows(study, [points[i] for i in idx], exc)
             on_rows(idx, rows)
+    return lost
 
 
 def connect(address: str, timeout: float = 10.0):
@@ -498,6 +533,8 @@ def _fill_done(rows: list, points: list[dict], columns: list[str], done) -> None
     keys = list(points[0]) if points else []
     have = {}
     for rec in done.to_dict("records"):
+        if str(rec.get("message") or "").startswith(LOST):
+            continue  # lost with its worker, not the point's own failure: computed again
         if rec.get("status") in STATUSES:
             have[point_key(rec, keys)] = {k: (None if _missing(v) else v) for k, v in rec.items()}
     for i, p in enumerate(points):
@@ -523,6 +560,54 @@ def write_rows(table: pd.DataFrame, path: str) -> None:
     else:
         raise InputError("--out", path, "a path ending in " + ", ".join(OUT_FORMATS))
     os.replace(tmp, path)
+
+
+def fingerprint(base: Settings, keys: Sequence[str], measures: Sequence[str]) -> dict:
+    """What a sweep's rows depend on besides their points: the base settings (the varied keys left out), the
+    varied keys, the measures and the version of fbr."""
+    from fbr_core import __version__
+
+    return {"base": {k: v for k, v in base.to_dict().items() if k not in set(keys)}, "varied": list(keys),
+            "measures": list(measures), "version": __version__}
+
+
+def fingerprint_path(path: str) -> str:
+    """The file beside a sweep's ``--out`` that holds its :func:`fingerprint`."""
+    return path + ".fbr.json"
+
+
+def write_fingerprint(path: str, fp: dict) -> None:
+    """Write ``fp`` beside ``path`` (atomically)."""
+    tmp = f"{fingerprint_path(path)}.part{os.getpid()}"
+    with open(tmp, "w", encoding="utf-8") as fh:
+        json.dump(fp, fh, indent=1, sort_keys=True)
+    os.replace(tmp, fingerprint_path(path))
+
+
+def check_resume(path: str, fp: dict) -> None:
+    """Refuse to resume ``path`` unless it was computed with the same :func:`fingerprint` (one line naming what
+    differs); a sweep file that does not exist yet is a fresh start."""
+    side = fingerprint_path(path)
+    if not os.path.exists(path) and not os.path.exists(side):
+        return
+    try:
+        with open(side, encoding="utf-8") as fh:
+            old = json.load(fh)
+    except (OSError, ValueError):
+        raise InputError("--resume", path, f"a sweep file with its fingerprint beside it ({side} is missing or "
+                         "unreadable, so what its rows were computed with is unknown); run without --resume") from None
+    diffs = []
+    for key in ("varied", "measures", "version"):
+        if old.get(key) != fp[key]:
+            diffs.append(f"{key} {old.get(key)} (now {fp[key]})")
+    was, now = old.get("base", {}), fp["base"]
+    for k in sorted(set(was) | set(now)):
+        if was.get(k) != now.get(k):
+            diffs.append(f"{k}={was.get(k)!r} (now {now.get(k)!r})")
+    if diffs:
+        shown = "; ".join(diffs[:4]) + (f"; and {len(diffs) - 4} more" if len(diffs) > 4 else "")
+        raise InputError("--resume", path, f"the same sweep, but its rows were computed with {shown}: run "
+                         "without --resume, or with another --out")
 
 
 def read_rows(path: str) -> pd.DataFrame:
