@@ -22,6 +22,7 @@ from app.session import DashboardState
 from app.shims import PromptFloatSlider, PromptIntSlider
 from app.stages import peclet_note
 from app.styles import ALERT_CSS, PECLET_CSS
+from fbr_core.errors import SteadyStateError
 from fbr_core.experiment.build import preset_of, steady_profile_of
 from fbr_core.experiment.scenarios import SCENARIOS
 
@@ -161,9 +162,20 @@ class Sidebar(pn.viewable.Viewer):
         if key == "S_star1" and s.S_star0 is not None:
             return s.S_star0
         if key in ("S_star0", "S_star1"):  # the outlet of the steady state at F0 and Sin0
-            _, xi2 = steady_profile_of(s, [s.H])
-            return float(xi2[0, -1])
+            return self._steady_outlet(s, CONTROLS[key][0])
         return CONTROLS[key][0]
+
+    @staticmethod
+    def _steady_outlet(s, otherwise: float) -> float:
+        """The steady outlet at F0 and Sin0, g/l: the dispersive one, else the plug-flow one (they differ by about
+        1/Pe where the first cannot be found, Pe above 1e5), else ``otherwise``; never a failure of the page."""
+        for Dax in (s.Dax, 0.0):
+            try:
+                _, xi2 = steady_profile_of(s, [s.H], Dax=Dax)
+                return float(xi2[0, -1])
+            except (SteadyStateError, ValueError, FloatingPointError):
+                continue
+        return otherwise
 
     def _shown(self, key) -> bool:
         """Whether ``key``'s control shows: a model preset's field only while that preset is selected."""

@@ -75,3 +75,17 @@ def test_without_the_registration_the_page_has_the_views_of_the_package():
 def test_a_view_name_is_registered_once():
     with pytest.raises(ValueError, match="already registered"):
         VIEWS.register(ViewSpec("map", OutletView))
+
+
+@pytest.mark.parametrize("query", [
+    {"scenario": "fig3", "method": "upwind2", "N": "200", "Dax": "1e-12"},
+    {"scenario": "fig3", "init": "exact", "method": "upwind2", "N": "100", "Dax": "1e-9"},
+])
+def test_a_steady_state_that_cannot_be_found_never_keeps_the_page_from_building(query):
+    # the setpoint's automatic value is the steady outlet; at Pe = 1e11 the dispersive profile is not found
+    d = page.Dashboard(query=query)
+    assert d.sidebar.controls["S_star1"].value > 0
+    if query.get("init") == "exact":
+        assert "No steady state to start from" in d.messages.message.object
+    else:
+        assert d.state.result is not None and np.isfinite(d.state.result.S_out).all()
