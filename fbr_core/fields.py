@@ -103,6 +103,8 @@ class FieldSpec:
             if len(text) > MAX_NUMBER_TEXT:
                 raise InputError(self.key, text[:20] + "...", f"{self.allowed()}, written in at most "
                                  f"{MAX_NUMBER_TEXT} characters")
+            if not text.isascii():  # float() reads other scripts' digits (٣ is 3); the fields are written in ASCII
+                raise InputError(self.key, value, f"{self.allowed()}, written with the digits 0-9")
             try:
                 num = float(text)
             except ValueError:

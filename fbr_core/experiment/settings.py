@@ -368,6 +368,22 @@ def parse_assignment(text: str) -> tuple[str, str]:
     return key, value.strip()
 
 
+class _DuplicateKey(ValueError):
+    def __init__(self, key: str):
+        super().__init__(key)
+        self.key = key
+
+
+def _unique_keys(pairs) -> dict:
+    """A JSON object's pairs as a dict; a key given twice (JSON takes the last silently) raises."""
+    out = {}
+    for key, value in pairs:
+        if key in out:
+            raise _DuplicateKey(key)
+        out[key] = value
+    return out
+
+
 def settings_from_json(text: str, base: Settings | None = None, source: str | None = None) -> Settings:
     """Settings from JSON text (an object of key -> value); malformed JSON names its line and column.
 
@@ -378,7 +394,10 @@ def settings_from_json(text: str, base: Settings | None = None, source: str | No
     """
     shown = source if source is not None else text[:40]
     try:
-        data = json.loads(text)
+        data = json.loads(text, object_pairs_hook=_unique_keys)
+    except _DuplicateKey as exc:
+        raise InputError("settings", shown, f"a JSON object with each key once ({exc.key!r} is given twice)") \
+            from None
     except json.JSONDecodeError as exc:
         raise InputError("settings", shown, f"valid JSON (error at line {exc.lineno}, column {exc.colno}: "
                          f"{exc.msg})") from None

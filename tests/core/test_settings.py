@@ -77,3 +77,15 @@ def test_plant_as_model_puts_the_plant_scheme_its_fields_and_its_dispersion_in_t
     up = plant_as_model(replace(s, plant="upwind2", plant_N=400, plant_Dax=0.05, N=20))
     assert (up.method, up.N, up.Dax) == ("upwind2", 400, 0.05)
     assert (up.p, up.alpha, up.beta) == (s.p, s.alpha, s.beta)  # the model's own fields stay (unused)
+
+
+@pytest.mark.parametrize("text", ["٣", "१.५", "１．５", "3\u0663"])
+def test_a_number_in_other_digits_is_refused_naming_the_digits(text):
+    with pytest.raises(InputError, match="written with the digits 0-9"):
+        Settings.from_mapping({"lam": text})
+
+
+def test_a_settings_file_with_a_key_given_twice_is_refused():
+    with pytest.raises(InputError, match=r"each key once \('p' is given twice\)"):
+        settings_from_json('{"p": 4, "alpha": 1, "p": 6}')
+    assert settings_from_json('{"p": 6, "alpha": 1}').p == 6
