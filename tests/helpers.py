@@ -9,7 +9,7 @@
   ``DiscreteSystem.rhs`` alone, so it is a second computation of what those give.
 * The command line: :func:`fbr` (a child process), :func:`cli` (in this process), :func:`cli_error` (the one
   line a refused ``fbr simulate`` prints).
-* Processes: :func:`grandchildren` (from /proc).
+* Processes: :func:`children` and :func:`grandchildren` (from /proc).
 """
 
 import contextlib
@@ -154,8 +154,8 @@ def cli_error(*argv) -> str:
 
 # ---------------------------------------------------------------- processes
 
-def grandchildren(pid):
-    """Process ids two levels below ``pid`` (/proc): the children the fork server forked."""
+def _parents() -> dict:
+    """pid -> parent pid of every process (/proc)."""
     parents = {}
     for d in Path("/proc").iterdir():
         if d.name.isdigit():
@@ -163,5 +163,16 @@ def grandchildren(pid):
                 parents[int(d.name)] = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
             except (OSError, ValueError, IndexError):
                 pass
+    return parents
+
+
+def children(pid):
+    """Process ids one level below ``pid`` (/proc): e.g. a pool's workers."""
+    return [c for c, pp in _parents().items() if pp == pid]
+
+
+def grandchildren(pid):
+    """Process ids two levels below ``pid`` (/proc): the children the fork server forked."""
+    parents = _parents()
     kids = {c for c, pp in parents.items() if pp == pid}
     return [c for c, pp in parents.items() if pp in kids]

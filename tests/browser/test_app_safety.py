@@ -25,7 +25,7 @@ from playwright.sync_api import TimeoutError as PlaywrightTimeout
 from fbr_core.experiment.scenarios import SCENARIOS
 from fbr_core.experiment.settings import settings_from_json
 from tests.browser.served import RENDERED, Session, served_app, stop
-from tests.helpers import DIGITS, cli_error, grandchildren
+from tests.helpers import DIGITS, children, cli_error, grandchildren
 
 pytestmark = pytest.mark.browser
 
@@ -279,19 +279,7 @@ def _ticks(pid) -> int:
 
 def _tree_cpu(pid) -> int:
     """Ticks of the server, its children (the fork server) and grandchildren (the computations)."""
-    return _ticks(pid) + sum(_ticks(c) for c in _children_of(pid)) + sum(_ticks(g) for g in grandchildren(pid))
-
-
-def _children_of(pid):
-    out = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                if int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
-                    out.append(int(d.name))
-            except (OSError, ValueError, IndexError):
-                pass
-    return out
+    return _ticks(pid) + sum(_ticks(c) for c in children(pid)) + sum(_ticks(g) for g in grandchildren(pid))
 
 
 def _cpu_share(pid, seconds=1.0) -> float:

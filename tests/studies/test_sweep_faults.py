@@ -2,7 +2,6 @@
 a killed parent.
 """
 
-import json
 import os
 import signal
 import subprocess
@@ -13,11 +12,10 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-import fbr_core.studies.sweep as sweep_module
 from fbr_core.experiment.scenarios import scenario_settings
 from fbr_core.studies.evaluate import MEASURES, Measure
 from fbr_core.studies.sweep import LOST, fingerprint_path, parse_spec, sweep
-from tests.helpers import cli
+from tests.helpers import children, cli
 
 ARGS = ["sweep", "--scenario", "fig5", "--vary", "lam=0.5:5:3", "--measures", "S_out_final,iae_after", "--quiet"]
 
@@ -105,18 +103,6 @@ def test_a_point_that_always_kills_its_worker_is_a_failed_row_the_others_are_kep
     assert table.loc[4, "message"].startswith(LOST)
 
 
-def _children(pid: int) -> list[int]:
-    out = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                if int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
-                    out.append(int(d.name))
-            except (OSError, ValueError, IndexError):
-                pass
-    return out
-
-
 def test_workers_exit_within_seconds_of_their_parents_death(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "fbr_core.cli", "sweep", "--scenario", "fig5", "--vary",
                              "p=3:6:4", "--vary", "lam=0.5:5:50", "--measures", "iae_after", "--workers", "2",
@@ -125,7 +111,7 @@ def test_workers_exit_within_seconds_of_their_parents_death(tmp_path):
     workers = []
     while time.monotonic() < deadline and len(workers) < 2:
         time.sleep(0.2)
-        workers = _children(proc.pid)
+        workers = children(proc.pid)
     assert len(workers) >= 2, "the sweep started no workers"
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
