@@ -479,6 +479,8 @@ def _keys_help() -> str:
         if f.key in preset_keys:
             continue
         word = f"{f.key}={'|'.join(f.choices)}" if f.kind == "choice" else f.key
+        if f.key == "model":
+            word += "|file:PATH (a model file, e.g. models/tfbbr.toml; its parameters become keys)"
         groups.setdefault(canonical.get(f.group.lower(), f.group or "Other"), []).append(word)
     lines = [f"  {g}: {' '.join(words)}" for g, words in groups.items()]
     lines += [f"  model={spec.name}: {' '.join(spec.keys)}" for spec in MODELS.values()]

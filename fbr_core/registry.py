@@ -24,10 +24,13 @@ class Registry(Generic[T]):
     ----------
     kind : str
         What the entries are ("scheme", "controller", "model"), used in messages.
+    reference_prefix : str or None
+        Names may also be ``PREFIX...`` (a model file registers under ``file:PATH``).
     """
 
-    def __init__(self, kind: str):
+    def __init__(self, kind: str, reference_prefix: str | None = None):
         self.kind = kind
+        self.reference_prefix = reference_prefix
         self._items: dict[str, T] = {}
         self._origins: dict[str, str] = {}
         self._listeners: list[Callable[[], None]] = []
@@ -35,7 +38,9 @@ class Registry(Generic[T]):
     def register(self, spec: T, *, replace: bool = False) -> T:
         """Add ``spec`` (which has a ``name``); a second spec of the same name needs ``replace=True``."""
         name = spec.name
-        if not isinstance(name, str) or not name.isidentifier():
+        reference = isinstance(name, str) and self.reference_prefix is not None and name.startswith(
+            self.reference_prefix)
+        if not isinstance(name, str) or not (name.isidentifier() or reference):
             raise ValueError(f"a {self.kind} name must be an identifier-like word, got {name!r}")
         if name in self._items and not replace:
             raise ValueError(f"a {self.kind} named {name!r} is already registered")

@@ -28,10 +28,11 @@ from fbr_core.control.base import CONTROLLERS
 from fbr_core.errors import InputError
 from fbr_core.fields import FieldSpec, choice, integer, number, optional_number
 from fbr_core.model.base import MODELS
+from fbr_core.model.files import is_file_reference, load_model
 from fbr_core.spatial.base import SCHEMES, dispersion_operator
 
 __all__ = ["InputError", "Settings", "FIELDS", "FieldSpec", "spec_of", "parse_assignment", "settings_from_json",
-           "PLANT_PREFIX", "GROUP_ORDER", "INPUT_FIELDS", "LOOP_FIELDS", "MAX_SAMPLES"]
+           "PLANT_PREFIX", "GROUP_ORDER", "model_spec", "INPUT_FIELDS", "LOOP_FIELDS", "MAX_SAMPLES"]
 
 #: the prefix of the plant's twin of a scheme field (``plant_N`` for ``N``)
 PLANT_PREFIX = "plant_"
@@ -98,6 +99,26 @@ def _merge(out: dict, specs) -> None:
         out[f.key] = f
 
 
+def _merge_model_fields(out: dict) -> None:
+    """Add every model's parameters; two models may declare one key differently (each reads its own spec)."""
+    taken = set(out)
+    for spec in MODELS.values():
+        for f in spec.fields:
+            if f.key in taken and out[f.key] != f:
+                raise ValueError(f"the setting {f.key!r} is declared twice with different specs: {out[f.key]} and {f}")
+            out.setdefault(f.key, f)
+
+
+def model_spec(model: str, key: str) -> FieldSpec:
+    """The field ``key`` as model ``model`` reads it (its own parameter spec, or the common one)."""
+    for f in MODELS[model].fields:
+        if f.key == key:
+            return f
+    spec = FIELDS.spec(key)
+    default = MODELS[model].defaults.get(key)
+    return spec if default is None else dataclasses.replace(spec, default=default)
+
+
 def _scheme_fields(plant: bool) -> list:
     out: dict = {}
     for spec in SCHEMES.values():
@@ -116,9 +137,9 @@ def _scheme_fields(plant: bool) -> list:
 def _compose() -> tuple[FieldSpec, ...]:
     """Every setting, in display order, from the core fields and the registries."""
     out: dict = {}
-    _merge(out, [choice("model", "digester", MODELS.names(), "reaction network preset", group="Model"), *_BED])
-    for spec in MODELS.values():
-        _merge(out, spec.fields)
+    _merge(out, [choice("model", "digester", MODELS.names(), "reaction network: a preset, or file:PATH of a model "
+                        "file", group="Model"), *_BED])
+    _merge_model_fields(out)
     _merge(out, [choice("method", "collocation", SCHEMES.names(), "spatial discretisation", group="Discretisation")])
     _merge(out, _scheme_fields(plant=False))
     _merge(out, [_INIT, *_INPUTS, *_RUN])
@@ -210,13 +231,16 @@ class Settings:
     __dataclass_fields__: dict = {}
 
     def __init__(self, **values):
+        model = _resolve_model(values.get("model", FIELDS.spec("model").default))
         unknown = [k for k in values if not FIELDS.has(k)]
         if unknown:
             raise InputError(str(unknown[0]), values[unknown[0]], "unknown key; the keys are "
                              + " ".join(sorted(FIELDS.keys(), key=str.lower)))
         d = self.__dict__
+        own = _own_specs(model)
         for f in FIELDS:
-            d[f.key] = f.coerce(values[f.key]) if f.key in values else f.default
+            spec = own.get(f.key, f)
+            d[f.key] = spec.coerce(values[f.key]) if f.key in values else spec.default
         _check_rules(self)
 
     def __getattr__(self, key: str) -> Any:
@@ -252,8 +276,20 @@ class Settings:
 
     @classmethod
     def from_mapping(cls, values: dict, base: "Settings | None" = None) -> "Settings":
-        """Settings from a mapping of key -> value (strings are parsed); unknown keys are refused."""
-        merged = (base or cls()).to_dict()
+        """Settings from a mapping of key -> value (strings are parsed); unknown keys are refused.
+
+        When ``values`` change the model, the keys ``base`` left at its model's defaults take the new
+        model's defaults (a model file's parameters and bed).
+        """
+        base = base or cls()
+        merged = base.to_dict()
+        if "model" in values:
+            new_model = _resolve_model(values["model"])
+            if new_model != base.model:
+                old = _own_specs(base.model)
+                for key in {*old, *_own_specs(new_model)} - set(values):
+                    if key in merged and merged[key] == old.get(key, FIELDS.spec(key)).default:
+                        del merged[key]
         for key in values:
             if not FIELDS.has(key):
                 raise InputError(str(key), values[key], "unknown key; the keys are "
@@ -267,6 +303,24 @@ class Settings:
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=1)
+
+
+def _resolve_model(value):
+    """The ``model`` value, a model file loaded and registered first (``file:PATH``); other values as given."""
+    if is_file_reference(value):
+        load_model(value)
+    return value
+
+
+def _own_specs(model) -> dict:
+    """key -> spec of the fields model ``model`` reads its own way: its parameters and its changed defaults."""
+    spec = MODELS.get(model) if isinstance(model, str) else None
+    if spec is None:
+        return {}
+    own = {f.key: f for f in spec.fields}
+    for key, value in spec.defaults.items():
+        own.setdefault(key, dataclasses.replace(FIELDS.spec(key), default=value))
+    return own
 
 
 def _from_dict(values: dict) -> Settings:

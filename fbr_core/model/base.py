@@ -23,7 +23,7 @@ What the rest of fbr reads of a preset object (rule by rule):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Protocol, runtime_checkable
 
 from fbr_core.fields import FieldSpec
@@ -66,6 +66,9 @@ class ModelSpec:
     rules : callable or None
         ``rules(params)`` raises :class:`~fbr_core.errors.InputError` for values
         that are each in range but not together (mumax must exceed kd).
+    defaults : mapping
+        Settings outside ``fields`` whose default this model changes (a model
+        file's bed: ``A``, ``H``), key -> value.
     """
 
     name: str
@@ -73,6 +76,7 @@ class ModelSpec:
     fields: tuple[FieldSpec, ...]
     build: Callable[[Mapping, float, float], Any]
     rules: Callable[[Mapping], None] | None = None
+    defaults: Mapping = field(default_factory=dict)
 
     @property
     def keys(self) -> tuple[str, ...]:
@@ -84,4 +88,4 @@ class ModelSpec:
 
 
 #: every registered model preset, by name
-MODELS: Registry[ModelSpec] = Registry("model")
+MODELS: Registry[ModelSpec] = Registry("model", reference_prefix="file:")
