@@ -17,6 +17,7 @@ import warnings
 import numpy as np
 
 from fbr_core.cli_data import add_data_arguments, add_fit_parser, cmd_fit, log_of
+from fbr_core.cli_model import add_model_parser
 from fbr_core.control.base import CONTROLLERS
 from fbr_core.data.driven import run_on_log
 from fbr_core.errors import InputError, SimulationError, SteadyStateError
@@ -25,6 +26,7 @@ from fbr_core.experiment.scenarios import SCENARIOS, scenario_settings
 from fbr_core.experiment.settings import FIELDS, GROUP_ORDER, Settings, parse_assignment, settings_from_json, spec_of
 from fbr_core.experiment.verdicts import assess
 from fbr_core.model.base import MODELS
+from fbr_core.model.files import loaded_model
 from fbr_core.plugins import load_plugins
 from fbr_core.spatial.base import SCHEMES
 from fbr_core.spatial.collocation import Collocation, ElementCollocation
@@ -73,7 +75,11 @@ def _settings(args):
         base = Settings()
     if getattr(args, "settings", None):
         base = settings_from_json(_read_settings_file(args.settings), base, source=args.settings)
-    return Settings.from_mapping(overrides, base) if overrides else base
+    s = Settings.from_mapping(overrides, base) if overrides else base
+    model = loaded_model(s.model)
+    for warning in model.warnings if model is not None else ():
+        print(f"fbr: warning: {model.reference}: {warning}", file=sys.stderr)
+    return s
 
 
 #: largest settings file read, bytes
@@ -545,6 +551,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_sweep_parser(sub, keys)
     _add_tune_parser(sub, keys)
     add_fit_parser(sub, keys, _add_settings_arguments, run=lambda args: cmd_fit(args, _settings, _bar))
+    add_model_parser(sub, keys)
     return p
 
 

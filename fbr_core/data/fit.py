@@ -52,7 +52,7 @@ from fbr_core.data.driven import run_on_log
 from fbr_core.data.log import PlantLog
 from fbr_core.errors import InputError, SimulationError, SteadyStateError
 from fbr_core.experiment.keys import model_keys
-from fbr_core.experiment.settings import Settings, spec_of
+from fbr_core.experiment.settings import Settings, model_spec
 from fbr_core.model.base import MODELS
 
 __all__ = ["FitResult", "fit", "fit_keys", "default_fit_keys", "fit_settings", "FIT_DISCRETISATION", "parse_sigma", "BOUND_FACTOR",
@@ -93,13 +93,13 @@ _FAILED = (SimulationError, SteadyStateError, np.linalg.LinAlgError, FloatingPoi
 
 def fit_keys(s: Settings) -> tuple[str, ...]:
     """The keys a fit may estimate: the numeric settings of the model (``A``, ``H``, ``Dax`` and the preset's)."""
-    return tuple(k for k in model_keys(s) if spec_of(k).kind == "float")
+    return tuple(k for k in model_keys(s) if model_spec(s.model, k).kind == "float")
 
 
 def default_fit_keys(s: Settings) -> tuple[str, ...]:
     """The keys a fit starts with when none are named: the model preset's rate constants (unit 1/h), the
     parameters a bed's log most often corrects; the yields and the bed's geometry are usually known."""
-    return tuple(k for k in MODELS[s.model].keys if spec_of(k).unit == "1/h")
+    return tuple(k for k in MODELS[s.model].keys if model_spec(s.model, k).unit == "1/h")
 
 
 def fit_settings(s: Settings, discretisation: dict | None = None) -> Settings:
@@ -301,7 +301,7 @@ def _check_keys(s: Settings, log: PlantLog, keys) -> tuple:
 def _bounds(s: Settings, keys) -> tuple[np.ndarray, np.ndarray]:
     lo, hi = [], []
     for k in keys:
-        spec, start = spec_of(k), float(getattr(s, k))
+        spec, start = model_spec(s.model, k), float(getattr(s, k))
         a, b = start / BOUND_FACTOR, start * BOUND_FACTOR
         if spec.lo is not None:
             a = max(a, spec.lo * (1 + 1e-12) if spec.lo > 0 else a)

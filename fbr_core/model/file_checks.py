@@ -26,7 +26,7 @@ from fbr_core.model.expressions import FUNCTIONS, Expression, ExpressionError, e
 from fbr_core.model.file_format import FileProblem, ModelText
 from fbr_core.model.units import Dimensioned, UNIT_FUNCTIONS, UnitCheckError, factor, parse_unit, registry, unit_text
 
-__all__ = ["CheckedModel", "check_model", "NUMPY_FUNCTIONS", "SIGN_SAMPLES"]
+__all__ = ["CheckedModel", "check_model", "rate_units", "conserved_quantities", "NUMPY_FUNCTIONS", "SIGN_SAMPLES"]
 
 #: states (and parameter draws) at which every rate's sign is tried
 SIGN_SAMPLES = 2000
@@ -98,6 +98,18 @@ def check_model(m: ModelText) -> CheckedModel:
     _check_units(checked, comps, params)
     _check_balances(checked, comps, params)
     return CheckedModel(**{**checked.__dict__, "warnings": tuple(_sign_warnings(checked, params))})
+
+
+def rate_units(cm: CheckedModel) -> tuple:
+    """The unit of each reaction's rate, as text (``g VSS/l/h``)."""
+    env = _units_env({c.name: c for c in cm.text.components}, {p.name: p for p in cm.text.parameters})
+    return tuple(unit_text(_unit_of(rate, env, f"reactions.{r.name}.rate"))
+                 for r, rate in zip(cm.text.reactions, cm.rates))
+
+
+def conserved_quantities(cm: CheckedModel) -> tuple:
+    """The quantities whose balance every reaction was checked for (those some component declares a content of)."""
+    return tuple(sorted({q for c in cm.text.components for q in c.content}))
 
 
 def _check_names(m: ModelText, comps: dict, params: dict, by_phase: dict) -> None:
@@ -200,7 +212,7 @@ def _content(c, quantity: str) -> float:
 
 def _check_balances(cm: CheckedModel, comps: dict, params: dict) -> None:
     """Each reaction conserves every quantity some component declares a content of (at the parameters' values)."""
-    quantities = sorted({q for c in comps.values() for q in c.content})
+    quantities = conserved_quantities(cm)
     values = {p.name: p.value for p in params.values()}
     for r in cm.text.reactions:
         for q in quantities:

@@ -84,7 +84,8 @@ def unit_text(unit) -> str:
     def joined(parts):
         return " ".join(p for _, p in sorted(parts, key=lambda c: c[0]))  # a currency after its mass unit
     text = joined(top) or "1"
-    for _, part in sorted(bottom, key=lambda c: c[0]):
+    times = ("h", "d", "min", "s")
+    for _, part in sorted(bottom, key=lambda c: (c[0], c[1].split("^")[0] in times)):  # per litre, then per hour
         text += f"/{part}"
     return text
 

@@ -211,7 +211,7 @@ def test_the_base_toy_file_runs(tmp_path):
      "reactions.growth.rate: the units disagree: it adds g^2 COD VSS/l^2 and g COD/l"),
     ('kd = { value = 0.05, unit = "1/h" }', 'kd = { value = 1.2, unit = "1/d" }', "which is 0.0416667 g VSS/l/h"),
     ('k1 = { value = 0.4, unit = "g COD/g VSS" }', 'k1 = { value = 0.4, unit = "" }',
-     "reactions.growth.yields.S: yield x rate is in g VSS/h/l, but S changes in g COD/l/h"),
+     "reactions.growth.yields.S: yield x rate is in g VSS/l/h, but S changes in g COD/l/h"),
     ('unit = "g COD/l"', 'unit = "g bogus/l"', "components.S.unit: the unit 'g bogus/l' cannot be read"),
     ("[reactions.death]", "[reactions.death]\nrate2 = 1", "reactions.death.rate2: unknown key"),
     ("A = 0.02", "A = -1", "bed.A: a number > 0"),
@@ -268,3 +268,29 @@ def test_loading_a_file_registers_its_keys_once():
     Settings(model=DIGESTER)
     Settings(model=DIGESTER)
     assert len(FIELDS) == before or len(FIELDS) == before  # the digester file's keys are the built-in's
+
+
+def test_the_source_units_of_the_tfbbr_are_refused(tmp_path):
+    """The source gives KS in g/l; KS multiplies X beside S, so written so the file does not load."""
+    text = (ROOT / "models" / "tfbbr.toml").read_text()
+    start = text.index("[parameters.KS]")
+    text = text[:start] + text[start:].replace('unit = "g/g"', 'unit = "g/l"', 1)
+    err = _refusal(tmp_path, text)
+    assert "reactions.growth.rate: the units disagree: it adds g^2/l^2 and g/l" in err
+
+
+def test_fbr_model_describes_a_file_and_its_checks():
+    code, out, err = cli("model", str(ROOT / "models" / "digester.toml"))
+    assert code == 0, err
+    assert "reaction growth: mumax * S / (Kc * X + S) * X  [g VSS/l/h]  yields: X 1, S -k1" in out
+    assert "death rate for the observers: kd" in out
+    code, out, _ = cli("model", str(ROOT / "models" / "tfbbr.toml"), "--json")
+    d = __import__("json").loads(out)
+    assert code == 0 and [c["phase"] for c in d["components"]] == ["fixed", "flowing"] and d["warnings"] == []
+
+
+def test_the_cli_prints_a_file_models_warnings(tmp_path):
+    path = tmp_path / "w.toml"
+    path.write_text(BASE.replace('rate = "kd * X"', 'rate = "kd * (X - S / Kc)"'))
+    code, _, err = cli("simulate", "--set", f"model=file:{path}", "--set", "t_end=1", "--out", "/dev/null")
+    assert "fbr: warning:" in err and "reactions.death.rate: negative" in err
