@@ -405,7 +405,7 @@ def _cmd_sweep(args):
 
 
 def _cmd_tune(args):
-    from fbr_core.studies.tune import MAX_TUNE_POINTS, tune
+    from fbr_core.studies.tune import MAX_TUNE_POINTS, check_tuned_keys, tune
 
     s = _settings(args)
     axes = _vary_axes(args) if args.vary else None
@@ -414,11 +414,12 @@ def _cmd_tune(args):
     if args.refine < 0 or args.refine > 500:
         raise InputError("--refine", args.refine, "an integer from 0 to 500")
     if axes:
+        check_tuned_keys(args.controller or s.controller, [a.key for a in axes], args.any_key)
         check_grid(axes, MAX_TUNE_POINTS)  # before the bar: a refusal is the one line printed
     bar = _bar(args, None, "fbr tune", "run")
     try:
         result = tune(s, controller=args.controller, vary=axes, n=args.grid, refine=args.refine,
-                      workers=args.workers, progress=lambda rows: bar.update(len(rows)))
+                      workers=args.workers, progress=lambda rows: bar.update(len(rows)), any_key=args.any_key)
     finally:
         bar.close()
     if result.best is None:
@@ -442,6 +443,8 @@ def _add_tune_parser(sub, keys: dict) -> None:
     tu.add_argument("--controller", help="the controller to tune (default: the settings' controller)")
     tu.add_argument("--vary", action="append", metavar="KEY=SPEC",
                     help="a tuned key and its grid, as for fbr sweep (default: the controller's fields, log-spaced)")
+    tu.add_argument("--any-key", action="store_true",
+                    help="allow --vary to name settings that are not the controller's own (e.g. Ts)")
     tu.add_argument("--grid", type=int, default=8, help="values per key of the default grid (default 8)")
     tu.add_argument("--refine", type=int, default=30,
                     help="closed-loop runs of the Nelder-Mead refinement at most (default 30; 0: the grid only)")

@@ -34,12 +34,12 @@ from scipy.optimize import minimize
 from fbr_core.control.base import CONTROLLERS
 from fbr_core.errors import InputError
 from fbr_core.experiment.response import closed_loop_unstable_of
-from fbr_core.experiment.settings import FIELDS, Settings
+from fbr_core.experiment.settings import FIELDS, Settings, model_spec
 from fbr_core.experiment.verdicts import after_disturbance
 from fbr_core.studies.evaluate import FAILURES
 from fbr_core.studies.sweep import Axis, check_grid, parse_spec, points_of, sweep
 
-__all__ = ["TuneResult", "tune", "default_axes", "MAX_TUNED_KEYS", "MAX_TUNE_POINTS"]
+__all__ = ["check_tuned_keys", "TuneResult", "tune", "default_axes", "MAX_TUNED_KEYS", "MAX_TUNE_POINTS"]
 
 #: a controller with more tunable fields than this needs the keys named (``vary``)
 MAX_TUNED_KEYS = 3
@@ -134,8 +134,18 @@ def _stable_on_both(s: Settings) -> bool:
     return True
 
 
+def check_tuned_keys(controller: str, keys, any_key: bool = False) -> None:
+    """Refuse tuning a key that is not ``controller``'s own (a model's kd, the plant's N) unless ``any_key``."""
+    own = tuple(f.key for f in CONTROLLERS[controller].fields)
+    for key in keys:
+        if key not in own and not any_key:
+            raise InputError("--vary", key, f"a key of the {controller} controller: one of {', '.join(own)} (a "
+                             "tuning adapts the controller to the bed, not the bed to the controller; --any-key "
+                             "tunes another setting, e.g. Ts)")
+
+
 def tune(base: Settings, controller: str | None = None, vary=None, n: int = 8, refine: int = 30,
-         workers: int | None = None, progress=None) -> TuneResult:
+         workers: int | None = None, progress=None, any_key: bool = False) -> TuneResult:
     """Search ``controller``'s keys for the best IAE after the disturbance on ``base``'s plant.
 
     Parameters
@@ -155,6 +165,8 @@ def tune(base: Settings, controller: str | None = None, vary=None, n: int = 8, r
     progress : callable or None
         ``progress(rows)`` as simulations finish (the grid's, see :func:`fbr_core.studies.sweep.sweep`, then
         each of the refinement's).
+    any_key : bool
+        Allow ``vary`` to name keys that are not the controller's own (:func:`check_tuned_keys`).
     """
     t0 = time.perf_counter()
     name = controller or base.controller
@@ -169,6 +181,7 @@ def tune(base: Settings, controller: str | None = None, vary=None, n: int = 8, r
         axes = [x if isinstance(x, Axis) else parse_spec(*x) for x in items]
     else:
         axes = default_axes(name, n)
+    check_tuned_keys(name, [a.key for a in axes], any_key)
     check_grid(axes, MAX_TUNE_POINTS, "--vary" if vary else "--grid")
     grid = points_of(axes, limit=MAX_TUNE_POINTS)
     stable = [p for p in grid if _stable_on_both(Settings.from_mapping(p, base=s))]
@@ -190,6 +203,13 @@ def _best_row(table):
     return None if ok.empty else ok.loc[ok.iae_after.astype(float).idxmin()].to_dict()
 
 
+def _log_bounds(spec) -> tuple:
+    """The logarithms of a field's range, just inside it (open ends), for a search in the logs."""
+    lo = math.log(spec.lo * (1 + 1e-9)) if spec.lo is not None and spec.lo > 0 else -math.inf
+    hi = math.log(spec.hi * (1 - 1e-9)) if spec.hi is not None and spec.hi > 0 else math.inf
+    return lo, hi
+
+
 def _refine(s: Settings, keys: list[str], best: dict, table, budget: int, progress=None):
     """Nelder-Mead in the logs of ``keys`` from ``best``; (best row, simulations, table with the new rows)."""
     import pandas as pd
@@ -198,7 +218,10 @@ def _refine(s: Settings, keys: list[str], best: dict, table, budget: int, progre
 
     def cost(logs):
         point = {k: float(math.exp(v)) for k, v in zip(keys, logs)}
-        trial = Settings.from_mapping(point, base=s)
+        try:
+            trial = Settings.from_mapping(point, base=s)
+        except InputError:  # outside a field's range (an integer key between integers, a rule across keys)
+            return math.inf
         if not _stable_on_both(trial):
             return math.inf
         row = sweep(s, measures=_MEASURES, points=[point], workers=1).iloc[0].to_dict()
@@ -210,7 +233,9 @@ def _refine(s: Settings, keys: list[str], best: dict, table, budget: int, progre
 
     x0 = np.log([float(best[k]) for k in keys])
     simplex = np.vstack([x0] + [x0 + 0.3 * np.eye(len(keys))[i] for i in range(len(keys))])
-    minimize(cost, x0, method="Nelder-Mead",
+    bounds = [_log_bounds(model_spec(s.model, k)) for k in keys]
+    simplex = np.clip(simplex, [b[0] for b in bounds], [b[1] for b in bounds])
+    minimize(cost, x0, method="Nelder-Mead", bounds=bounds,
              options={"maxfev": budget, "initial_simplex": simplex, "xatol": 0.01, "fatol": 1e-6})
     table = pd.concat([table, pd.DataFrame(rows)], ignore_index=True) if rows else table
     return _best_row(table), len(rows), table

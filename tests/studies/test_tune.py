@@ -82,7 +82,7 @@ def test_cli_tune_bad_input_exits_2_with_one_line(capsys, extra, word):
 
 
 def test_no_stable_tuning_exits_3_naming_the_grid(capsys):
-    argv = ["tune", "--scenario", "fig5", "--set", "plant=upwind2", "--set", "plant_N=30", "--set", "Ts=0.5",
+    argv = ["tune", "--scenario", "fig5", "--controller", "pi", "--set", "plant=upwind2", "--set", "plant_N=30", "--set", "Ts=0.5",
             "--vary", "Kp=1:5:2", "--vary", "Ti=0.1,0.2", "--quiet"]
     assert main(argv) == 3
     err = capsys.readouterr().err
@@ -111,3 +111,18 @@ def test_gmv_tunes_with_its_default_grid_and_the_best_is_stable_everywhere():
     assert _stable_everywhere(Settings.from_mapping(found.best, base=base))
     grid = found.table.iloc[: found.stable_points]
     assert found.iae_after == pytest.approx(float(np.nanmin(grid.iae_after.astype(float))))
+
+
+def test_the_refinement_stays_inside_each_fields_range():
+    """A best grid point at the end of a field's range (Ti <= 1e5 h) does not end the tuning with a refusal."""
+    result = tune(BASE, vary={"Kp": "2e-4,4e-4", "Ti": "8e4,9e4"}, refine=8, workers=1)  # exp(0.3) 8e4 > 1e5
+    assert result.best is not None
+    assert float(result.table.Ti.astype(float).max()) <= 1e5
+    assert result.simulations > result.stable_points  # the refinement ran
+
+
+def test_only_the_controllers_own_keys_are_tuned_unless_asked(capsys):
+    with pytest.raises(ValueError, match="a key of the pi controller: one of Kp, Ti"):
+        tune(BASE, vary={"kd": "0.04,0.05"}, refine=0, workers=1)
+    assert main(["tune", "--scenario", "fig5", "--controller", "pi", "--vary", "kd=0.04,0.05"]) == 2
+    assert "--any-key" in capsys.readouterr().err
