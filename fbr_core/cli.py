@@ -36,6 +36,7 @@ from fbr_core.studies.reproduce import reproduce
 from fbr_core.studies.sweep import (
     DEFAULT_MEASURES,
     check_grid,
+    check_scheduler_address,
     check_resume,
     fingerprint,
     OUT_FORMATS,
@@ -151,6 +152,24 @@ def _write(text: str, out: str):
         raise InputError("--out", out, f"a file that can be written ({exc.strerror})") from None
 
 
+def check_writable(flag: str, path: str) -> None:
+    """Refuse, before any computing, a ``path`` that is a directory or a device or cannot be created.
+
+    The file is opened for appending (and removed again when this made it),
+    so a folder that looks writable but is not (``/proc``) is found out now.
+    """
+    if os.path.isdir(path) or (os.path.exists(path) and not os.path.isfile(path)):
+        raise InputError(flag, path, "a regular file (this is a directory or a device)")
+    existed = os.path.exists(path)
+    try:
+        with open(path, "a", encoding="utf-8"):
+            pass
+    except OSError as exc:
+        raise InputError(flag, path, f"a file in an existing, writable directory ({exc.strerror})") from None
+    if not existed:
+        os.remove(path)
+
+
 def _check_out(out: str):
     """Refuse, before any computing, an --out that cannot be written."""
     if out == "-":
@@ -166,6 +185,7 @@ def _check_out(out: str):
     unwritable = os.path.exists(out) and not os.access(out, os.W_OK)
     if not os.path.isdir(folder) or not os.access(folder, os.W_OK) or unwritable:
         raise InputError("--out", out, "a file in an existing, writable directory")
+    check_writable("--out", out)
 
 
 def _cmd_simulate(args):
@@ -271,6 +291,7 @@ def _cmd_bench(args):
         folder = os.path.dirname(os.path.abspath(args.plot))
         if not os.path.isdir(folder) or not os.access(folder, os.W_OK):
             raise InputError("--plot", args.plot, "a file in an existing, writable directory")
+        check_writable("--plot", args.plot)
     cases = wp.quick_cases(methods) if args.quick else wp.all_cases(methods)
     overrides = dict(parse_assignment(item) for item in args.set or [])
     base = wp.check_base(Settings.from_mapping(overrides, wp.base_settings()))
@@ -349,10 +370,15 @@ def _check_sweep_args(args) -> None:
     if args.plot is not None and (not args.plot.lower().endswith(".html")
                                   or not os.access(os.path.dirname(os.path.abspath(args.plot)) or ".", os.W_OK)):
         raise InputError("--plot", args.plot, "a path ending in .html in an existing, writable directory")
+    if args.plot is not None:
+        check_writable("--plot", args.plot)
+    check_writable("--out", out)
     if not 0 < args.timeout <= 600:
         raise InputError("--timeout", args.timeout, "a number of seconds > 0 and <= 600")
     if args.workers is not None and args.scheduler is not None:
         raise InputError("--workers", args.workers, "absent with --scheduler (the cluster's workers are used)")
+    if args.scheduler is not None:
+        check_scheduler_address(args.scheduler)
 
 
 def _sweep_progress(args, total: int):

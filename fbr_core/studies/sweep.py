@@ -26,6 +26,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import re
 import os
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -46,7 +47,7 @@ from fbr_core.studies.evaluate import MEASURES, STATUSES, Study
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["Axis", "parse_spec", "check_grid", "MAX_POINTS", "points_of", "sweep", "sweep_measures", "point_key",
+__all__ = ["Axis", "parse_spec", "check_grid", "check_scheduler_address", "MAX_POINTS", "points_of", "sweep", "sweep_measures", "point_key",
            "read_rows", "write_rows", "connect", "cell_measures", "write_plot", "fingerprint", "fingerprint_path", "write_fingerprint",
            "check_resume", "LOST", "DERIVED", "DEFAULT_MEASURES", "OUT_FORMATS"]
 
@@ -359,6 +360,17 @@ def _one_pool(study, points, chunks, workers, on_rows) -> list:
     return lost
 
 
+_ADDRESS = re.compile(r"^(tcp|tls)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9._-]+):(\d{1,5})$")
+
+
+def check_scheduler_address(address) -> None:
+    """Refuse, at once, an address that is not ``tcp://HOST:PORT`` (or ``tls://``) with a port 1-65535."""
+    m = _ADDRESS.match(address) if isinstance(address, str) else None
+    if m is None or not 1 <= int(m.group(3)) <= 65535:
+        raise InputError("--scheduler", address, "an address tcp://HOST:PORT of a running dask scheduler (PORT an "
+                         "integer from 1 to 65535), e.g. tcp://127.0.0.1:8786")
+
+
 def connect(address: str, timeout: float = 10.0):
     """A :class:`distributed.Client` of the Dask scheduler at ``address``; InputError when it is unreachable.
 
@@ -369,12 +381,14 @@ def connect(address: str, timeout: float = 10.0):
     timeout : float
         Seconds to wait for the connection.
     """
+    check_scheduler_address(address)
     from distributed import Client  # imported only for a cluster sweep (it takes about a second)
 
-    if not isinstance(address, str) or not address.startswith(("tcp://", "tls://", "inproc://")):
-        raise InputError("--scheduler", address, "an address tcp://HOST:PORT of a running dask scheduler")
     try:
         return Client(address, timeout=f"{timeout}s", set_as_default=False)
+    except ValueError as exc:  # an address distributed cannot parse after all
+        raise InputError("--scheduler", address, f"an address tcp://HOST:PORT of a running dask scheduler "
+                         f"({exc})") from None
     except (OSError, TimeoutError) as exc:
         raise InputError("--scheduler", address, f"a reachable dask scheduler (no answer in {timeout:g} s: "
                          f"{type(exc).__name__})") from None

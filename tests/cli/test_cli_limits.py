@@ -121,3 +121,27 @@ def test_the_reference_step_budget_names_a_t_end_that_fits_and_that_t_end_runs()
     assert fits == pytest.approx(1.25e4)
     at_limit = check_budget(Settings.from_mapping({"t_end": fits}, base=s))
     assert at_limit.reference_steps == pytest.approx(CLI_BUDGET.reference_steps)
+
+
+@pytest.mark.parametrize("address", ["tcp://127.0.0.1:notaport", "tcp://", "tcp://host:0", "tcp://h:99999", "udp://h:1"])
+def test_a_malformed_scheduler_address_is_refused_at_once(tmp_path, address):
+    t0 = time.perf_counter()
+    code, _, err = cli("sweep", "--scenario", "fig3", "--vary", "p=3,4", "--scheduler", address,
+                       "--out", str(tmp_path / "r.csv"))
+    assert code == 2 and "--scheduler=" in err and "PORT an integer from 1 to 65535" in err
+    assert len(err.strip().splitlines()) == 1 and time.perf_counter() - t0 < 2
+
+
+def test_output_paths_that_cannot_be_written_are_refused_before_computing(tmp_path):
+    folder = tmp_path / "d.html"
+    folder.mkdir()
+    cases = [("sweep", "--scenario", "fig3", "--vary", "p=3,4", "--plot", str(folder), "--out", str(tmp_path / "r.csv")),
+             ("sweep", "--scenario", "fig3", "--vary", "p=3,4", "--out", "/proc/x.csv"),
+             ("bench", "--quick", "--plot", str(folder)),
+             ("simulate", "--out", "/proc/x.csv")]
+    for argv in cases:
+        t0 = time.perf_counter()
+        code, _, err = cli(*argv)
+        assert code == 2 and ("--plot=" in err or "--out=" in err) and "internal error" not in err, (argv, err)
+        assert time.perf_counter() - t0 < 2, argv  # refused before any run
+    assert not (tmp_path / "r.csv").exists()
