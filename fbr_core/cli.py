@@ -23,7 +23,8 @@ from fbr_core.data.driven import run_on_log
 from fbr_core.errors import InputError, SimulationError, SteadyStateError
 from fbr_core.experiment.runner import run, spectrum_of
 from fbr_core.experiment.scenarios import SCENARIOS, scenario_settings
-from fbr_core.experiment.settings import FIELDS, GROUP_ORDER, Settings, parse_assignment, settings_from_json, spec_of
+from fbr_core.experiment.settings import (FIELDS, GROUP_ORDER, Settings, check_read_keys, parse_assignment,
+                                         settings_from_json, spec_of)
 from fbr_core.experiment.verdicts import assess
 from fbr_core.model.base import MODELS
 from fbr_core.model.files import loaded_model
@@ -77,6 +78,7 @@ def _settings(args):
     if getattr(args, "settings", None):
         base = settings_from_json(_read_settings_file(args.settings), base, source=args.settings)
     s = Settings.from_mapping(overrides, base) if overrides else base
+    check_read_keys(s, overrides)
     model = loaded_model(s.model)
     for warning in model.warnings if model is not None else ():
         print(f"fbr: warning: {model.reference}: {warning}", file=sys.stderr)
@@ -381,21 +383,29 @@ def _check_sweep_args(args) -> None:
         check_scheduler_address(args.scheduler)
 
 
+#: shortest interval between two saves of a sweep's rows, s
+CHECKPOINT_SECONDS = 0.5
+
+
 def _sweep_progress(args, total: int):
     """(progress, checkpoint, close): the stderr bar and the throttled writes of the rows done so far."""
     bar = _bar(args, total, "fbr sweep", "pt")
     failures = [0]
-    last = [0.0]
+    last, spent = [0.0], [0.0]
 
     def progress(rows):
         failures[0] += sum(r["status"] != "ok" for r in rows)
         bar.set_postfix(failed=failures[0], refresh=False)
         bar.update(len(rows))
 
-    def checkpoint(table):
-        if time.monotonic() - last[0] >= 0.5:
-            write_rows(table, args.out)
+    def checkpoint(rows_so_far):
+        # the file is rewritten whole: at most every 0.5 s, and then spaced so that writing takes <= 1/10 of
+        # the time (a million rows take seconds to write; the sweep's throughput stays flat)
+        if time.monotonic() - last[0] >= max(CHECKPOINT_SECONDS, 10.0 * spent[0]):
+            t0 = time.monotonic()
+            write_rows(rows_so_far(), args.out)
             last[0] = time.monotonic()
+            spent[0] = last[0] - t0
 
     return progress, checkpoint, bar.close
 

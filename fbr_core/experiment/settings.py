@@ -32,7 +32,7 @@ from fbr_core.model.files import is_file_reference, load_model
 from fbr_core.spatial.base import SCHEMES, dispersion_operator
 
 __all__ = ["InputError", "Settings", "FIELDS", "FieldSpec", "spec_of", "parse_assignment", "settings_from_json",
-           "PLANT_PREFIX", "GROUP_ORDER", "model_spec", "INPUT_FIELDS", "LOOP_FIELDS", "MAX_SAMPLES"]
+           "PLANT_PREFIX", "GROUP_ORDER", "model_spec", "check_read_keys", "INPUT_FIELDS", "LOOP_FIELDS", "MAX_SAMPLES"]
 
 #: the prefix of the plant's twin of a scheme field (``plant_N`` for ``N``)
 PLANT_PREFIX = "plant_"
@@ -303,6 +303,17 @@ class Settings:
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=1)
+
+
+def check_read_keys(s: Settings, keys) -> None:
+    """Refuse keys given for ``s`` that only another model reads (``--set model=digester --set Ki2=3``)."""
+    own = set(MODELS[s.model].keys)
+    for key in keys:
+        readers = [m for m in MODELS.names() if key in MODELS[m].keys]
+        if readers and key not in own:
+            theirs = " and ".join(f"model {m}" for m in readers)
+            raise InputError(key, getattr(s, key), f"a key of {theirs}; model {s.model} does not read it (its keys: "
+                             f"{', '.join(MODELS[s.model].keys) or 'none'})")
 
 
 def _resolve_model(value):

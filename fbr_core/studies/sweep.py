@@ -438,7 +438,7 @@ def _axes_of(vary, samples) -> list[Axis]:
 
 def sweep(base: Settings | None = None, vary=(), measures=DEFAULT_MEASURES, *, samples: int | None = None,
           seed: int = 0, workers: int | None = None, scheduler=None, done=None, chunk: int | None = None,
-          progress: Callable[[list], None] | None = None, checkpoint: Callable[[pd.DataFrame], None] | None = None,
+          progress: Callable[[list], None] | None = None, checkpoint: Callable[[Callable], None] | None = None,
           timeout: float = 10.0, points: Sequence[Mapping] | None = None, **options) -> pd.DataFrame:
     """The measures of every point of a sweep, one row per point in the points' order.
 
@@ -463,7 +463,8 @@ def sweep(base: Settings | None = None, vary=(), measures=DEFAULT_MEASURES, *, s
     progress : callable or None
         ``progress(rows)`` after every finished chunk with its rows (first with the rows of ``done``, if any).
     checkpoint : callable or None
-        ``checkpoint(table)`` after every finished chunk with the rows done so far, in order (to save them).
+        ``checkpoint(rows_so_far)`` after every finished chunk; ``rows_so_far()`` builds the DataFrame of the
+        rows done so far, in order (to save them): a checkpoint that saves now and then builds it only then.
     timeout : float
         Seconds to wait for the scheduler.
     points : sequence of mappings or None
@@ -502,8 +503,8 @@ def sweep(base: Settings | None = None, vary=(), measures=DEFAULT_MEASURES, *, s
             rows[i] = r
         if progress is not None:
             progress(chunk_rows)
-        if checkpoint is not None:
-            checkpoint(pd.DataFrame([r for r in rows if r is not None], columns=columns))
+        if checkpoint is not None:  # the table is built only when the checkpoint writes it
+            checkpoint(lambda: pd.DataFrame([r for r in rows if r is not None], columns=columns))
 
     if progress is not None and len(todo) < len(points):
         progress([r for r in rows if r is not None])
@@ -545,16 +546,33 @@ def _fill_done(rows: list, points: list[dict], columns: list[str], done) -> None
         raise InputError("--resume", ", ".join(map(str, done.columns)), "a file of this sweep (its varied keys, "
                          "measures and status)")
     keys = list(points[0]) if points else []
+    measures = [c for c in columns if c not in keys]
     have = {}
     for rec in done.to_dict("records"):
         if str(rec.get("message") or "").startswith(LOST):
             continue  # lost with its worker, not the point's own failure: computed again
+        if rec.get("status") == "ok" and not all(_readable(rec.get(m)) for m in measures):
+            continue  # a cell that is no measure's value (a damaged or edited file): computed again
         if rec.get("status") in STATUSES:
             have[point_key(rec, keys)] = {k: (None if _missing(v) else v) for k, v in rec.items()}
     for i, p in enumerate(points):
         rec = have.get(point_key(p, keys))
         if rec is not None:
             rows[i] = {**rec, **p, "message": rec.get("message") or ""}
+
+
+def _readable(v) -> bool:
+    """True for a measure's cell as a file gives it back: a number, a flag, or empty."""
+    if v is None or isinstance(v, (bool, int, float, np.bool_, np.number)):
+        return True
+    text = str(v).strip()
+    if text in ("", "True", "False", "true", "false"):
+        return True
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _missing(v) -> bool:

@@ -145,3 +145,10 @@ def test_output_paths_that_cannot_be_written_are_refused_before_computing(tmp_pa
         assert code == 2 and ("--plot=" in err or "--out=" in err) and "internal error" not in err, (argv, err)
         assert time.perf_counter() - t0 < 2, argv  # refused before any run
     assert not (tmp_path / "r.csv").exists()
+
+
+def test_a_key_only_another_model_reads_is_refused_naming_it():
+    code, _, err = cli("simulate", "--set", "model=digester", "--set", "Ki2=3", "--out", "-")
+    assert code == 2 and "Ki2=3.0 is not allowed: a key of model two_step; model digester does not read it" in err
+    code, _, err = cli("simulate", "--set", "model=two_step", "--set", "Ki2=3", "--set", "t_end=1", "--out", "-")
+    assert code == 0, err

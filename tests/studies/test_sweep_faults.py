@@ -49,6 +49,20 @@ def test_resume_of_a_file_without_its_fingerprint_is_refused(tmp_path):
     assert code == 2 and "fingerprint" in err
 
 
+def test_resume_recomputes_a_row_whose_measure_cell_is_not_a_value(tmp_path):
+    out = str(tmp_path / "r.csv")
+    assert cli(*ARGS, "--out", out)[0] == 0
+    table = pd.read_csv(out, dtype={"message": object})
+    good = table.loc[2, "iae_after"]
+    table["iae_after"] = table["iae_after"].astype(object)
+    table.loc[2, "iae_after"] = "n/a"
+    table.to_csv(out, index=False)
+    code, _, err = cli(*ARGS[:-1], "--out", out, "--resume")
+    assert code == 0 and "1 computed" in err
+    again = pd.read_csv(out)
+    assert again.loc[2, "iae_after"] == pytest.approx(good, rel=1e-9)
+
+
 def test_resume_recomputes_rows_lost_with_their_worker(tmp_path):
     out = str(tmp_path / "r.csv")
     assert cli(*ARGS, "--out", out)[0] == 0
