@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+
+from .model_files import default_upload_dir
 
 __all__ = ["AppConfig"]
 
@@ -19,7 +21,11 @@ class AppConfig:
     plant_view : bool
         Every design is also run on the faithful plant (one more heavy stage per change); False on a server whose
         cores are scarce.
+    model_dir : str
+        The directory uploaded model files are stored in (and the only one besides the repository's ``models/``
+        a link may name a model file in).
     """
 
     children: bool = True
     plant_view: bool = True
+    model_dir: str = field(default_factory=default_upload_dir)

@@ -5,7 +5,10 @@ their ranges, units, groups and slider ranges in
 :data:`fbr_core.experiment.settings.FIELDS`) are the only names used, and
 every choice (controllers, schemes, model presets) is read from the
 registries: :data:`SPECS`, :data:`CONTROLS` and :data:`GROUPS` are live
-views, so a part registered later appears in them.
+views, so a part registered later appears in them (a model file's
+parameters too).  They hold each key's common field; a model preset may read
+a key its own way (a model file's ``kd``, its bed's ``A``), which
+:func:`spec_for` gives.
 """
 
 from __future__ import annotations
@@ -16,11 +19,11 @@ from collections.abc import Mapping, Sequence
 from fbr_core.control.base import CONTROLLERS
 from fbr_core.errors import InputError
 from fbr_core.experiment.scenarios import SCENARIOS
-from fbr_core.experiment.settings import FIELDS, GROUP_ORDER
+from fbr_core.experiment.settings import FIELDS, GROUP_ORDER, model_spec
 from fbr_core.model.base import MODELS
 
 __all__ = ["CONTROLS", "GROUPS", "SPECS", "available", "coerced", "controllers", "default_scenario", "groups",
-           "label", "model_field_keys", "rounded", "step_decimals"]
+           "label", "model_field_keys", "rounded", "spec_for", "step_decimals"]
 
 
 class _Specs(Mapping):
@@ -123,6 +126,14 @@ def model_field_keys() -> dict:
     return {k: tuple(v) for k, v in out.items()}
 
 
+def spec_for(key: str, model=None):
+    """The field ``key`` as the model preset ``model`` reads it: a model file's own range, slider, unit and
+    description for its parameters and its bed's defaults; the common field of :data:`SPECS` otherwise."""
+    if isinstance(model, str) and model in MODELS:
+        return model_spec(model, key)
+    return SPECS[key]
+
+
 def coerced(key: str, value):
     """The value parsed as the setting ``key`` expects (a URL gives strings); unparsable values stay raw."""
     try:
@@ -136,14 +147,15 @@ def step_decimals(step: float) -> int:
     return max(0, -int(math.floor(math.log10(step)))) if step > 0 else 3
 
 
-def rounded(key: str, value):
-    """A slider's float value to its step's decimals (2.0 + 0.1 steps give 2.1, not 2.1000000000000005)."""
-    if isinstance(value, float) and key in CONTROLS:
-        return round(value, step_decimals(CONTROLS[key][2]) + 6)
+def rounded(key: str, value, step: float | None = None):
+    """A slider's float value to its step's decimals (2.0 + 0.1 steps give 2.1, not 2.1000000000000005); ``step``:
+    the slider's own, else the one of :data:`CONTROLS`."""
+    if isinstance(value, float) and (step is not None or key in CONTROLS):
+        return round(value, step_decimals(CONTROLS[key][2] if step is None else step) + 6)
     return value
 
 
-def label(key: str) -> str:
-    """The widget label of ``key``: the key and its unit, e.g. ``"lam (1/h)"``."""
-    unit = SPECS[key].unit
+def label(key: str, spec=None) -> str:
+    """The widget label of ``key``: the key and its unit (of ``spec``, else of :data:`SPECS`), e.g. ``"lam (1/h)"``."""
+    unit = (spec or SPECS[key]).unit
     return f"{key} ({unit})" if unit else key

@@ -9,7 +9,8 @@ The one place the dashboard's configuration is read (:class:`app.config.AppConfi
 from ``panel serve app --args ...``:
 
 * ``FBR_DASHBOARD_CHILDREN=0`` or ``--args --no-children``: heavy runs stay in the sessions' threads;
-* ``FBR_DASHBOARD_PLANT=0`` or ``--args --no-plant-view``: no run of every design on the faithful plant.
+* ``FBR_DASHBOARD_PLANT=0`` or ``--args --no-plant-view``: no run of every design on the faithful plant;
+* ``FBR_MODEL_DIR=PATH``: where uploaded model files are stored (default: ``fbr-models`` in the temporary directory).
 
 Plug-ins (the ``fbr.parts`` entry points: schemes, controllers, presets, views) are loaded before the app is built.
 """
@@ -29,6 +30,7 @@ from fbr_core import load_plugins  # noqa: E402
 load_plugins()
 
 from app.config import AppConfig  # noqa: E402
+from app.model_files import default_upload_dir  # noqa: E402
 from app.page import create_app  # noqa: E402
 from app.server import configure_server  # noqa: E402
 
@@ -36,7 +38,8 @@ from app.server import configure_server  # noqa: E402
 def read_config(environ, argv) -> AppConfig:
     """The server's switches from the environment ``environ`` and the script's arguments ``argv``."""
     return AppConfig(children=environ.get("FBR_DASHBOARD_CHILDREN", "1") != "0" and "--no-children" not in argv,
-                     plant_view=environ.get("FBR_DASHBOARD_PLANT", "1") != "0" and "--no-plant-view" not in argv)
+                     plant_view=environ.get("FBR_DASHBOARD_PLANT", "1") != "0" and "--no-plant-view" not in argv,
+                     model_dir=environ.get("FBR_MODEL_DIR") or default_upload_dir())
 
 
 CONFIG = read_config(os.environ, sys.argv[1:])

@@ -43,7 +43,7 @@ class Dashboard(pn.viewable.Viewer):
 
     def __init__(self, query: dict | None = None, location=None, config: AppConfig = AppConfig(), **params):
         super().__init__(**params)
-        self.state = state = DashboardState()
+        self.state = state = DashboardState(model_dir=config.model_dir)
         state.apply_url(*query_to_values(query or {}))
         self.config = config
         self.doc = pn.state.curdoc

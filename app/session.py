@@ -23,6 +23,7 @@ from fbr_core.results import SimulationResult
 from .comparison import DEFAULT_FD_SCHEME, FD_SCHEMES, Comparison, compute_comparison
 from .fields import SPECS, available, coerced, default_scenario
 from .messages import describe_failure
+from .model_files import check_reference, default_upload_dir, switch_model
 from .runtime.budget import check_dashboard_budget, output_interval, run_key
 from .stages import MainOutcome, compute_companions, compute_main, compute_performance, compute_verdicts
 from .url import settings_to_query
@@ -58,7 +59,10 @@ class DashboardState(param.Parameterized):
     ``values`` holds the raw control values (what the widgets show, possibly
     invalid together); ``settings`` is the last valid combination and
     ``result`` the last good run.  ``message`` says what went wrong, empty
-    when all is well.
+    when all is well.  A model file (``model=file:PATH``) is taken only from
+    ``model_dir`` or the repository's ``models/``
+    (:func:`app.model_files.check_reference`); a change of model gives the
+    keys left at the old model's defaults the new model's.
     """
 
     scenario = param.Selector(objects=list(SCENARIOS), default=default_scenario(), doc="the preset applied last")
@@ -82,6 +86,7 @@ class DashboardState(param.Parameterized):
     input_message = param.String(default="", doc="what is wrong with values (empty when they are valid)")
     status = param.String(default="", doc="the status line: what is being computed, or 'ready'")
     busy = param.Boolean(default=False, doc="whether the status line shows its busy mark")
+    model_dir = param.String(default=default_upload_dir(), doc="the directory uploaded model files are stored in")
 
     def __init__(self, scenario: str | None = None, overrides: dict | None = None, **params):
         super().__init__(**params)
@@ -104,6 +109,7 @@ class DashboardState(param.Parameterized):
         extra = {k: v for k, v in others.items() if k != "fd_scheme"}
         refused = ""
         try:
+            check_reference(overrides.get("model"), self.model_dir)  # before the settings read the file it names
             if scenario is not None and scenario not in SCENARIOS:
                 raise InputError("scenario", scenario, "one of " + ", ".join(SCENARIOS))
             if fd not in FD_SCHEMES:
@@ -125,6 +131,11 @@ class DashboardState(param.Parameterized):
             name = self.scenario
         base = SCENARIOS[name].settings()
         values = {**base.to_dict(), **{k: coerced(k, v) for k, v in (overrides or {}).items()}}
+        if "model" in (overrides or {}):
+            try:
+                values = switch_model({**values, "model": base.model}, values["model"], self.model_dir)
+            except InputError as exc:  # the file is not read: the scenario's model stays
+                message, values["model"] = describe_failure(exc), base.model
         return self._take(values, scenario=name, refused="", **({} if message is None else {"message": message}),
                           **({"settings": base} if self.settings is None else {}))
 
@@ -137,12 +148,20 @@ class DashboardState(param.Parameterized):
             return None
         values = {**self.values, **{k: coerced(k, v) for k, v in changes.items()}}
         also = {"fd_scheme": changes["method"]} if changes.get("method") in FD_SCHEMES else {}
+        if "model" in changes:
+            try:
+                values = switch_model({**values, "model": self.values.get("model")}, values["model"], self.model_dir)
+            except InputError as exc:  # a model that cannot be read is not taken into the values: they stay
+                self.param.update(refused="", message=describe_failure(exc))
+                return None
         try:  # as _take does, written out: a key press is the path the dashboard is fastest on
             s = Settings.from_mapping(values)
         except InputError as exc:
             text = describe_failure(exc)
             self.param.update(values=values, refused="", input_message=text, message=text, **also)
             return None
+        if "model" in changes:  # a model file's parameters join the values
+            values = {**s.to_dict(), **values}
         self.param.update(values=values, refused="", input_message="", settings=s, **also)
         return s
 
@@ -155,7 +174,7 @@ class DashboardState(param.Parameterized):
             text = describe_failure(exc)
             self.param.update(values=values, input_message=text, **{**also, "message": text})
             return None
-        self.param.update(values=values, input_message="", **{**also, "settings": s})
+        self.param.update(values={**s.to_dict(), **values}, input_message="", **{**also, "settings": s})
         return s
 
     def validate(self) -> Settings | None:

@@ -35,18 +35,26 @@ from fbr_core.errors import (
 )
 from fbr_core.experiment.settings import FIELDS
 from fbr_core.model.base import MODELS
+from fbr_core.model.files import load_model
 from fbr_core.results import SimulationResult
 from fbr_core.spatial.base import SCHEMES
 from fbr_core.studies.compare import SchemeError
 
+from ..model_files import registered_files
 from .budget import CHILD_CPU_SECONDS, CHILD_MEMORY_BYTES, MAX_CHILDREN, THREAD_SECONDS
 from .job import PROGRESS, Job
 
-__all__ = ["POOL", "ChildPool", "ChildUnavailable", "OverLimit", "parts"]
+__all__ = ["POOL", "ChildPool", "ChildUnavailable", "OverLimit", "PartsUnknown", "load_file_models", "parts",
+           "static_parts"]
 
 
 class ChildUnavailable(RuntimeError):
     """No child process could be started (the fork server failed)."""
+
+
+class PartsUnknown(ChildUnavailable):
+    """A child does not know this process's parts (a part registered by a call, a model file it cannot load): the
+    pool computes here while the parts stay these."""
 
 
 class OverLimit(Exception):
@@ -61,6 +69,26 @@ class OverLimit(Exception):
 def parts() -> tuple:
     """The parts this process knows: settings keys, schemes, controllers, model presets."""
     return tuple(FIELDS.keys()), SCHEMES.names(), CONTROLLERS.names(), MODELS.names()
+
+
+def static_parts() -> tuple:
+    """:func:`parts` without the model files and the keys only they read: the parts a child knows by its imports."""
+    files = set(registered_files())
+    own = {k for n in files for k in MODELS[n].keys} - {k for n in MODELS.names() if n not in files
+                                                         for k in MODELS[n].keys}
+    keys, schemes, controllers, models = parts()
+    return (tuple(k for k in keys if k not in own), schemes, controllers,
+            tuple(m for m in models if m not in files))
+
+
+def load_file_models(references) -> None:
+    """Load the model files ``references`` in this order (one that cannot be read leaves the parts incomplete,
+    which :func:`child_main` then reports)."""
+    for ref in references:
+        try:
+            load_model(ref)
+        except InputError:
+            continue
 
 
 def part_modules() -> list[str]:
@@ -96,11 +124,11 @@ class ChildPool:
 
     def available(self) -> bool:
         """Whether children may compute: they could be started so far, and no part was registered since the fork
-        server was set up (a child knows only the parts its imports register)."""
+        server was set up (a child knows only the parts its imports register, and loads the model files again)."""
         if self.broken:
             return False
-        now = parts()
-        return (self.known_parts is None or now == self.known_parts) and now not in self._unknown
+        now = static_parts()
+        return (self.known_parts is None or now == self.known_parts) and parts() not in self._unknown
 
     def compute(self, seconds: float, job: Job, fn, *args):
         """``fn(*args)``: in this thread when predicted to take at most THREAD_SECONDS (or ``job`` keeps its work in
@@ -109,8 +137,9 @@ class ChildPool:
             return fn(*(job.report if a is PROGRESS else a for a in args))
         try:
             return self.run(job, fn, *args)
-        except ChildUnavailable:
-            self.broken = True  # computed here from now on: slower for the other sessions, but computed
+        except ChildUnavailable as exc:
+            # computed here from now on (for unknown parts: while they stay these): slower, but computed
+            self.broken = self.broken or not isinstance(exc, PartsUnknown)
             return fn(*(job.report if a is PROGRESS else a for a in args))
 
     def in_thread(self, seconds: float, job: Job) -> bool:
@@ -129,10 +158,11 @@ class ChildPool:
     def _mp_context(self):
         if self._context is None:
             ctx = multiprocessing.get_context("forkserver")
-            # each child forks from a server that imported fbr_core, this module, the main script and the modules
-            # that registered parts from outside fbr_core (else every child would import them again)
-            ctx.set_forkserver_preload(["__main__", __name__, *part_modules()])
-            self.known_parts = parts()
+            # each child forks from a server that imported fbr_core, this module, the main script, the modules
+            # that registered parts from outside fbr_core (else every child would import them again) and the
+            # unit registry a model file's check builds
+            ctx.set_forkserver_preload(["__main__", __name__, f"{__package__}.warm", *part_modules()])
+            self.known_parts = static_parts()
             self._context = ctx
         return self._context
 
@@ -157,8 +187,8 @@ class ChildPool:
         result_r, result_w = ctx.Pipe(duplex=False)
         alive_r, alive_w = ctx.Pipe(duplex=False)
         payload = pickle.dumps((fn, tuple(picklable(a) for a in args)))  # unpickled once the child knows every part
-        proc = ctx.Process(target=child_main, args=(result_w, alive_r, payload, self.limits, parts()), daemon=True,
-                           name="fbr-child")
+        proc = ctx.Process(target=child_main, daemon=True, name="fbr-child",
+                           args=(result_w, alive_r, payload, self.limits, parts(), registered_files()))
         try:
             with self._start_lock:
                 proc.start()
@@ -200,7 +230,7 @@ class ChildPool:
                     raise OverLimit(payload, self.limits[0 if payload == "cpu" else 1])
                 if status == "parts":
                     self._unknown.add(payload)
-                    raise ChildUnavailable("the child does not know every registered part")
+                    raise PartsUnknown("the child does not know every registered part")
                 raise rebuilt(status, payload)
             if not proc.is_alive() and not conn.poll():
                 break
@@ -252,18 +282,21 @@ def rebuilt(status: str, payload) -> BaseException:
     return cls(text)
 
 
-def child_main(conn, alive, payload, limits, expected_parts) -> None:
+def child_main(conn, alive, payload, limits, expected_parts, files=()) -> None:
     """The body of a child: a watch on the parent, low priority, ``limits`` = (CPU seconds, bytes of memory beyond
     its start), ``fn(*args)`` of the pickled ``payload``, the outcome sent back; ("parts", parts) when it does not
-    know the parent's parts (a settings key of a part registered by a function call would not even unpickle)."""
+    know the parent's parts (a settings key of a part registered by a function call would not even unpickle).
+
+    The parent's model files ``files`` are loaded first: the settings carry the keys of every one of them."""
+    threading.Thread(target=exit_with_parent, args=(alive,), daemon=True).start()
+    os.nice(19)  # the lowest priority: the event loop, the browser and the cheap work of other sessions come first
+    load_file_models(files)
     if parts() != expected_parts:
         conn.send(("parts", expected_parts))
         return
     fn, args = pickle.loads(payload)
     args = tuple((lambda done, total: conn.send(("progress", (done, total)))) if a is PROGRESS else a for a in args)
-    threading.Thread(target=exit_with_parent, args=(alive,), daemon=True).start()
     POOL.broken = True  # a child computes everything itself
-    os.nice(19)  # the lowest priority: the event loop, the browser and the cheap work of other sessions come first
     cpu, memory = limits
     resource.setrlimit(resource.RLIMIT_CPU, (cpu, cpu + 5))
     with open("/proc/self/statm") as fh:

@@ -3,6 +3,11 @@
 Every slider carries the CSS class ``fbr-<key>`` with the key of ``fbr simulate --set``.  A control writes its
 value into the session's state (:meth:`app.session.DashboardState.set_values`) and shows the state's values back
 (after a preset, a link or a click on the map); it computes nothing itself.
+
+The Model group also takes a model file (:class:`app.views.model_upload.ModelUpload`).  A model preset's fields
+show only while it is selected, each slider with the range, step and unit of the selected model
+(:func:`app.fields.spec_for`); a model registered after the page was built (a model file) gets its controls when
+it is selected.
 """
 
 from __future__ import annotations
@@ -15,7 +20,7 @@ import panel as pn
 import param
 
 from app.comparison import FD_SCHEMES
-from app.fields import CONTROLS, GROUPS, SPECS, available, label, model_field_keys, rounded, step_decimals
+from app.fields import CONTROLS, GROUPS, SPECS, available, label, model_field_keys, rounded, spec_for, step_decimals
 from app.messages import alert_html
 from app.runtime.budget import run_seconds, state_count
 from app.session import DashboardState
@@ -25,6 +30,9 @@ from app.styles import ALERT_CSS, PECLET_CSS
 from fbr_core.errors import SteadyStateError
 from fbr_core.experiment.build import preset_of, steady_profile_of
 from fbr_core.experiment.scenarios import SCENARIOS
+from fbr_core.model.base import MODELS
+
+from .model_upload import ModelUpload
 
 __all__ = ["COLLAPSED_GROUPS", "FOLLOW_SECONDS", "FOLLOW_STATES", "Sidebar"]
 
@@ -40,6 +48,29 @@ FOLLOW_SECONDS = 0.1
 FOLLOW_STATES = 200
 
 _MISSING = object()
+
+
+def card_keys(group) -> list:
+    """The keys of a group that get a control: a select per choice, a slider per ``ui``."""
+    return [k for k in group if available(k) and (SPECS[k].kind == "choice" or k in CONTROLS)]
+
+
+def slider_format(step: float) -> str:
+    """The number format of a float slider of step ``step`` (0.01 -> "0.00")."""
+    decimals = step_decimals(step)
+    return "0." + "0" * decimals if decimals else "0"
+
+
+def steady_outlet(s, otherwise: float) -> float:
+    """The steady outlet at F0 and Sin0, g/l: the dispersive one, else the plug-flow one (they differ by about
+    1/Pe where the first cannot be found, Pe above 1e5), else ``otherwise``; never a failure of the page."""
+    for Dax in (s.Dax, 0.0):
+        try:
+            _, xi2 = steady_profile_of(s, [s.H], Dax=Dax)
+            return float(xi2[0, -1])
+        except (SteadyStateError, ValueError, FloatingPointError):
+            continue
+    return otherwise
 
 
 class Sidebar(pn.viewable.Viewer):
@@ -59,8 +90,9 @@ class Sidebar(pn.viewable.Viewer):
     def __init__(self, **params):
         super().__init__(**params)
         st = self.state
-        self.controls, self.cards, self.card_keys, self.peclet = {}, [], [], {}
+        self.controls, self.cards, self.card_keys, self.card_titles, self.peclet = {}, [], [], [], {}
         self.preset_keys = model_field_keys()
+        self.upload = ModelUpload(state=st)
         self._showing_state = False  # the widgets are being set from the state (their events are not the user's)
         self._build_cards()
         self.preset = pn.widgets.Select(name="Scenario preset (sets every control)",
@@ -95,61 +127,74 @@ class Sidebar(pn.viewable.Viewer):
     def _build_cards(self):
         """One card per control group (:data:`app.fields.GROUPS`): a select per choice, a slider per ``ui``."""
         for title, group in GROUPS:
-            keys = [k for k in group if available(k) and (SPECS[k].kind == "choice" or k in CONTROLS)]
+            keys = card_keys(group)
             if not keys:
                 continue
             collapsed = title in COLLAPSED_GROUPS
             card = pn.Card(title=title, collapsed=collapsed, sizing_mode="stretch_width")
             # a collapsed card of a served page gets its widgets when first opened: until then they cost nothing
             if collapsed and self.live:
-                card.param.watch(partial(self._on_card, card, keys), "collapsed")
+                card.param.watch(partial(self._on_card, card, len(self.cards)), "collapsed")
             else:
                 self._fill_card(card, keys)
             self.cards.append(card)
             self.card_keys.append(keys)
+            self.card_titles.append(title)
         self._show_visibility()
 
     def _fill_card(self, card, keys):
+        """The card's widgets for ``keys`` (those made before are kept: a card is filled again when a model file
+        brings new keys); the model select is followed by the model file's upload."""
         objects = []
         for key in keys:
-            self.controls[key] = w = self._widget(key)
+            w = self.controls[key] = self.controls.get(key) or self._widget(key)
             w.visible = self._shown(key)
             objects.append(w)
+            if key == "model":
+                objects.extend(self.upload.panes())
             if key in PECLET_KEYS:  # the Péclet number the dispersion coefficient makes, beside its slider
-                self.peclet[key] = pn.pane.HTML(html.escape(peclet_note(self.state.settings, key)),
-                                                css_classes=[f"fbr-pe-{key}"], sizing_mode="stretch_width",
-                                                stylesheets=[PECLET_CSS])
+                self.peclet[key] = self.peclet.get(key) or pn.pane.HTML(
+                    html.escape(peclet_note(self.state.settings, key)), css_classes=[f"fbr-pe-{key}"],
+                    sizing_mode="stretch_width", stylesheets=[PECLET_CSS])
                 objects.append(self.peclet[key])
+            if key in self.preset_keys:
+                objects.append(self.upload.about(key))
         card.objects = objects
+        self.upload.show_abouts(self._model(), self._shown)
 
-    def _on_card(self, card, keys, event):
+    def _on_card(self, card, index, event):
         if not event.new and not card.objects:
-            self._fill_card(card, keys)
+            self._fill_card(card, self.card_keys[index])
+
+    def _model(self) -> str:
+        """The model the controls follow: the values' when it is registered, else the valid settings'."""
+        model = self.state.values.get("model")
+        return model if isinstance(model, str) and model in MODELS else self.state.settings.model
 
     def _widget(self, key):
-        spec = SPECS[key]
+        spec = spec_for(key, self._model())
         value = self.state.values.get(key, spec.default)
-        common = dict(name=label(key), css_classes=[f"fbr-{key}"], sizing_mode="stretch_width")
+        common = dict(name=label(key, spec), css_classes=[f"fbr-{key}"], sizing_mode="stretch_width")
         if spec.kind == "choice":
-            w = pn.widgets.Select(options=list(spec.choices), value=value, description=spec.doc, **common)
+            options = self.upload.options() if key == "model" else list(spec.choices)
+            w = pn.widgets.Select(options=options, value=value, description=spec.doc, **common)
             w.param.watch(partial(self._on_value, key), "value")
             return w
-        start, end, step = CONTROLS[key]
+        start, end, step = spec.ui or CONTROLS[key]
         shown = self.display_value(key, value)
         start, end = min(start, shown), max(end, shown)
         if spec.kind == "int":
             w = PromptIntSlider(start=int(start), end=int(end), step=int(step), value=int(shown), **common)
         else:
-            decimals = step_decimals(step)
             w = PromptFloatSlider(start=float(start), end=float(end), step=float(step), value=float(shown),
-                                  format="0." + "0" * decimals if decimals else "0", **common)
+                                  format=slider_format(step), **common)
         w.param.watch(partial(self._on_slide, key), ["value", "value_throttled"])
         return w
 
     def display_value(self, key, value):
         """The value a control shows for ``value``: an 'auto' (None) setting shows what it stands for, from the
         settings' model preset; an unparsable value from the URL shows the default (the message names it)."""
-        spec = SPECS[key]
+        spec = spec_for(key, self._model())
         if spec.kind == "choice":
             return value if value in spec.choices else spec.default
         if value is not None and not isinstance(value, str):
@@ -162,25 +207,12 @@ class Sidebar(pn.viewable.Viewer):
         if key == "S_star1" and s.S_star0 is not None:
             return s.S_star0
         if key in ("S_star0", "S_star1"):  # the outlet of the steady state at F0 and Sin0
-            return self._steady_outlet(s, CONTROLS[key][0])
+            return steady_outlet(s, CONTROLS[key][0])
         return CONTROLS[key][0]
-
-    @staticmethod
-    def _steady_outlet(s, otherwise: float) -> float:
-        """The steady outlet at F0 and Sin0, g/l: the dispersive one, else the plug-flow one (they differ by about
-        1/Pe where the first cannot be found, Pe above 1e5), else ``otherwise``; never a failure of the page."""
-        for Dax in (s.Dax, 0.0):
-            try:
-                _, xi2 = steady_profile_of(s, [s.H], Dax=Dax)
-                return float(xi2[0, -1])
-            except (SteadyStateError, ValueError, FloatingPointError):
-                continue
-        return otherwise
 
     def _shown(self, key) -> bool:
         """Whether ``key``'s control shows: a model preset's field only while that preset is selected."""
-        model = self.state.values.get("model", self.state.settings.model)
-        return key not in self.preset_keys or model in self.preset_keys[key]
+        return key not in self.preset_keys or self._model() in self.preset_keys[key]
 
     def _show_visibility(self):
         """Show a model preset's fields only while that preset is selected (a card with none shown hides)."""
@@ -188,6 +220,34 @@ class Sidebar(pn.viewable.Viewer):
             w.visible = self._shown(key)
         for card, keys in zip(self.cards, self.card_keys):
             card.visible = any(self._shown(k) for k in keys)
+        self.upload.show_abouts(self._model(), self._shown)
+
+    def _refresh_models(self):
+        """After a change of model: controls for the keys of models registered since the page was built (a model
+        file), each model field's slider as the selected model reads it, the model select's choices."""
+        self.preset_keys = model_field_keys()
+        if "model" in self.controls:
+            self.controls["model"].options = self.upload.options()
+        groups = dict(GROUPS)
+        for i, (card, title) in enumerate(zip(self.cards, self.card_titles)):
+            keys = card_keys(groups.get(title, ()))
+            if keys != self.card_keys[i]:
+                self.card_keys[i] = keys
+                if card.objects:
+                    self._fill_card(card, keys)
+        for key in self.preset_keys.keys() & self.controls.keys():
+            self._configure(key)
+
+    def _configure(self, key):
+        """The slider of ``key`` with the range, step and unit of the selected model, showing its value."""
+        w, spec = self.controls[key], spec_for(key, self._model())
+        slider = not isinstance(w, pn.widgets.Select) and (spec.kind == "int") == isinstance(w, PromptIntSlider)
+        if spec.ui is None or not slider:
+            return
+        start, end, step = spec.ui
+        v = self.display_value(key, self.state.values.get(key))
+        more = {} if spec.kind == "int" else {"format": slider_format(step)}
+        w.param.update(start=min(start, v), end=max(end, v), step=step, name=label(key, spec), value=v, **more)
 
     # ---- the user's changes
     def _on_slide(self, key, event):
@@ -195,13 +255,21 @@ class Sidebar(pn.viewable.Viewer):
         the release (``value_throttled``); a value already applied is not run again."""
         if self._showing_state or (event.name == "value" and not self.follows_hand()):
             return
-        if rounded(key, event.new) == self.state.values.get(key, _MISSING) and not self.state.message:
+        value = rounded(key, event.new, self.controls[key].step)
+        if value == self.state.values.get(key, _MISSING) and not self.state.message:
             return
-        self.state.set_values(**{key: rounded(key, event.new)})
+        self.state.set_values(**{key: value})
 
     def _on_value(self, key, event):
-        if not self._showing_state:
-            self.state.set_values(**{key: event.new})
+        if self._showing_state:
+            return
+        self.state.set_values(**{key: event.new})
+        if self.state.values.get(key) != event.new:  # refused and not taken (a model file that cannot be read)
+            self._showing_state = True
+            try:
+                self.controls[key].value = self.display_value(key, self.state.values.get(key))
+            finally:
+                self._showing_state = False
 
     def follows_hand(self) -> bool:
         """Whether a drag runs each value it passes: the settings' run is predicted quick and small."""
@@ -225,6 +293,8 @@ class Sidebar(pn.viewable.Viewer):
         changed = self._changed_keys(events)
         self._showing_state = True
         try:
+            if "model" in changed:
+                self._refresh_models()
             for key in changed & set(self.controls):
                 w, v = self.controls[key], self.display_value(key, st.values.get(key))
                 if w.value != v:

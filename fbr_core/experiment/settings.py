@@ -160,35 +160,34 @@ class _FieldTable:
     """The live table of settings: iterates like a tuple of :class:`FieldSpec`, follows the registries."""
 
     def __init__(self):
-        self._fields: tuple[FieldSpec, ...] = ()
-        self._by_key: dict[str, FieldSpec] = {}
+        self._table: tuple[tuple[FieldSpec, ...], dict[str, FieldSpec]] = ((), {})
         self.generation = 0
 
     def rebuild(self) -> None:
-        self._fields = _compose()
-        self._by_key = {f.key: f for f in self._fields}
+        fields = _compose()
+        self._table = (fields, {f.key: f for f in fields})  # one assignment: a reader sees one table or the other
         self.generation += 1
 
     def __iter__(self) -> Iterator[FieldSpec]:
-        return iter(self._fields)
+        return iter(self._table[0])
 
     def __len__(self) -> int:
-        return len(self._fields)
+        return len(self._table[0])
 
     def __getitem__(self, i):
-        return self._fields[i]
+        return self._table[0][i]
 
     def __contains__(self, spec) -> bool:
-        return spec in self._fields
+        return spec in self._table[0]
 
     def keys(self) -> tuple[str, ...]:
-        return tuple(self._by_key)
+        return tuple(self._table[1])
 
     def spec(self, key: str) -> FieldSpec:
-        return self._by_key[key]
+        return self._table[1][key]
 
     def has(self, key: str) -> bool:
-        return key in self._by_key
+        return key in self._table[1]
 
 
 #: every setting, in display order (follows the registries)

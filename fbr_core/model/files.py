@@ -7,7 +7,8 @@
 :data:`~fbr_core.model.base.MODELS` under the name ``file:PATH`` itself, so
 that the settings, the CLI, the dashboard and every child process name it
 the same way and each process can load it again from the path.  A file
-read before is not compiled again unless its bytes changed.
+read before is not read again unless its time or size changed, nor
+compiled again unless its bytes did; one deleted since stays in use.
 
 Every fault is an :class:`~fbr_core.errors.InputError` of the key ``model``
 whose message names the file, the key path in it and what is wrong.
@@ -36,6 +37,7 @@ MODEL_FILE_SUFFIX = ".toml"
 
 _LOCK = threading.RLock()
 _LOADED: dict[str, FileModel] = {}
+_STAMPS: dict[str, tuple] = {}
 
 
 def is_file_reference(value) -> bool:
@@ -83,21 +85,33 @@ def load_model(reference: str) -> FileModel:
     """The model of ``file:PATH``, read and registered (again only when the file's bytes changed)."""
     if not is_file_reference(reference) or len(reference) == len(PREFIX):
         raise InputError("model", reference, f"{PREFIX}PATH naming a model file")
-    data = _read(reference)
-    digest = hashlib.sha256(data).hexdigest()
+    stamp = _stamp(reference)
     with _LOCK:
         known = _LOADED.get(reference)
-        if known is not None and known.digest == digest and reference in MODELS:
-            return known
-        model = model_from_text(data, reference)
-        _register(model)
-        _LOADED[reference] = model
-        return model
+        if known is not None and reference in MODELS and (stamp is None or _STAMPS.get(reference) == stamp):
+            return known  # unchanged, or gone from the disk since: the model this process has stays in use
+        data = _read(reference)
+        digest = hashlib.sha256(data).hexdigest()
+        if known is None or known.digest != digest or reference not in MODELS:
+            known = model_from_text(data, reference)
+            _register(known)
+            _LOADED[reference] = known
+        _STAMPS[reference] = stamp
+        return known
+
+
+def _stamp(reference: str):
+    """(modification time ns, size) of the file, or None when it cannot be read."""
+    try:
+        st = os.stat(reference[len(PREFIX):])
+    except OSError:
+        return None
+    return st.st_mtime_ns, st.st_size
 
 
 def loaded_model(reference: str) -> FileModel | None:
     """The model registered under ``reference`` in this process, or None."""
-    return _LOADED.get(reference)
+    return _LOADED.get(reference) if isinstance(reference, str) and reference in MODELS else None
 
 
 def _register(model: FileModel) -> None:

@@ -294,3 +294,25 @@ def test_the_cli_prints_a_file_models_warnings(tmp_path):
     path.write_text(BASE.replace('rate = "kd * X"', 'rate = "kd * (X - S / Kc)"'))
     code, _, err = cli("simulate", "--set", f"model=file:{path}", "--set", "t_end=1", "--out", "/dev/null")
     assert "fbr: warning:" in err and "reactions.death.rate: negative" in err
+
+
+def test_a_file_is_read_again_only_when_it_changed_and_a_deleted_one_stays_in_use(tmp_path, monkeypatch):
+    import fbr_core.model.files as files
+
+    path = tmp_path / "m.toml"
+    path.write_text(BASE)
+    ref = f"file:{path}"
+    Settings(model=ref)
+    reads = []
+    real = files._read
+    monkeypatch.setattr(files, "_read", lambda r: reads.append(r) or real(r))
+    Settings(model=ref, t_end=3.0)
+    assert reads == []  # unchanged: not read again
+    path.write_text(BASE.replace("value = 0.05", "value = 0.055"))  # another size: changed whatever the clock
+    assert Settings(model=ref).kd == 0.055 and len(reads) == 1
+    path.unlink()
+    assert Settings(model=ref).kd == 0.055  # gone from the disk: the loaded model stays in use
+    from fbr_core.model.base import MODELS
+
+    MODELS.unregister(ref)
+    assert loaded_model(ref) is None
