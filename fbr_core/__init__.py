@@ -36,6 +36,7 @@ from fbr_core.fields import FieldSpec
 from fbr_core.inputs import Constant, Inputs, PiecewiseLinear, Ramp, Step
 from fbr_core.loops.loop_spectrum import closed_loop_spectrum
 from fbr_core.model.base import MODELS, ModelPreset, ModelSpec
+from fbr_core.model.files import load_model
 from fbr_core.model.network import ReactionNetwork
 from fbr_core.model.presets import Digester, TwoStepDigester
 from fbr_core.plugins import load_plugins
@@ -65,7 +66,7 @@ __all__ = [
     "Registry", "FieldSpec", "FIELDS",
     "SCHEMES", "SchemeSpec", "SpatialScheme",
     "CONTROLLERS", "ControllerSpec", "Controller", "ControllerBase", "ControlContext",
-    "MODELS", "ModelSpec", "ModelPreset", "load_plugins",
+    "MODELS", "ModelSpec", "ModelPreset", "load_plugins", "load_model",
     # studies
     "MEASURES", "Measure", "Study", "evaluate", "evaluate_many", "sweep",
 ]
