@@ -69,6 +69,7 @@ states and measurements of shape (nc, nt), (nm, nt) (column by column).
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -83,7 +84,8 @@ from fbr_core.inputs import Constant
 from fbr_core.spatial.base import SCHEMES
 from fbr_core.system import DiscreteSystem
 
-__all__ = ["LinearModel", "MPCController", "prediction_model"]
+__all__ = ["LinearModel", "MPCController", "prediction_model", "DesignSize", "design_size", "check_design_size",
+           "horizon_samples", "prediction_scheme", "MAX_HORIZON_FLOATS", "MAX_FILTER_WORK"]
 
 #: most flow values over the horizon (the horizon is cut into this many blocks at most)
 MAX_MOVES = 30
@@ -92,6 +94,14 @@ MAX_MOVES = 30
 DIST_VARIANCE = 1e-7
 #: standard deviation of the measurement the filter assumes when the loop has no noise, g/l
 QUIET_NOISE = 1e-4
+#: most floats the horizon's matrices may hold, Np^2 + Np n (the pulse responses G, Np x Np, and the free
+#: response Phi, Np x n): 1.6e7 floats, 128 MB (Np = 4000 on the default 80-state model: 0.8 s to fill;
+#: horizon = 10000 h at Ts = 0.5 h, Np = 20000, needed 3.3 GB)
+MAX_HORIZON_FLOATS = 1.6e7
+#: most (n + 1 + lag)^3 of the filter's Riccati equation (SciPy's QZ of twice that order): 601^3 = 2.17e8, the
+#: filter of mpc_N = 300 cells of two components, about 17 s of one core (measured: 0.5 s at 201 filter states,
+#: 6.6 s at 401, 17 s at 601, 57-70 s at 801: mpc_N = 400 made a 100-s run)
+MAX_FILTER_WORK = 601**3
 
 
 @dataclass(frozen=True)
@@ -244,6 +254,11 @@ def _horizon_matrices(lm: LinearModel, Np: int, q: float, scale: float):
     return Phi, G.sum(axis=1), M, np.linalg.pinv(M)
 
 
+def horizon_samples(horizon: float, Ts: float) -> int:
+    """Np, the samples of the prediction horizon: ``horizon / Ts`` (both h) rounded, at least one."""
+    return max(1, round(horizon / Ts))
+
+
 def design(lm: LinearModel, Ts: float, horizon: float, move_penalty: float, noise: float, lag: int = 0,
            drift: float = DIST_VARIANCE) -> _Design:
     """Everything the MPC law precomputes for the linear model ``lm`` (see the module docstring).
@@ -251,7 +266,7 @@ def design(lm: LinearModel, Ts: float, horizon: float, move_penalty: float, nois
     ``lag``: the analyser delay in samples, modelled in the estimator; ``drift``: the output disturbance's
     random-walk variance, (g/l)^2 / h.
     """
-    Np = max(1, round(horizon / Ts))
+    Np = horizon_samples(horizon, Ts)
     Aa, bFa, bSa, ca = _augmented(lm, lag)
     L = _filter_gain(Aa, ca, lm.n, Ts, noise, drift)
     t_r, t_s, t_d, X_u, X_s = _target_gains(lm)
@@ -418,6 +433,15 @@ def _sampling(ctx) -> float:
     return ctx.Ts
 
 
+def prediction_scheme(v, N: int | None = None) -> tuple:
+    """(scheme spec, its field values) of the prediction model: ``mpc_method`` on ``mpc_N`` cells (or ``N``).
+
+    ``v`` holds the controller's field values (``mpc_method``, ``mpc_N``).
+    """
+    spec = SCHEMES[v["mpc_method"]]
+    return spec, {f.key: f.default for f in spec.fields} | {"N": v["mpc_N"] if N is None else N}
+
+
 def _prediction_system(ctx) -> DiscreteSystem:
     """The controller's prediction model: ``mpc_method`` on ``mpc_N`` cells, the preset with ``kd_ctrl``."""
     v = ctx.params
@@ -425,9 +449,122 @@ def _prediction_system(ctx) -> DiscreteSystem:
     Dax = getattr(ctx.model.network, "Dax", 0.0)
     if Dax:
         network = dataclasses.replace(network, Dax=Dax)
-    spec = SCHEMES[v["mpc_method"]]
-    params = {f.key: f.default for f in spec.fields} | {"N": v["mpc_N"]}
+    spec, params = prediction_scheme(v)
     return DiscreteSystem(network, spec.build(params, network.H))
+
+
+@dataclass(frozen=True)
+class DesignSize:
+    """What the design of an MPC allocates and solves, counted from its settings (counts, not seconds).
+
+    Attributes
+    ----------
+    samples : int
+        Np, the samples of the prediction horizon (horizon / Ts).
+    states : int
+        n, the states of the prediction model.
+    estimator : int
+        n + 1 + lag, the states of the filter (the model's, the disturbance and the analyser delay's samples).
+    components : int
+        Components per node of the prediction model (states = components x its nodes).
+    """
+
+    samples: int
+    states: int
+    estimator: int
+    components: int
+
+    @property
+    def horizon_floats(self) -> int:
+        """Floats of the horizon's matrices: G (Np x Np) and Phi (Np x n)."""
+        return self.samples * (self.samples + self.states)
+
+    @property
+    def filter_work(self) -> int:
+        """(n + 1 + lag)^3, the order of the operations of the filter's Riccati equation."""
+        return self.estimator**3
+
+    @property
+    def sample_floats(self) -> int:
+        """Floats the law and the update read at one sample: Phi (Np x n) and the filter's transition matrix."""
+        return self.samples * self.states + self.estimator**2
+
+
+def design_size(v, Ts: float, delay: float, components: int) -> DesignSize:
+    """The :class:`DesignSize` of an MPC with field values ``v`` sampled every ``Ts`` h (> 0), analyser ``delay`` h.
+
+    ``components`` is the number of components per node of the model (its n1 + n2).
+    """
+    spec, params = prediction_scheme(v)
+    n = components * int(spec.nodes(params))
+    return DesignSize(horizon_samples(v["horizon"], Ts), n, n + 1 + round(delay / Ts), components)
+
+
+def _down(x: float) -> float:
+    """``x`` > 0 rounded down to four significant digits (a value shown as fitting must fit)."""
+    scale = 10.0 ** (math.floor(math.log10(x)) - 3)
+    return math.floor(x / scale * (1 + 1e-12)) * scale
+
+
+def _up(x: float) -> float:
+    """``x`` > 0 rounded up to four significant digits."""
+    scale = 10.0 ** (math.floor(math.log10(x)) - 3)
+    return math.ceil(x / scale * (1 - 1e-12)) * scale
+
+
+def _horizon_refusal(size: DesignSize, v, Ts: float, max_floats: float) -> InputError:
+    """The refusal of a horizon whose matrices exceed ``max_floats``: ``horizon`` when it is longer than its
+    default (else ``Ts``), with the longest horizon and the shortest Ts that fit."""
+    n = size.states
+    fits = max(1, int((math.sqrt(n * n + 4.0 * max_floats) - n) // 2))
+    while fits > 1 and fits * (fits + n) > max_floats:
+        fits -= 1
+    horizon, Ts_fit = _down(fits * Ts), _up(v["horizon"] / fits)
+    what = (f"gives Np = {size.samples} prediction samples (horizon / Ts) of the {n}-state model, whose matrices "
+            f"hold {size.horizon_floats:.3g} floats ({size.horizon_floats * 8 / 1e9:.4g} GB; at most "
+            f"{max_floats:.3g}, {max_floats * 8 / 1e6:.0f} MB, Np <= {fits})")
+    if v["horizon"] > HORIZON_DEFAULT:
+        return InputError("horizon", v["horizon"], f"{what}: horizon <= {horizon:g} h at Ts = {Ts:g} h, or "
+                          f"Ts >= {Ts_fit:g} h")
+    return InputError("Ts", Ts, f"{what}: Ts >= {Ts_fit:g} h at horizon = {v['horizon']:g} h, or "
+                      f"horizon <= {horizon:g} h")
+
+
+def _filter_refusal(size: DesignSize, v, Ts: float, delay: float, max_work: float) -> InputError:
+    """The refusal of a filter whose Riccati equation exceeds ``max_work``: ``mpc_N`` (``delay`` when the
+    analyser's delay holds more of the filter's states than the model), with the largest value that fits."""
+    top = round(max_work ** (1 / 3))
+    while top**3 > max_work:
+        top -= 1
+    lag = size.estimator - size.states - 1
+    delayed = f", {lag} of the analyser's delay" if lag else ""
+    what = (f"gives the MPC's filter {size.estimator} states ({size.states} of its model{delayed}, one of the "
+            f"disturbance), whose Riccati equation takes about {size.filter_work:.3g} operations (their cube; at "
+            f"most {max_work:.3g}, {top} states)")
+    if lag > size.states and top - 1 - size.states >= 0:
+        return InputError("delay", delay, f"{what}: delay <= {(top - 1 - size.states) * Ts:g} h at Ts = {Ts:g} "
+                          "h, or raise Ts")
+    spec, _ = prediction_scheme(v)
+    fits = next((N for N in range(v["mpc_N"] - 1, 0, -1)
+                 if size.components * int(spec.nodes(prediction_scheme(v, N)[1])) + 1 + lag <= top), None)
+    hint = f"mpc_N <= {fits}" if fits else "lower delay or raise Ts"
+    return InputError("mpc_N", v["mpc_N"], f"{what}: {hint}")
+
+
+def check_design_size(v, Ts: float, delay: float, components: int, max_floats: float = MAX_HORIZON_FLOATS,
+                      max_work: float = MAX_FILTER_WORK) -> DesignSize:
+    """The :class:`DesignSize` of the MPC (:func:`design_size`'s arguments), refused before anything is allocated.
+
+    Raises :class:`InputError` naming ``horizon`` (or ``Ts``) when the horizon's matrices would hold more than
+    ``max_floats`` floats, ``mpc_N`` (or ``delay``) when the filter's Riccati equation would take more than
+    ``max_work`` operations (the cube of its states); the message gives a value that fits.
+    """
+    size = design_size(v, Ts, delay, components)
+    if size.horizon_floats > max_floats:
+        raise _horizon_refusal(size, v, Ts, max_floats)
+    if size.filter_work > max_work:
+        raise _filter_refusal(size, v, Ts, delay, max_work)
+    return size
 
 
 def _build(ctx) -> MPCController:
@@ -437,10 +574,13 @@ def _build(ctx) -> MPCController:
     def inlet(Sin):
         return np.array([float(u(0.0)) for u in preset.inlet(Constant(Sin))])
 
+    Ts, delay = _sampling(ctx), 0.0 if digital is None else digital.delay
+    system = _prediction_system(ctx)
+    check_design_size(v, Ts, delay, system.network.n1 + system.network.n2)
     bounds = (0.0, np.inf) if digital is None else (digital.Fmin, digital.Fmax)
-    return MPCController(_prediction_system(ctx), inlet, ctx.F0, _sampling(ctx), v["horizon"], v["move_penalty"],
+    return MPCController(system, inlet, ctx.F0, Ts, v["horizon"], v["move_penalty"],
                          *bounds, noise=0.0 if digital is None else digital.noise,
-                         delay=0.0 if digital is None else digital.delay, drift=v["mpc_drift"])
+                         delay=delay, drift=v["mpc_drift"])
 
 
 def _linearised(ctx, m_op, F_op):
@@ -454,6 +594,8 @@ def _finite_difference_schemes() -> tuple:
     return SCHEMES.names(lambda s: s.family == "finite differences" and s.ode and "N" in s.keys)
 
 
+#: the default prediction horizon, h
+HORIZON_DEFAULT = 30.0
 #: the default weight of the flow's moves, (g COD/l)^2 per (m^3/h)^2 (its measurement:
 #: benchmarks/results/design_notes.md, MOVE_PENALTY_DEFAULT)
 MOVE_PENALTY_DEFAULT = 3e4
@@ -464,7 +606,8 @@ CONTROLLERS.register(ControllerSpec(
     doc="linear offset-free model-predictive control: F_k minimises sum (S - S*)^2 + move_penalty sum dF^2 "
         "over the horizon on a finite-difference model with feedforward of the measured inlet (needs Ts > 0)",
     fields=(
-        number("horizon", 30.0, "h", "MPC prediction horizon", 0, 1e4, lo_open=True, group=_G, ui=(1.0, 100.0, 1.0)),
+        number("horizon", HORIZON_DEFAULT, "h", "MPC prediction horizon", 0, 1e4, lo_open=True, group=_G,
+               ui=(1.0, 100.0, 1.0)),
         number("move_penalty", MOVE_PENALTY_DEFAULT, "(g COD/l)^2/(m^3/h)^2",
                "MPC weight of the flow's moves against the squared outlet error", 0, 1e14, group=_G,
                ui=(0.0, 1e7, 1e4)),

@@ -14,7 +14,7 @@ from fbr_core.analysis.steady import discrete_steady_state
 from fbr_core.control.base import CONTROLLERS
 from fbr_core.control.sensor import Sensor
 from fbr_core.errors import InputError, SimulationError, UnstableDiscretisation
-from fbr_core.experiment.budget import CLI_BUDGET, Budget, check_budget
+from fbr_core.experiment.budget import CLI_BUDGET, Budget, check_budget, check_spectrum_budget
 from fbr_core.experiment.build import (
     controller_of,
     digital_of,
@@ -107,11 +107,15 @@ def spectrum_of(s: Settings) -> Spectrum:
 
     Cached by the settings it reads (:func:`spectrum_keys`): the dashboard
     and every run of the same discretisation share it.  Its arrays are
-    read-only; :func:`clear_spectrum_cache` empties the cache.
+    read-only; :func:`clear_spectrum_cache` empties the cache.  A dense
+    eigenproblem beyond :data:`~fbr_core.experiment.budget.CLI_BUDGET` is
+    refused with :class:`InputError` before the matrix is built
+    (:func:`~fbr_core.experiment.budget.check_spectrum_budget`).
     """
     if not SCHEMES[s.method].ode:
         raise InputError("method", s.method, "a method-of-lines scheme (a reference solver has no spectrum): "
                          + ", ".join(SCHEMES.names(lambda x: x.ode)))
+    check_spectrum_budget(s)
     return _spectrum_cached(s)
 
 
