@@ -10,6 +10,8 @@ settings fields.
 
 from __future__ import annotations
 
+import math
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -263,6 +265,10 @@ def _positive(key, default, unit, doc, ui, hi=100):
 def _digester_rules(v) -> None:
     if v["mumax"] <= v["kd"]:
         raise InputError("mumax", v["mumax"], f"must exceed kd = {v['kd']:g} 1/h, or the biomass dies out")
+    if not math.isfinite((v["mumax"] - v["kd"]) / (v["kd"] * v["Kc"] or math.nan)):
+        least = max(v["mumax"] / (v["Kc"] * sys.float_info.max), sys.float_info.min / v["Kc"])
+        raise InputError("kd", v["kd"], f"a death rate whose steady ratio X/S = (mumax - kd)/(kd Kc) is a finite "
+                         f"number: kd > {least:.3g} 1/h")
 
 
 def _two_step_rules(v) -> None:

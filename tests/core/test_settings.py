@@ -89,3 +89,9 @@ def test_a_settings_file_with_a_key_given_twice_is_refused():
     with pytest.raises(InputError, match=r"each key once \('p' is given twice\)"):
         settings_from_json('{"p": 4, "alpha": 1, "p": 6}')
     assert settings_from_json('{"p": 6, "alpha": 1}').p == 6
+
+
+def test_a_death_rate_so_small_that_the_steady_ratio_overflows_is_refused_naming_kd():
+    with pytest.raises(InputError, match=r"kd=5e-324 is not allowed: a death rate whose steady ratio"):
+        Settings(kd=5e-324)
+    Settings(kd=1e-6)
