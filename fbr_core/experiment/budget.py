@@ -108,8 +108,9 @@ class Budget:
     reference_work, reference_steps : float
         Cell-steps and time steps of the characteristics reference.
     dense : float
-        Floats of the dense Jacobian of a spectrum, states^2 (9e6: 3000 states, 72 MB a matrix and about 10 s,
-        collocation p = 4 up to elements = 300; ``fbr spectrum`` solves its zero dynamics up to the same size).
+        Floats of the dense Jacobian of a spectrum, states^2 (3300^2: 87 MB a matrix and about 12 s; collocation
+        p = 4 up to elements = 330, and upwind2 with dispersion up to N = 1650, the dashboard's reference for
+        Dax > 0 at N = 1600).
     loop_work : float
         State^2-hours of a continuous loop on a plant coupling downstream nodes (2.5e8: fig5's 250 h on 1000
         states, elements = 100, about 35 s).
@@ -124,7 +125,7 @@ class Budget:
     sample_work: float = 5.0e7
     reference_work: float = 2.0e9
     reference_steps: float = 2.5e5
-    dense: float = 9.0e6
+    dense: float = 3300.0**2
     loop_work: float = 2.5e8
     horizon_floats: float = MAX_HORIZON_FLOATS
     filter_work: float = MAX_FILTER_WORK

@@ -37,14 +37,14 @@ def test_the_spectrum_of_a_huge_element_collocation_is_refused_naming_elements()
     err = _refused("spectrum", "--scenario", "fig3", "--set", "elements=4000")
     assert err.startswith("fbr: elements=4000 ") and "dense" in err
     fits = int(_fit(err, "elements"))
-    assert fits == 300
+    assert fits == 330
     check_spectrum_budget(scenario_settings("fig3", {"elements": fits}))  # the value offered fits
     with pytest.raises(InputError):
         check_spectrum_budget(scenario_settings("fig3", {"elements": fits + 1}))
 
 
 @pytest.mark.parametrize("scenario,elements,fits", [
-    ("fig3", 500, 300),  # the open loop's stability check: a dense 5000-state spectrum, then the search for a p
+    ("fig3", 500, 330),  # the open loop's stability check: a dense 5000-state spectrum, then the search for a p
     ("fig5", 200, 100),  # the continuous adaptive loop on 2000 states for 250 h
 ])
 def test_a_long_implicit_run_on_many_elements_is_refused_naming_elements(scenario, elements, fits):
