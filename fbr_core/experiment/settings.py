@@ -271,7 +271,21 @@ class Settings:
         return "Settings(" + ", ".join(f"{k}={v!r}" for k, v in self._items()) + ")"
 
     def __reduce__(self):
-        return (_from_dict, (self.to_dict(),))
+        return (_from_dict, (self._changed(),))
+
+    def _changed(self) -> dict:
+        """The keys whose values differ from their defaults (as this model reads them), and the model.
+
+        A pickle carries only these, so that a process that has not loaded some other model file (whose
+        parameter keys this table holds, at their defaults) can rebuild the settings all the same.
+        """
+        own = _own_specs(self.model)
+        out = {"model": self.model}
+        for key, value in self._items():
+            default = own.get(key, FIELDS.spec(key)).default
+            if not (value == default and type(value) is type(default)):
+                out[key] = value
+        return out
 
     @classmethod
     def from_mapping(cls, values: dict, base: "Settings | None" = None) -> "Settings":

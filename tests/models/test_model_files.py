@@ -1,5 +1,8 @@
 """Model files: the shipped files reproduce the built-in presets, and every check refuses its broken file."""
 
+import pickle
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -16,6 +19,7 @@ from tests.helpers import cli
 ROOT = Path(__file__).resolve().parents[2]
 DIGESTER = f"file:{ROOT / 'models' / 'digester.toml'}"
 TWO_STEP = f"file:{ROOT / 'models' / 'two_step.toml'}"
+TFBBR = f"file:{ROOT / 'models' / 'tfbbr.toml'}"
 
 
 def _pair(model: str, reference: str, **extra):
@@ -316,3 +320,17 @@ def test_a_file_is_read_again_only_when_it_changed_and_a_deleted_one_stays_in_us
 
     MODELS.unregister(ref)
     assert loaded_model(ref) is None
+
+
+def test_settings_pickled_here_unpickle_in_a_process_that_never_read_the_file():
+    """A sweep's workers rebuild settings that were made after a model file was loaded in the client."""
+    Settings(model=TFBBR)  # this process now holds the file's own keys (mu0, KS, KI, ...), at their defaults
+    fig5 = scenario_settings("fig5")
+    own = Settings(model=TFBBR, KI=3.0)
+    code = ("import pickle, sys; from fbr_core.experiment.settings import FIELDS;"
+            "a, b = pickle.loads(sys.stdin.buffer.read()); print(a.lam, a.model, b.model, b.KI)")
+    out = subprocess.run([sys.executable, "-c", code], input=pickle.dumps((fig5, own)), capture_output=True,
+                         cwd=ROOT, timeout=120)
+    assert out.returncode == 0, out.stderr.decode()
+    assert out.stdout.decode().split() == [str(fig5.lam), "digester", TFBBR, "3.0"]
+    assert pickle.loads(pickle.dumps(fig5)) == fig5 and pickle.loads(pickle.dumps(own)) == own

@@ -22,6 +22,8 @@ from fbr_core.control.base import CONTROLLERS
 from fbr_core.experiment.runner import run
 from fbr_core.experiment.scenarios import scenario_settings
 from fbr_core.experiment.settings import FIELDS, Settings
+from fbr_core.model.base import MODELS
+from fbr_core.model.files import is_file_reference
 from fbr_core.experiment.verdicts import closed_loop_verdict_of, zero_dynamics_of
 from fbr_core.spatial.base import SCHEMES, SchemeSpec
 from fbr_core.spatial.finite_differences import GRID_FIELD, FiniteDifferences
@@ -185,11 +187,18 @@ def test_fd_schemes_view_is_gone_with_the_scheme(toy_fd_scheme):
         SCHEMES.register(toy_fd_scheme)  # the fixture unregisters it
 
 
+def _keys_only_model_files_read() -> set:
+    """Keys this process knows only because a model file was loaded here (a fresh process has not)."""
+    def read(files: bool) -> set:
+        return {f.key for name in MODELS if is_file_reference(name) == files for f in MODELS[name].fields}
+    return read(True) - read(False)
+
+
 def test_cli_help_lists_every_settings_key():
     out = subprocess.run([sys.executable, "-m", "fbr_core.cli", "simulate", "--help"], capture_output=True,
                          text=True, timeout=120).stdout
     words = set(out.replace("=", " ").replace("|", " ").split())
-    assert {f.key for f in FIELDS} <= words
+    assert {f.key for f in FIELDS} - _keys_only_model_files_read() <= words
     assert "model=two_step:" in out and "S2in" in out
 
 
