@@ -12,6 +12,9 @@ from ``panel serve app --args ...``:
 * ``FBR_DASHBOARD_PLANT=0`` or ``--args --no-plant-view``: no run of every design on the faithful plant;
 * ``FBR_MODEL_DIR=PATH``: where uploaded model files are stored (default: ``fbr-models`` in the temporary directory).
 
+It also gives the server's subprocesses one BLAS thread (:data:`app.runtime.children.CHILD_ENVIRONMENT`) before
+the fork server of the child computations starts.
+
 Plug-ins (the ``fbr.parts`` entry points: schemes, controllers, presets, views) are loaded before the app is built.
 """
 
@@ -32,6 +35,7 @@ load_plugins()
 from app.config import AppConfig  # noqa: E402
 from app.model_files import default_upload_dir  # noqa: E402
 from app.page import create_app  # noqa: E402
+from app.runtime.children import CHILD_ENVIRONMENT  # noqa: E402
 from app.server import configure_server  # noqa: E402
 
 
@@ -43,6 +47,7 @@ def read_config(environ, argv) -> AppConfig:
 
 
 CONFIG = read_config(os.environ, sys.argv[1:])
+os.environ.update(CHILD_ENVIRONMENT)  # this process's BLAS has its threads already: its subprocesses get one
 configure_server(children=CONFIG.children)
 
 if pn.state.curdoc is not None and pn.state.curdoc.session_context is not None:

@@ -8,78 +8,67 @@ controller's keys (:func:`map_keys`), with the sweep engine
 ``closed_loop_unstable``: the argument principle on the plant's frequency
 response, computed once per plant and Ts, no time integration).
 
-* :func:`map_settings`, :func:`map_axes`: what the map is computed on;
-* :func:`compute_map` -> :class:`MapData`: the columns of the ``map``
-  source (one quad per grid point) and what the view says about them;
+* :mod:`app.map_grid`: the keys, the settings and the axes of a map (re-exported here);
+* :func:`plan_map` -> :class:`MapPlan`: what a map is computed on; :func:`map_chunk`: its points from one on, within
+  a CPU budget; :func:`map_data` -> :class:`MapData`: the columns of the ``map`` source (one quad per grid point)
+  of the points computed so far; :func:`compute_map`: all three at once;
 * :func:`map_note`: one line of plain text about the map.
 
 The plant's response is built once per plant and Ts, then a PI, GMV or
 adaptive point costs milliseconds; an MPC point costs about half a second
-(its own prediction model is large): its map is coarser (measured in
-benchmarks/results/dashboard_notes.md).
+or more (its own prediction model is large): :mod:`app.map_work` sizes its
+grid by that cost and computes it chunk by chunk.
 
-:func:`compute_map` is a plain function of picklable arguments (it can
-run in a child process: :class:`app.runtime.children.ChildPool`); in the
-caller's thread it stops at the next point with
-:class:`~fbr_core.errors.Cancelled` once the token of
-:func:`fbr_core.cancel.cancellable` is cancelled.
+:func:`map_chunk` is a plain function of picklable arguments (it runs in a
+child process: :class:`app.runtime.children.ChildPool`); in the caller's
+thread it stops at the next point with :class:`~fbr_core.errors.Cancelled`
+once the token of :func:`fbr_core.cancel.cancellable` is cancelled.
 """
 
 from __future__ import annotations
 
 import math
+import resource
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
 
-from app.stages import FAITHFUL_PLANT, plant_settings
+from app.map_grid import (
+    FAILED_COLOR,
+    FAITHFUL_PLANT,
+    MAP_KEYS,
+    MOST_UNSTABLE,
+    STABLE_COLOR,
+    UNSTABLE_COLORS,
+    axis_centre,
+    axis_edges,
+    cell_color,
+    map_axes,
+    map_keys,
+    map_settings,
+    plant_label,
+)
 from fbr_core.cancel import checkpoint
 from fbr_core.control.base import CONTROLLERS
 from fbr_core.errors import Cancelled, InputError
-from fbr_core.experiment.build import controller_of, preset_of, system_of
-from fbr_core.experiment.settings import FIELDS, PLANT_PREFIX, Settings
-from fbr_core.spatial.base import SCHEMES
+from fbr_core.experiment.build import controller_of, system_of
+from fbr_core.experiment.settings import FIELDS, Settings
 from fbr_core.studies.evaluate import FAILURES, evaluate
 from fbr_core.studies.sweep import sweep
 
-__all__ = ["FAILED_COLOR", "FAITHFUL_PLANT", "MAP_COLUMNS", "MAP_KEYS", "MAP_MEASURES", "MOST_UNSTABLE",
-           "STABLE_COLOR", "UNSTABLE_COLORS", "MapData", "axis_edges", "cell_color", "compute_map",
-           "map_axes", "map_keys", "map_note", "map_settings", "picked_value", "plant_label", "snap",
-           "unique_values"]
+__all__ = ["CHUNK_SHARE", "FAILED_COLOR", "FAITHFUL_PLANT", "MAP_COLUMNS", "MAP_KEYS", "MAP_MEASURES",
+           "MOST_UNSTABLE", "STABLE_COLOR", "UNSTABLE_COLORS", "MapChunk", "MapData", "MapPlan", "axis_edges",
+           "cell_color", "compute_map", "map_axes", "map_chunk", "map_data", "map_keys", "map_note",
+           "map_settings", "own_budget", "picked_value", "plan_map", "plant_label", "snap", "unique_values"]
 
-
-#: controller name -> the two settings keys its map spans (x, y).  The adaptive law's verdict freezes the
-#: adaptation (the law linearised at the estimator's equilibrium), so it does not change with ``gamma``:
-#: that map is constant along y, and :func:`map_note` says so.  A controller not listed here gets the first
-#: two numeric slider fields of its spec (:func:`map_keys`).
-MAP_KEYS: dict[str, tuple[str, str]] = {
-    "pi": ("Kp", "Ti"),
-    "gmv": ("q", "lam"),
-    "adaptive": ("lam", "gamma"),
-    "mpc": ("horizon", "move_penalty"),
-}
 
 #: what the sweep computes at each point
 MAP_MEASURES = ("closed_loop_stable", "closed_loop_unstable")
 
 #: the columns of the ``map`` source (equal length, one entry per grid point)
 MAP_COLUMNS = ("x", "y", "left", "right", "bottom", "top", "stable", "unstable", "color", "verdict")
-
-#: colour of a stable cell
-STABLE_COLOR = "#4dac26"
-#: colour of a cell whose verdict failed (or was refused)
-FAILED_COLOR = "#bdbdbd"
-#: colours of unstable cells, from 1 unstable eigenvalue (light) to :data:`MOST_UNSTABLE` or more (dark)
-UNSTABLE_COLORS = ("#fcbba1", "#fc9272", "#fb6a4a", "#ef3b2c", "#cb181d", "#a50f15", "#67000d")
-#: the count of unstable eigenvalues drawn in the darkest red
-MOST_UNSTABLE = 20
-
-#: the value an "auto" (None) setting stands for, by key: the map is centred on it
-_AUTO: dict[str, Callable[[Settings], float]] = {
-    "kd_ctrl": lambda s: float(preset_of(s).outlet_death_rate),
-}
 
 
 @dataclass(frozen=True)
@@ -101,9 +90,9 @@ class MapData:
     plant : str
         The plant the map was computed on ("upwind2 N=400").
     stable, total : int
-        Stable grid points, and grid points in all.
+        Stable grid points computed, and grid points in all.
     seconds : float
-        Wall time of :func:`compute_map`, s.
+        Wall time of the map's computation so far, s.
     controller : str
         The controller's name (a key of :data:`~fbr_core.control.base.CONTROLLERS`).
     point_unstable : float
@@ -112,6 +101,8 @@ class MapData:
         Grid points whose verdict failed or was refused.
     sampled : bool
         The loop is sampled (Ts > 0: the counts are of multipliers outside the unit circle).
+    pending : int
+        Grid points not computed yet (the columns hold the others, in the grid's order).
     """
 
     columns: dict
@@ -125,155 +116,19 @@ class MapData:
     point_unstable: float = math.nan
     failed: int = 0
     sampled: bool = False
-
-
-# ---------------------------------------------------------------- what the map is computed on
-
-def _numeric_slider_keys(controller: str) -> list[str]:
-    return [f.key for f in CONTROLLERS[controller].fields if f.ui is not None and f.kind in ("float", "int")]
-
-
-def map_keys(controller: str) -> tuple[str, str] | None:
-    """The two settings keys of ``controller``'s map, or None when it has none.
-
-    Parameters
-    ----------
-    controller : str
-        A controller name.
-
-    Returns
-    -------
-    tuple of str or None
-        :data:`MAP_KEYS`'s pair when both are the controller's keys; else its
-        first two numeric slider fields; None for an unknown controller, the
-        open loop, a controller without a closed-loop verdict or with fewer
-        than two such fields.
-    """
-    if controller not in CONTROLLERS:
-        return None
-    spec = CONTROLLERS[controller]
-    if not spec.closed_loop or spec.linearised is None:
-        return None
-    pair = MAP_KEYS.get(controller)
-    if pair is not None and all(k in spec.keys for k in pair):
-        return tuple(pair)
-    keys = _numeric_slider_keys(controller)
-    return (keys[0], keys[1]) if len(keys) >= 2 else None
-
-
-def map_settings(s: Settings) -> Settings:
-    """The settings a map is computed on: those of the plant view (:func:`app.stages.plant_settings`).
-
-    A continuous loop (Ts = 0) stays continuous (the verdict supports it for
-    the continuous controllers; a discrete-time law refuses Ts = 0 and
-    :func:`compute_map` raises its InputError).
-    """
-    return plant_settings(s)
-
-
-def _centre(s: Settings, key: str) -> float:
-    """The value a key's axis is centred on: its current value, or what 0 / "auto" stands for (> 0)."""
-    value = getattr(s, key)
-    if value is None and key in _AUTO:
-        value = _AUTO[key](s)
-    if value is not None and value > 0:
-        return float(value)
-    spec = FIELDS.spec(key)
-    if spec.default is not None and spec.default > 0:
-        return float(spec.default)
-    if spec.ui is not None and spec.ui[1] > 0:
-        start, end = float(spec.ui[0]), float(spec.ui[1])
-        return math.sqrt(start * end) if start > 0 else end / 100.0
-    return 1.0
-
-
-def _bounds(key: str) -> tuple[float, float]:
-    """The open interval of positive values the key accepts (strict bounds nudged inwards)."""
-    spec = FIELDS.spec(key)
-    lo = 0.0 if spec.lo is None else float(spec.lo)
-    hi = math.inf if spec.hi is None else float(spec.hi)
-    if spec.kind == "int":
-        return max(lo, 1.0), hi
-    lo = lo * (1 + 1e-12) if spec.lo_open and lo > 0 else lo
-    hi = hi * (1 - 1e-12) if spec.hi_open else hi
-    return lo, hi
-
-
-def _axis(s: Settings, key: str, n: int, decades: float) -> np.ndarray:
-    centre = _centre(s, key)
-    lo_ok, hi_ok = _bounds(key)
-    lo = max(centre / 10 ** decades, lo_ok) if lo_ok > 0 else centre / 10 ** decades
-    hi = min(centre * 10 ** decades, hi_ok)
-    values = np.geomspace(lo, hi, n) if n > 1 else np.array([centre])
-    if FIELDS.spec(key).kind == "int":
-        ints = np.unique(np.clip(np.round(values), lo_ok, hi_ok).astype(int))
-        return ints[ints > 0]
-    return values
-
-
-def map_axes(s: Settings, keys, n: int = 20, decades: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-    """The grid values of the two keys: ``n`` log-spaced values each from value / 10**decades to value * 10**decades.
-
-    Parameters
-    ----------
-    s : Settings
-        The settings the map is centred on.
-    keys : pair of str
-        The settings keys of x and y.
-    n : int
-        Values per key (an integer key rounds them and keeps each integer once: possibly fewer).
-    decades : float
-        Half the span of each axis, in decades.
-
-    Returns
-    -------
-    (ndarray, ndarray)
-        Increasing values of x and y, in the keys' units, inside each field's
-        allowed range (clipped to it: no point is refused for its value).  A
-        key at 0 or "auto" is centred on what "auto" stands for (``kd_ctrl``:
-        the preset's death rate), else on its default when that is positive,
-        else on the geometric middle of its slider.
-    """
-    if n < 1 or decades <= 0:
-        raise InputError("n", n, "a count n >= 1 and decades > 0")
-    x, y = (_axis(s, k, int(n), float(decades)) for k in keys)
-    return x, y
-
-
-def axis_edges(values) -> tuple[np.ndarray, np.ndarray]:
-    """Lower and upper cell edges of increasing positive ``values``: geometric midpoints, the outer edges mirrored.
-
-    One value gets the edges value / sqrt(10) and value * sqrt(10) (one decade wide).
-    """
-    v = np.asarray(values, float)
-    if v.size == 1:
-        return v / math.sqrt(10.0), v * math.sqrt(10.0)
-    mid = np.sqrt(v[:-1] * v[1:])
-    lower = np.concatenate([[v[0] ** 2 / mid[0]], mid])
-    upper = np.concatenate([mid, [v[-1] ** 2 / mid[-1]]])
-    return lower, upper
-
-
-def plant_label(s: Settings) -> str:
-    """The plant of the settings in words: "upwind2 N=400", "collocation p=4 alpha=0 beta=4 elements=1"."""
-    name, prefix = (s.method, "") if s.plant == "same" else (s.plant, PLANT_PREFIX)
-    spec = SCHEMES[name]
-    fields = " ".join(f"{k}={v:g}" for k, v in spec.params(s, prefix).items())
-    return f"{name} {fields}".strip()
-
-
-def cell_color(stable: float, unstable: float) -> str:
-    """The colour of one cell: :data:`STABLE_COLOR`, a red of :data:`UNSTABLE_COLORS` by count, or
-    :data:`FAILED_COLOR`."""
-    if not (np.isfinite(stable) and np.isfinite(unstable)):
-        return FAILED_COLOR
-    if stable:
-        return STABLE_COLOR
-    level = math.log(max(unstable, 1.0)) / math.log(MOST_UNSTABLE)
-    return UNSTABLE_COLORS[min(len(UNSTABLE_COLORS) - 1, int(level * (len(UNSTABLE_COLORS) - 1) + 0.5))]
+    pending: int = 0
 
 
 # ---------------------------------------------------------------- the computation
+
+#: share of a child's CPU limit one chunk of a map may use (:func:`map_chunk`): a point heavier than expected
+#: still finishes within the limit
+CHUNK_SHARE = 0.6
+#: wall seconds between two parts of a chunk handed to the page (:func:`map_chunk`'s ``partial``)
+PARTIAL_SECONDS = 1.0
+#: a batch of points computed in one sweep takes about this many CPU seconds (cheap points go many at a time)
+BATCH_SECONDS = 0.25
+
 
 def _verdict_words(status: str, unstable: float, message: str) -> str:
     if status != "ok" or not np.isfinite(unstable):
@@ -282,21 +137,18 @@ def _verdict_words(status: str, unstable: float, message: str) -> str:
     return "stable" if unstable == 0 else f"unstable ({int(unstable)})"
 
 
-def _columns(table, keys, xs, ys) -> dict:
-    """The ``map`` columns of the sweep's rows (x outer, y inner)."""
+def _columns(rows, keys, xs, ys) -> dict:
+    """The ``map`` columns of the first ``len(rows)`` grid points (x outer, y inner), from their sweep rows."""
     xl, xr = axis_edges(xs)
     yb, yt = axis_edges(ys)
-    ix = np.repeat(np.arange(len(xs)), len(ys))
-    iy = np.tile(np.arange(len(ys)), len(xs))
-    ok = (table["status"] == "ok").to_numpy()
-    raw = table["closed_loop_unstable"].to_numpy(dtype=object)
-    unstable = np.array([float(u) if k and u is not None else math.nan for k, u in zip(ok, raw)])
+    ix, iy = np.divmod(np.arange(len(rows)), len(ys))
+    unstable = np.array([float(r["closed_loop_unstable"]) if r["status"] == "ok" and r["closed_loop_unstable"]
+                         is not None else math.nan for r in rows], float)
     stable = np.where(np.isfinite(unstable), (unstable == 0).astype(float), math.nan)
     return {"x": np.asarray(xs, float)[ix], "y": np.asarray(ys, float)[iy], "left": xl[ix], "right": xr[ix],
             "bottom": yb[iy], "top": yt[iy], "stable": stable, "unstable": unstable,
             "color": [cell_color(a, b) for a, b in zip(stable, unstable)],
-            "verdict": [_verdict_words(st, u, str(m or "")) for st, u, m in
-                        zip(table["status"], unstable, table["message"])]}
+            "verdict": [_verdict_words(r["status"], u, str(r["message"] or "")) for r, u in zip(rows, unstable)]}
 
 
 def _refuse_early(s: Settings) -> None:
@@ -326,6 +178,151 @@ def _point_unstable(s: Settings, keys, point) -> float:
     return float(row["closed_loop_unstable"])
 
 
+def _plain(value):
+    """A grid value as a plain Python number (int for an integer key)."""
+    return int(value) if isinstance(value, (int, np.integer)) else float(value)
+
+
+@dataclass(frozen=True)
+class MapPlan:
+    """What a map is computed on, decided before any point is (:func:`plan_map`).
+
+    Attributes
+    ----------
+    settings : Settings
+        The settings of every point (:func:`map_settings`), the two keys apart.
+    keys : tuple of str
+        The keys of x and y.
+    xs, ys : ndarray
+        Their grid values, in the keys' units; the points run x outer, y inner.
+    point : tuple of float
+        The current settings' (x, y).
+    controller : str
+        The controller mapped.
+    """
+
+    settings: Settings
+    keys: tuple
+    xs: np.ndarray
+    ys: np.ndarray
+    point: tuple
+    controller: str
+
+    @property
+    def points(self) -> list[dict]:
+        """The grid points in order, each ``{x key: value, y key: value}``."""
+        return [{self.keys[0]: _plain(x), self.keys[1]: _plain(y)} for x in self.xs for y in self.ys]
+
+
+def plan_map(s: Settings, n: int = 20, keys=None, decades: float = 1.0) -> MapPlan:
+    """The :class:`MapPlan` of :func:`compute_map`'s arguments, in milliseconds (nothing is judged yet)."""
+    keys = tuple(keys) if keys is not None else map_keys(s.controller)
+    if keys is None:
+        raise InputError("controller", s.controller, "a closed-loop controller with a stability map: one of "
+                         + ", ".join(c for c in CONTROLLERS.names() if map_keys(c) is not None))
+    sm = map_settings(s)
+    xs, ys = map_axes(sm, keys, n, decades)
+    point = tuple(axis_centre(sm, k) if getattr(sm, k) is None else float(getattr(sm, k)) for k in keys)
+    return MapPlan(sm, keys, xs, ys, point, s.controller)
+
+
+@dataclass(frozen=True)
+class MapChunk:
+    """Grid points computed by :func:`map_chunk`: their sweep rows (``status``, ``message``,
+    ``closed_loop_unstable``), the unstable count at the current point (None when not judged in this chunk) and
+    the chunk's CPU seconds."""
+
+    rows: list
+    here: float | None
+    seconds: float
+
+
+def own_budget() -> float | None:
+    """CPU seconds this process may still give a chunk: :data:`CHUNK_SHARE` of its CPU limit (a child's
+    RLIMIT_CPU, counted from its start) less what it used; None without a limit."""
+    soft, _ = resource.getrlimit(resource.RLIMIT_CPU)
+    return None if soft == resource.RLIM_INFINITY else CHUNK_SHARE * soft - time.process_time()
+
+
+def _rows(sm: Settings, points: list, step) -> list:
+    table = sweep(sm, measures=MAP_MEASURES, points=points, workers=1, chunk=1, progress=step)
+    return [{"status": r["status"], "message": r["message"], "closed_loop_unstable": r["closed_loop_unstable"]}
+            for r in table.to_dict("records")]
+
+
+def map_chunk(plan: MapPlan, start: int = 0, here: bool = True, budget: float | None = None,
+              progress: Callable[[int, int], None] | None = None, partial: Callable | None = None) -> MapChunk:
+    """The grid points of ``plan`` from ``start`` on, in order, while they fit ``budget`` (a plain function of
+    picklable arguments: a child process runs it).
+
+    Parameters
+    ----------
+    plan : MapPlan
+        The map.
+    start : int
+        The first grid point computed (an index of ``plan.points``).
+    here : bool
+        Judge the current point first: raises the InputError of settings the controller refuses, and builds the
+        plant's response every point then shares.
+    budget : float or None
+        CPU seconds the chunk may use: it starts no batch of points that could pass them (its CPU time so far plus
+        twice its slowest batch) and computes at least one; None: :func:`own_budget`, no bound without one.
+    progress : callable or None
+        ``progress(done, total)`` after every point, ``done`` counting from the map's first point.
+    partial : callable or None
+        ``partial((here, rows))`` with the rows computed since its last call, at most every PARTIAL_SECONDS.
+
+    Raises
+    ------
+    Cancelled
+        Withdrawn (:func:`fbr_core.cancel.cancellable`): checked before the first point and after every point.
+    """
+    t0 = time.process_time()
+    budget = own_budget() if budget is None else budget
+    checkpoint()
+    unstable = _point_unstable(*_refused_or(plan)) if here else None
+    checkpoint()
+    points, rows = plan.points, []
+    batch, slowest, sent, last = 1, 0.0, 0, time.perf_counter()
+    done = [start]  # points computed, this batch's included
+
+    def step(new):
+        checkpoint()
+        done[0] += len(new)
+        if progress is not None:
+            progress(done[0], len(points))
+
+    while start + len(rows) < len(points):
+        if rows and budget is not None and time.process_time() - t0 + 2 * slowest > budget:
+            break
+        b0 = time.process_time()
+        i = start + len(rows)
+        rows.extend(_rows(plan.settings, points[i:i + batch], step))
+        took = time.process_time() - b0
+        slowest = max(slowest, took)
+        batch = batch * 2 if took < 0.5 * BATCH_SECONDS else batch
+        if partial is not None and time.perf_counter() - last >= PARTIAL_SECONDS:
+            partial((unstable, rows[sent:]))
+            sent, last = len(rows), time.perf_counter()
+    return MapChunk(rows, unstable, time.process_time() - t0)
+
+
+def _refused_or(plan: MapPlan) -> tuple:
+    """The arguments of :func:`_point_unstable` at the current point, once :func:`_refuse_early` let them pass."""
+    _refuse_early(plan.settings)
+    return plan.settings, plan.keys, plan.point
+
+
+def map_data(plan: MapPlan, rows: list, here: float | None, seconds: float) -> MapData:
+    """The :class:`MapData` of the first ``len(rows)`` grid points of ``plan`` (the others pending)."""
+    cols = _columns(rows, plan.keys, plan.xs, plan.ys)
+    finite = np.isfinite(cols["stable"])
+    total = len(plan.xs) * len(plan.ys)
+    return MapData(cols, plan.keys, plan.point, plant_label(plan.settings), int(np.nansum(cols["stable"])), total,
+                   seconds, plan.controller, math.nan if here is None else here, int((~finite).sum()),
+                   plan.settings.Ts > 0, total - len(rows))
+
+
 def compute_map(s: Settings, n: int = 20, keys=None, decades: float = 1.0,
                 progress: Callable[[int, int], None] | None = None) -> MapData:
     """The closed-loop stability map of ``s``'s controller around its current tuning, on the faithful plant.
@@ -346,6 +343,7 @@ def compute_map(s: Settings, n: int = 20, keys=None, decades: float = 1.0,
     Returns
     -------
     MapData
+        Every point, computed here in one chunk (:func:`map_chunk` without a budget).
 
     Raises
     ------
@@ -358,36 +356,10 @@ def compute_map(s: Settings, n: int = 20, keys=None, decades: float = 1.0,
     """
     t0 = time.perf_counter()
     checkpoint()
-    keys = tuple(keys) if keys is not None else map_keys(s.controller)
-    if keys is None:
-        raise InputError("controller", s.controller, "a closed-loop controller with a stability map: one of "
-                         + ", ".join(c for c in CONTROLLERS.names() if map_keys(c) is not None))
-    sm = map_settings(s)
-    xs, ys = map_axes(sm, keys, n, decades)
-    point = tuple(_centre(sm, k) if getattr(sm, k) is None else float(getattr(sm, k)) for k in keys)
-    _refuse_early(sm)
-    here = _point_unstable(sm, keys, point)  # builds the plant's response once, and refuses a bad base
+    plan = plan_map(s, n, keys, decades)
+    chunk = map_chunk(plan, 0, True, math.inf, progress)
     checkpoint()
-    points = [{keys[0]: _plain(x), keys[1]: _plain(y)} for x in xs for y in ys]
-    done = [0]
-
-    def step(rows):
-        checkpoint()
-        done[0] += len(rows)
-        if progress is not None:
-            progress(done[0], len(points))
-
-    table = sweep(sm, measures=MAP_MEASURES, points=points, workers=1, chunk=1, progress=step)
-    checkpoint()
-    cols = _columns(table, keys, xs, ys)
-    finite = np.isfinite(cols["stable"])
-    return MapData(cols, keys, point, plant_label(sm), int(np.nansum(cols["stable"])), len(points),
-                   time.perf_counter() - t0, s.controller, here, int((~finite).sum()), sm.Ts > 0)
-
-
-def _plain(value):
-    """A grid value as a plain Python number (int for an integer key)."""
-    return int(value) if isinstance(value, (int, np.integer)) else float(value)
+    return map_data(plan, chunk.rows, chunk.here, time.perf_counter() - t0)
 
 
 # ---------------------------------------------------------------- the note
@@ -411,7 +383,11 @@ def map_note(data: MapData) -> str:
     """
     label = CONTROLLERS[data.controller].label if data.controller in CONTROLLERS else data.controller
     what = "multipliers" if data.sampled else "eigenvalues"
-    text = f"{label} on {data.plant}: {data.stable} of {data.total} points stable"
+    if data.pending:
+        done = data.total - data.pending
+        text = f"{label} on {data.plant}: {done} of {data.total} points computed so far, {data.stable} stable"
+    else:
+        text = f"{label} on {data.plant}: {data.stable} of {data.total} points stable"
     if data.failed:
         text += f" ({data.failed} could not be judged)"
     u = data.point_unstable
@@ -420,7 +396,7 @@ def map_note(data: MapData) -> str:
     else:
         verdict = "stable" if u == 0 else "unstable"
         text += f"; the current point is {verdict} ({int(u)} unstable {what})"
-    for axis, key in zip(("x", "y"), data.keys):
+    for axis, key in zip(("x", "y"), data.keys if not data.pending else ()):
         if _constant_along(data, axis):
             text += f"; the verdict does not change with {key}"
     return text

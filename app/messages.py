@@ -12,8 +12,9 @@ import html
 from fbr_core.errors import InputError, SimulationError, SteadyStateError, UnstableDiscretisation
 
 from .runtime.budget import OverBudget
+from .runtime.fits import LIGHTER_WHEN_LARGER
 
-__all__ = ["alert_html", "describe_failure", "status_html"]
+__all__ = ["alert_html", "describe_failure", "limit_text", "status_html"]
 
 
 def _short(text: str, most: int = 80) -> str:
@@ -33,6 +34,22 @@ def describe_failure(exc: BaseException) -> str:
     if isinstance(exc, SimulationError):
         return f"The simulation failed: {exc}."
     return f"The computation failed ({type(exc).__name__}): {exc}."
+
+
+def _either(words: list) -> str:
+    """"a", "a or b", "a, b or c"."""
+    return " or ".join([", ".join(words[:-1]), words[-1]] if len(words) > 2 else words)
+
+
+def limit_text(what: str, limit: float, keys) -> str:
+    """One line for a computation a child stopped at its ``"cpu"`` (``limit`` s) or ``"memory"`` (``limit`` bytes)
+    limit, where the stage cannot tell which value fits: the limit, and the keys that drive its cost."""
+    amount = f"{limit:g} s of CPU" if what == "cpu" else f"{limit / 2**30:g} GB of memory"
+    lower = _either([k for k in keys if k not in LIGHTER_WHEN_LARGER])
+    higher = _either([k for k in keys if k in LIGHTER_WHEN_LARGER])
+    change = "; ".join(x for x in (f"lower {lower}" if lower else "", f"raise {higher}" if higher else "") if x)
+    return (f"This computation needs more than {amount} (the limit for one run on this server)"
+            + (f": {change}." if change else "."))
 
 
 def status_html(text: str, busy: bool) -> str:

@@ -6,11 +6,14 @@ whose token cancels the one before, and runs
 
 1. the main run (:func:`app.stages.compute_main`) on the session's "main" worker, shown at once; when it was quick
    and every companion is predicted quick, stage two comes in the same patch;
-2. on the "background" worker: stage two (the other controllers, the verdicts, the performance indices), the
-   stage of the open view (the comparison, the map), "ready", and then every design on the faithful plant.
+2. on the "background" worker: stage two (the other controllers, the verdicts, the performance indices), "ready",
+   and then every design on the faithful plant; the stage of the open view (the comparison, the map) on the "view"
+   worker meanwhile (its children take the background slot first: :attr:`~app.runtime.job.Job.first`).
 
-Each stage's outcome goes into the state on the event loop (:class:`~app.ui.Ui`), where the views react to it.
-A withdrawn stage (a newer change, a closed page) is never shown.
+Each stage's outcome goes into the state on the event loop (:class:`~app.ui.Ui`), where the views react to it
+(a view's stage may hand parts of its outcome on the way).  A withdrawn stage (a newer change, a closed page) is
+never shown.  The status line says "ready" only when the open view shows what it is for; else it names the view
+and what it lacks (computing, failed, nothing to show).
 """
 
 from __future__ import annotations
@@ -18,12 +21,15 @@ from __future__ import annotations
 import time
 import traceback
 from dataclasses import replace
+from functools import partial
 
 from fbr_core.cancel import cancellable, checkpoint
 from fbr_core.errors import Cancelled, InputError
 
 from .fields import controllers
-from .runtime.budget import run_seconds, state_count
+from .messages import limit_text
+from .runtime.budget import cost_keys, run_seconds, state_count
+from .runtime.children import OverLimit
 from .runtime.job import Job
 from .session import DashboardState, PlantOutcome
 from .stages import (
@@ -121,6 +127,8 @@ class Pipeline:
         self.wanted, self.active = wanted, active
         self.plant_view, self.children = plant_view, children
         self.stage_shown: dict = {}  # view -> the generation whose stage it shows
+        self.failed: dict = {}  # view -> the generation whose stage failed
+        self.finished = -1  # the generation whose work is done (its status said)
         state.param.watch(self.schedule, ["settings", "fd_scheme"], onlychanged=False)
 
     def job(self, token) -> Job:
@@ -175,7 +183,7 @@ class Pipeline:
         except Cancelled:
             return
         except Exception as exc:  # the session must keep working whatever happens in a stage
-            self._crashed(gen, exc)
+            self._crashed(gen, exc, request.settings)
 
     def _start_rest(self, gen, job, request, main_result) -> None:
         if self.ui.live:
@@ -196,14 +204,17 @@ class Pipeline:
                 elif main_result is None:  # the run was refused: the comparison view still gets the zero dynamics
                     self.ui.call(gen, self.state.accept_zero_dynamics, compute_verdicts(s, job))
                 for view in self._views_with_stages():
-                    self._stage(gen, job, view, request)
+                    if self.ui.live:  # beside the plant stage, which lets it go first
+                        self.workers.submit("view", self._stage_alone, gen, job, view, request)
+                    else:
+                        self._stage(gen, job, view, request)
                 self.ui.call(gen, self._finish)  # the model's view is done: the plant view says its own progress
                 if main_result is not None and self.plant_view:
                     self._plant_stage(gen, job, s)
         except Cancelled:
             return
         except Exception as exc:
-            self._crashed(gen, exc)
+            self._crashed(gen, exc, s)
 
     def _views_with_stages(self) -> list:
         if self.ui.live:
@@ -222,7 +233,14 @@ class Pipeline:
                 tenths[0] = done * 10 // total
                 self.ui.call(gen, self.state.say, view.progress_text(done, total), True)
 
-        outcome = view.compute(request, replace(job, progress=progress))
+        shown = partial(self.ui.call, gen, view.show)  # the parts of the outcome, as they come
+        try:
+            outcome = view.compute(request, replace(job, progress=progress, partial=shown, first=True))
+        except Cancelled:
+            raise
+        except Exception as exc:  # the view's failure: the other stages go on
+            self._crashed(gen, exc, request.settings, view)
+            return
         checkpoint()
         self.ui.call(gen, self._show_stage, gen, view, outcome)
 
@@ -235,7 +253,10 @@ class Pipeline:
         gen, token = self.generations.current()
         if view.has_stage and token is not None and self.stage_shown.get(view) != gen:
             request = Request(self.state.settings, self.state.fd_scheme)
-            self.workers.submit("background", self._stage_alone, gen, self.job(token), view, request)
+            self.state.say(view.stage_text(request) or f"{view.title}: computing ...", busy=True)
+            self.workers.submit("view", self._stage_alone, gen, self.job(token), view, request)
+        elif self.finished == gen:  # the work is done: the status follows the open view
+            self._finish()
 
     def _stage_alone(self, gen, job, view, request) -> None:
         try:
@@ -246,7 +267,7 @@ class Pipeline:
         except Cancelled:
             return
         except Exception as exc:
-            self._crashed(gen, exc)
+            self._crashed(gen, exc, request.settings, view)
 
     def _plant_stage(self, gen: int, job: Job, s) -> None:
         """Every controller on the faithful plant, shown as each run comes, then their verdicts."""
@@ -263,14 +284,33 @@ class Pipeline:
             self.state.say(text, busy=True)
 
     def _finish(self) -> None:
-        r = self.state.result
-        took = f"; last run {r.info.get('wall_time', float('nan')):.3g} s ({r.label})" if r is not None else ""
-        self.state.say("ready" + took)
+        """The status line once the work of the settings is done: "ready" and the last run's time when the open
+        view shows what it is for, else the view and what it lacks (its stage computing or failed, no data)."""
+        view, gen = self.active(), self.generations.number
+        self.finished = gen
+        if self.failed.get(view) == gen:
+            self.state.say(f"{view.title}: failed, see the message")
+        elif view.has_stage and self.stage_shown.get(view) != gen:  # its stage waits for the view worker
+            self.state.say(f"{view.title}: computing ...", busy=True)
+        elif view.missing():
+            self.state.say(f"{view.title}: {view.missing()}")
+        else:
+            r = self.state.result
+            took = f"; last run {r.info.get('wall_time', float('nan')):.3g} s ({r.label})" if r is not None else ""
+            self.state.say("ready" + took)
 
-    def _crashed(self, gen, exc) -> None:
-        traceback.print_exc()
-        self.ui.call(gen, self._internal_error, f"Internal error ({type(exc).__name__}): {exc}")
+    def _crashed(self, gen, exc, s=None, view=None) -> None:
+        """A stage (of ``view``) failed with ``exc``: one line in the message box; a child's limit names the keys
+        that drive the cost of the settings ``s``."""
+        if isinstance(exc, OverLimit):
+            text = limit_text(exc.what, exc.limit, cost_keys(s) if s is not None else ())
+        else:
+            traceback.print_exc()
+            text = f"Internal error ({type(exc).__name__}): {exc}"
+        self.ui.call(gen, self._internal_error, text, view)
 
-    def _internal_error(self, text) -> None:
+    def _internal_error(self, text, view=None) -> None:
         self.state.message = text
+        if view is not None:
+            self.failed[view] = self.generations.number
         self._finish()

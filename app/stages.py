@@ -23,7 +23,6 @@ from fbr_core.control.base import CONTROLLERS
 from fbr_core.errors import Cancelled, InputError, SimulationError, SteadyStateError
 from fbr_core.experiment import build
 from fbr_core.experiment import verdicts as core_verdicts
-from fbr_core.experiment.runner import spectrum_of
 from fbr_core.experiment.settings import PLANT_PREFIX, Settings, plant_dispersion
 from fbr_core.model.dispersion import peclet
 from fbr_core.results import SimulationResult
@@ -31,15 +30,16 @@ from fbr_core.spatial.base import SCHEMES
 
 from .fields import controllers
 from .messages import describe_failure
-from .runtime.budget import model_states, state_count, thinning_note
+from .runtime.budget import OverBudget, grid_key, model_states, state_count, thinning_note
 from .runtime.cache import ResultCache
-from .runtime.children import POOL
+from .runtime.children import POOL, OverLimit
+from .runtime.fits import fitting_value, fitting_words
 from .runtime.job import Job
-from .runtime.runs import cached_run, plant_run
+from .runtime.runs import cached_run, plant_run, run_spectrum
 
 __all__ = ["COMPANION_MAX_STATES", "FAITHFUL_PLANT", "RUN_FAILURES", "VERDICT_MAX_STATES", "MainOutcome",
            "compute_companions", "compute_main", "compute_performance", "compute_plant", "compute_verdicts",
-           "peclet_note", "plant_label", "plant_settings", "plant_verdicts"]
+           "peclet_note", "plant_label", "plant_settings", "plant_verdicts", "verdicts_refusal"]
 
 #: what a run may fail with and still be shown as a message (a bug is not among them)
 RUN_FAILURES = (InputError, SimulationError, SteadyStateError, np.linalg.LinAlgError, ValueError)
@@ -87,7 +87,7 @@ def compute_main(s: Settings, job: Job = Job()) -> MainOutcome:
     spec = None
     try:
         if SCHEMES[s.method].ode:  # a reference solver has no discretised system to take a spectrum of
-            spec = spectrum_of(s)
+            spec = run_spectrum(s, job)
         res = cached_run(s, job)
         if not res.is_finite():
             raise SimulationError(f"{res.label}: the solution is not finite; choose a stable discretisation")
@@ -240,12 +240,26 @@ def compute_verdicts(s: Settings, job: Job = Job(), max_states: int = VERDICT_MA
         v = POOL.compute(seconds, job, assessed, s, max_states)
     except Cancelled:
         raise
+    except OverLimit as exc:
+        v = core_verdicts.Verdicts(zero_dynamics=describe_failure(verdicts_refusal(s, n, exc)))
     except VERDICT_FAILURES as exc:
         v = core_verdicts.Verdicts(zero_dynamics=describe_failure(exc))
     checkpoint()  # assess turns the failures of a verdict into messages, a withdrawal included
     zd = v.zero_dynamics
     return {"zero_dynamics": zd, "zero_dynamics_eigenvalues": None if isinstance(zd, str) else zd.eigenvalues,
             "closed_loop": dict(v.closed_loop), "closed_loop_after": dict(v.closed_loop_after)}
+
+
+def verdicts_refusal(s: Settings, n: int, exc: OverLimit) -> OverBudget:
+    """The verdicts of ``s`` (dense eigenproblems of ``n`` states) stopped at a child's limit ``exc``: the grid key of
+    the larger system (the plant's or the model's), at a value of half their cube."""
+    on = s if state_count(s) >= model_states(s) else replace(s, plant="same")
+    key = grid_key(on) or "method"
+    most = n * 0.5 ** (1 / 3)
+    fit = fitting_value(s, key, lambda x: max(state_count(x), model_states(x)) <= most) if key != "method" else None
+    amount = f"{exc.limit:g} s of computing" if exc.what == "cpu" else f"{exc.limit / 2**30:g} GB of memory"
+    return OverBudget(key, getattr(s, key), f"makes the verdicts' dense eigenproblems ({n} states) need more than "
+                      f"{amount}, the dashboard's limit: {fitting_words(key, fit) if fit else 'a coarser grid'}")
 
 
 def assessed(s: Settings, max_states: int):

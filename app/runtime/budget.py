@@ -11,6 +11,7 @@ with every key it does not read reset, so equal keys mean equal runs.
 from __future__ import annotations
 
 import collections
+import math
 import os
 import threading
 from dataclasses import replace
@@ -24,10 +25,13 @@ from fbr_core.experiment.budget import Budget, check_budget, estimate
 from fbr_core.experiment.settings import FIELDS, PLANT_PREFIX, Settings
 from fbr_core.spatial.base import SCHEMES
 
+from .fits import LIGHTER_WHEN_LARGER, fitting_value, fitting_words
+
 __all__ = ["CHILD_CPU_SECONDS", "CHILD_MEMORY_BYTES", "DASHBOARD_BUDGET", "DASHBOARD_SECONDS", "MAX_CHILDREN",
            "MAX_STORED_VALUES", "REFUSED", "THREAD_SECONDS", "OverBudget", "check_dashboard_budget", "cost_key",
-           "limit_refusal", "model_states", "output_interval", "predicted_seconds", "run_key", "run_seconds",
-           "state_count", "thinning_note"]
+           "cost_keys", "grid_key", "lighter", "limit_refusal", "model_states", "mpc_key", "mpc_seconds", "mpc_size",
+           "output_interval", "predicted_seconds", "run_key", "run_seconds", "spectrum_seconds", "state_count",
+           "thinning_note", "within_counts"]
 
 #: the one state count (ODE states a run integrates): :func:`fbr_core.experiment.build.state_count`
 state_count = build.state_count
@@ -114,48 +118,135 @@ def predicted_seconds(s: Settings) -> float:
     * a sampled loop, per sample: 1 ms, 5 ms more on a plant other than the
       model, 13 us per plant state and 0.12 us per squared model state;
     * a continuous loop, per hour: 7 us per plant state and 20 ns per squared model state;
-    * an open loop by the method of lines, per hour: 1 us per state and 25 ps per squared state.
+    * an open loop by the method of lines, per hour: 1 us per state and 25 ps per squared state;
+    * a method-of-lines run checks its dense spectrum first (:func:`spectrum_seconds`), an MPC designs its
+      filter and horizon (:func:`mpc_seconds`).
     """
     e = estimate(s)
     if not SCHEMES[s.method].ode:
         return 0.6 + 1.4e-4 * e.reference_steps + 2e-8 * e.reference_work
-    n = e.states
+    n, spectrum = e.states, spectrum_seconds(e.dense_states)
     if not CONTROLLERS[s.controller].closed_loop:
-        return s.t_end * (1e-6 * n + 2.5e-11 * n * n)
+        return spectrum + s.t_end * (1e-6 * n + 2.5e-11 * n * n)
     m = model_states(s)
     if e.samples:
-        return e.samples * (1e-3 + (5e-3 if s.plant != "same" else 0.0) + 1.3e-5 * n + 1.2e-7 * m * m)
-    return s.t_end * (7e-6 * n + 2e-8 * m * m)
+        loop = e.samples * (1e-3 + (5e-3 if s.plant != "same" else 0.0) + 1.3e-5 * n + 1.2e-7 * m * m)
+        return spectrum + loop + sum(mpc_seconds(s))
+    return spectrum + s.t_end * (7e-6 * n + 2e-8 * m * m)
+
+
+def spectrum_seconds(n: int) -> float:
+    """Seconds of the dense spectrum a run checks first, on ``n`` states
+    (:func:`fbr_core.experiment.budget.spectrum_states`; 0 for a triangular transport): 0.3 ns per cubed state and
+    0.5 ms per state (measured on collocation p = 4: 1000 states 0.9 s, 2000 3.3 s, 3000 10 s, 4000 20 s)."""
+    return 3e-10 * float(n) ** 3 + 5e-4 * n
+
+
+def mpc_size(s: Settings) -> tuple[int, int, int] | None:
+    """``(Np, n, n_f)`` of the settings' model-predictive controller, from the settings alone: the samples of its
+    horizon (horizon / Ts), the states of its prediction model (``mpc_method`` on ``mpc_N`` cells) and of its
+    filter (the model's, the disturbance and the analyser delay's samples); None for another controller."""
+    if s.controller != "mpc" or not s.Ts > 0:
+        return None
+    spec = SCHEMES[s.mpc_method]
+    params = {**{f.key: f.default for f in spec.fields}, "N": s.mpc_N}
+    net = build.network_of(s)
+    n = (net.n1 + net.n2) * int(spec.nodes(params))
+    return max(1, round(s.horizon / s.Ts)), n, n + 1 + round(s.delay / s.Ts)
+
+
+def mpc_seconds(s: Settings) -> tuple[float, float]:
+    """Seconds of an MPC run beyond its loop's samples: ``(filter, horizon)``, (0, 0) for another controller.
+
+    The filter's part is its Riccati equation (0.1 us per cubed filter state) and its update at every sample;
+    the horizon's its matrices (50 ns per float of G and Phi, Np (Np + n)) and the law reading Phi at every
+    sample (7 ns per float).  Measured (fig5 at Ts = 0.5 h, one core): mpc_N = 40, 80, 160, 300 (filters of 81,
+    161, 321, 601 states) ran in 1.2, 1.5, 3.1 and 25 s; horizon = 300 and 1000 h in 1.2 and 1.8 s; Ts = 0.1 h
+    in 3.6 s.
+    """
+    size = mpc_size(s)
+    if size is None:
+        return 0.0, 0.0
+    Np, n, nf = size
+    samples = math.ceil(s.t_end / s.Ts - 1e-9)
+    return 1e-7 * nf**3 + 7e-9 * samples * nf * nf, 5e-8 * Np * (Np + n) + 7e-9 * samples * Np * n
+
+
+def grid_key(s: Settings) -> str | None:
+    """The integer field of the grid a run of ``s`` integrates (``N``, ``elements`` rather than ``p`` ...; on its
+    own plant ``plant_N`` ...), the field of the largest value; None for a scheme without one."""
+    spec, params = build.simulated_system_spec(s)
+    ints = [f.key for f in spec.fields if f.kind == "int"]
+    if not ints:
+        return None
+    key = max(ints, key=lambda k: params[k])
+    on_plant = CONTROLLERS[s.controller].closed_loop and s.plant != "same"
+    return PLANT_PREFIX + key if on_plant else key
+
+
+def mpc_key(s: Settings) -> str | None:
+    """``mpc_N`` or ``horizon`` (``Ts`` at the default horizon) when the MPC's own work is at least half of a run of
+    ``s`` (:func:`mpc_seconds`), the larger of the two; else None."""
+    filt, horizon = mpc_seconds(s)
+    if filt + horizon < 0.5 * predicted_seconds(s):
+        return None
+    if filt >= horizon:
+        return "mpc_N"
+    return "horizon" if s.horizon > FIELDS.spec("horizon").default else "Ts"
 
 
 def cost_key(s: Settings) -> str:
     """The setting that drives the cost of a run of ``s``.
 
-    ``Ts`` for a sampled loop whose samples themselves cost most, ``A`` for
-    a reference on a bed narrower than 1e-3 m^2 (its time step is dz A / F0),
-    else the grid of the system the run integrates (``N``, ``plant_N``,
-    ``p``: the scheme's integer field), else ``t_end``.
+    ``A`` for a reference on a bed narrower than 1e-3 m^2 (its time step is
+    dz A / F0), ``mpc_N`` or ``horizon`` when an MPC's own work is most of it
+    (:func:`mpc_key`), ``Ts`` for a sampled loop whose samples themselves
+    cost most, else the grid of the system the run integrates
+    (:func:`grid_key`: ``N``, ``plant_N``, ``elements``), else ``t_end``.
     """
     e = estimate(s)
     if e.reference_work and s.A < 1e-3:
         return "A"
+    mpc = mpc_key(s)
+    if mpc is not None:
+        return mpc
     if e.samples and e.samples * 1e-3 >= 0.5 * predicted_seconds(s):
         return "Ts"
-    spec, _ = build.simulated_system_spec(s)
-    grid = next((f.key for f in spec.fields if f.kind == "int"), None)
-    if grid is None:
-        return "t_end"
-    on_plant = CONTROLLERS[s.controller].closed_loop and s.plant != "same"
-    return PLANT_PREFIX + grid if on_plant else grid
+    return grid_key(s) or "t_end"
+
+
+def cost_keys(s: Settings) -> list[str]:
+    """The keys that drive the cost of the stages of ``s``: :func:`cost_key`, the grid (:func:`grid_key`), an MPC's
+    ``mpc_N`` and ``horizon``, and ``t_end``."""
+    try:
+        keys = [cost_key(s), grid_key(s), *(("mpc_N", "horizon") if mpc_size(s) is not None else ()), "t_end"]
+    except (InputError, ValueError, KeyError):  # settings a stage could not even count: the run's length
+        keys = ["t_end"]
+    return [k for k in dict.fromkeys(keys) if k]
 
 
 class OverBudget(InputError):
     """A run the dashboard does not start (or stopped): too heavy for it, not a bad value (fbr simulate runs it)."""
 
 
-def lighter(key: str) -> str:
-    """What to change to make a run lighter."""
-    return "raise Ts or shorten t_end" if key == "Ts" else f"lower {key} or shorten t_end"
+def within_counts(s: Settings) -> bool:
+    """Whether a run of ``s`` passes fbr_core's counts against :data:`DASHBOARD_BUDGET`."""
+    try:
+        check_budget(s, DASHBOARD_BUDGET)
+    except InputError:
+        return False
+    return True
+
+
+def lighter(s: Settings, key: str, seconds: float) -> str:
+    """What to change to make a run of ``s`` lighter: ``key`` at a value predicted to take at most ``seconds`` and
+    within fbr_core's counts (:func:`~app.runtime.fits.fitting_value`), or a shorter run."""
+    fit = fitting_value(s, key, lambda x: predicted_seconds(x) <= seconds and within_counts(x))
+    if fit is None:
+        change = "raise Ts" if key in LIGHTER_WHEN_LARGER else f"lower {key}"
+    else:
+        change = fitting_words(key, fit)
+    return change if key in ("t_end", "mpc_N") else f"{change}, or shorten t_end"
 
 
 class Refusals:
@@ -195,7 +286,8 @@ def check_dashboard_budget(s: Settings) -> float:
     if seconds > DASHBOARD_SECONDS:
         key = cost_key(s)
         raise OverBudget(key, getattr(s, key), f"makes this run take about {seconds:.3g} s of computing, more than "
-                         f"the dashboard's {DASHBOARD_SECONDS:g} s: {lighter(key)} (fbr simulate runs it)")
+                         f"the dashboard's {DASHBOARD_SECONDS:g} s: {lighter(s, key, DASHBOARD_SECONDS)} "
+                         "(fbr simulate runs it)")
     try:
         check_budget(s, DASHBOARD_BUDGET)
     except InputError as exc:
@@ -214,8 +306,8 @@ def run_seconds(s: Settings) -> float | None:
 
 def limit_refusal(key: Settings, what: str, limit: float) -> OverBudget:
     """The refusal of the run ``key`` once a child computing it was stopped at its ``"cpu"`` limit (``limit`` s) or
-    its ``"memory"`` limit (``limit`` bytes)."""
+    its ``"memory"`` limit (``limit`` bytes): the key that drives its cost, at a value of half its predicted work."""
     k = cost_key(key)
     text = f"{limit:g} s of computing" if what == "cpu" else f"{limit / 2**30:g} GB of memory"
     return OverBudget(k, getattr(key, k), f"makes this run need more than {text}, the dashboard's limit: "
-                      f"{lighter(k)} (fbr simulate runs it)")
+                      f"{lighter(key, k, 0.5 * predicted_seconds(key))} (half its work; fbr simulate runs it)")

@@ -14,7 +14,7 @@ import numpy as np
 from fbr_core.results import SimulationResult
 from fbr_core.studies.compare import Comparison, SchemeError
 
-__all__ = ["PLANT_RUNS", "REFERENCES", "RUNS", "SCHEME_ROWS", "ResultCache", "nbytes"]
+__all__ = ["PLANT_RUNS", "REFERENCES", "RUNS", "SCHEME_ROWS", "SPECTRA", "ResultCache", "nbytes"]
 
 
 def nbytes(obj) -> int:
@@ -95,3 +95,6 @@ PLANT_RUNS = ResultCache(24e6, 64)
 REFERENCES = ResultCache(20e6, 8)
 #: one scheme of the comparison view measured against the reference (a SchemeError), keyed by its run key
 SCHEME_ROWS = ResultCache(28e6, 32)
+#: the spectra computed in a child (a dense eigenproblem of a thousand states or more: tens of kB each), keyed by the
+#: run key of the settings; a cheaper one stays in fbr_core's own cache (:func:`fbr_core.experiment.runner.spectrum_of`)
+SPECTRA = ResultCache(8e6, 32)

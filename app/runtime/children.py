@@ -19,6 +19,7 @@ import pickle
 import resource
 import signal
 import threading
+import time
 from dataclasses import replace
 from functools import partial
 
@@ -42,10 +43,16 @@ from fbr_core.studies.compare import SchemeError
 
 from ..model_files import registered_files
 from .budget import CHILD_CPU_SECONDS, CHILD_MEMORY_BYTES, MAX_CHILDREN, THREAD_SECONDS
-from .job import PROGRESS, Job
+from .job import PARTIAL, PROGRESS, Job
 
-__all__ = ["POOL", "ChildPool", "ChildUnavailable", "OverLimit", "PartsUnknown", "load_file_models", "parts",
-           "static_parts"]
+__all__ = ["CHILD_ENVIRONMENT", "POOL", "ChildPool", "ChildUnavailable", "OverLimit", "PartsUnknown",
+           "load_file_models", "parts", "static_parts"]
+
+#: the environment the fork server is started in (set by app/main.py, the one module that touches the
+#: environment), and so every child's: one BLAS thread.  A child's CPU limit counts every thread of it, and
+#: OpenBLAS's second thread on this 2-core machine only spins: the MPC's stability map took 68 s of CPU (82 s
+#: wall) with two threads, 34 s (34 s wall) with one
+CHILD_ENVIRONMENT = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
 class ChildUnavailable(RuntimeError):
@@ -121,6 +128,8 @@ class ChildPool:
         self._unknown: set = set()  # part sets a child did not know (registered by a call, not an import)
         self._context = None
         self._start_lock = threading.Lock()
+        self._firsts = 0  # background work of an open view waiting for its slot (Job.first)
+        self._firsts_lock = threading.Lock()
 
     def available(self) -> bool:
         """Whether children may compute: they could be started so far, and no part was registered since the fork
@@ -132,15 +141,16 @@ class ChildPool:
 
     def compute(self, seconds: float, job: Job, fn, *args):
         """``fn(*args)``: in this thread when predicted to take at most THREAD_SECONDS (or ``job`` keeps its work in
-        its thread), else in a child; an argument :data:`~app.runtime.job.PROGRESS` receives ``job``'s progress."""
+        its thread), else in a child; an argument :data:`~app.runtime.job.PROGRESS` receives ``job``'s progress,
+        one :data:`~app.runtime.job.PARTIAL` its parts of the outcome."""
         if self.in_thread(seconds, job):
-            return fn(*(job.report if a is PROGRESS else a for a in args))
+            return fn(*(job.slot(a) for a in args))
         try:
             return self.run(job, fn, *args)
         except ChildUnavailable as exc:
             # computed here from now on (for unknown parts: while they stay these): slower, but computed
             self.broken = self.broken or not isinstance(exc, PartsUnknown)
-            return fn(*(job.report if a is PROGRESS else a for a in args))
+            return fn(*(job.slot(a) for a in args))
 
     def in_thread(self, seconds: float, job: Job) -> bool:
         """Whether a computation predicted to take ``seconds`` runs in the caller's thread (quick, or ``job`` keeps
@@ -174,13 +184,30 @@ class ChildPool:
         (after killing it) when ``job`` is withdrawn.  The others wait for a slot.
         """
         slots = self.background_slots if job.background else self.slots
-        while not slots.acquire(timeout=0.05):
-            if job.withdrawn():
-                raise Cancelled("withdrawn")
+        self._take(slots, job)
         try:
             return self._run(job, fn, args)
         finally:
             slots.release()
+
+    def _take(self, slots, job: Job) -> None:
+        """Take one of ``slots`` (:class:`Cancelled` when ``job`` is withdrawn meanwhile); other background work
+        lets the open view's (:attr:`~app.runtime.job.Job.first`) take the background slot first."""
+        first = job.background and job.first
+        with self._firsts_lock:
+            self._firsts += first
+        try:
+            while True:
+                if job.withdrawn():
+                    raise Cancelled("withdrawn")
+                if first or not job.background or not self._firsts:
+                    if slots.acquire(timeout=0.05):
+                        return
+                else:
+                    time.sleep(0.05)
+        finally:
+            with self._firsts_lock:
+                self._firsts -= first
 
     def _run(self, job: Job, fn, args):
         ctx = self._mp_context()
@@ -225,6 +252,9 @@ class ChildPool:
                     return payload
                 if status == "progress":
                     job.report(*payload)
+                    continue
+                if status == "partial":
+                    job.deliver(payload)
                     continue
                 if status == "limit":
                     raise OverLimit(payload, self.limits[0 if payload == "cpu" else 1])
@@ -295,7 +325,7 @@ def child_main(conn, alive, payload, limits, expected_parts, files=()) -> None:
         conn.send(("parts", expected_parts))
         return
     fn, args = pickle.loads(payload)
-    args = tuple((lambda done, total: conn.send(("progress", (done, total)))) if a is PROGRESS else a for a in args)
+    args = tuple(child_slot(conn, a) for a in args)
     POOL.broken = True  # a child computes everything itself
     cpu, memory = limits
     resource.setrlimit(resource.RLIMIT_CPU, (cpu, cpu + 5))
@@ -312,6 +342,16 @@ def child_main(conn, alive, payload, limits, expected_parts, files=()) -> None:
         conn.send(("limit", "memory"))
     except Exception as exc:  # noqa: BLE001  (a result that cannot be sent)
         conn.send(portable(exc))
+
+
+def child_slot(conn, arg):
+    """``arg``, or for :data:`~app.runtime.job.PROGRESS` and :data:`~app.runtime.job.PARTIAL` a callable that sends
+    what it is given to the parent (which passes it to the job's callback)."""
+    if arg is PROGRESS:
+        return lambda done, total: conn.send(("progress", (done, total)))
+    if arg is PARTIAL:
+        return lambda value: conn.send(("partial", picklable(value)))
+    return arg
 
 
 def exit_with_parent(alive) -> None:

@@ -7,22 +7,28 @@ from dataclasses import dataclass, replace
 
 from fbr_core.cancel import CancelToken
 
-__all__ = ["Job", "PROGRESS"]
+__all__ = ["Job", "PARTIAL", "PROGRESS"]
 
 
-class _ProgressSlot:
-    """Marks the argument of a computation that receives a progress callback ``(done, total)`` (see :data:`PROGRESS`)."""
+class _Slot:
+    """Marks an argument of a computation that receives a callback of its job (see :data:`PROGRESS`)."""
+
+    def __init__(self, name: str):
+        self.name = name
 
     def __repr__(self) -> str:
-        return "PROGRESS"
+        return self.name
 
     def __reduce__(self):
-        return "PROGRESS"  # unpickled as this module's one instance, in a child process too
+        return self.name  # unpickled as this module's one instance of that name, in a child process too
 
 
 #: put in the arguments of :meth:`Job.compute`: replaced by a callable ``progress(done, total)`` that reaches
 #: :attr:`Job.progress`, in this thread or from a child process
-PROGRESS = _ProgressSlot()
+PROGRESS = _Slot("PROGRESS")
+#: put in the arguments of a computation: replaced by a callable ``partial(value)`` that reaches :attr:`Job.partial`
+#: (a part of the outcome, shown before the whole is done), in this thread or from a child process
+PARTIAL = _Slot("PARTIAL")
 
 
 @dataclass(frozen=True)
@@ -42,6 +48,11 @@ class Job:
         background slot, so that a main run never waits for it.
     children : bool
         Heavy computations may run in a child process (False keeps them in the caller's thread).
+    partial : callable or None
+        ``partial(value)``: a part of the outcome, as the computation gives it (the points of a map so far).
+    first : bool
+        The work of the open view's stage: its child takes the background slot before the other background work
+        waiting for it (the plant view's runs).
     """
 
     token: CancelToken | None = None
@@ -49,6 +60,8 @@ class Job:
     progress: Callable[[int, int], None] | None = None
     background: bool = False
     children: bool = True
+    partial: Callable[[object], None] | None = None
+    first: bool = False
 
     def withdrawn(self) -> bool:
         """True when the work was withdrawn: its token cancelled, or no longer wanted (which cancels the token)."""
@@ -64,6 +77,19 @@ class Job:
         """Pass ``done`` of ``total`` to :attr:`progress` (nothing without one)."""
         if self.progress is not None:
             self.progress(done, total)
+
+    def deliver(self, value) -> None:
+        """Pass a part of the outcome to :attr:`partial` (nothing without one)."""
+        if self.partial is not None:
+            self.partial(value)
+
+    def slot(self, arg):
+        """``arg`` itself, or the callback of this job it marks (:data:`PROGRESS`, :data:`PARTIAL`)."""
+        if arg is PROGRESS:
+            return self.report
+        if arg is PARTIAL:
+            return self.deliver
+        return arg
 
     def behind_a_view(self, progress: Callable[[int, int], None] | None = None) -> Job:
         """The same work in the background slot, its progress to ``progress`` (when given)."""

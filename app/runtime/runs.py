@@ -8,18 +8,20 @@ from dataclasses import replace
 
 import numpy as np
 
+from fbr_core.analysis.stability import Spectrum
 from fbr_core.control.base import CONTROLLERS
 from fbr_core.errors import SimulationError, SteadyStateError
-from fbr_core.experiment.runner import run, run_closed_loop
+from fbr_core.experiment.budget import check_spectrum_budget, spectrum_states
+from fbr_core.experiment.runner import run, run_closed_loop, spectrum_of
 from fbr_core.experiment.settings import Settings
 from fbr_core.results import SimulationResult, compacted
 
-from .budget import REFUSED, check_dashboard_budget, limit_refusal, run_key
-from .cache import PLANT_RUNS, RUNS
+from .budget import REFUSED, check_dashboard_budget, limit_refusal, run_key, spectrum_seconds
+from .cache import PLANT_RUNS, RUNS, SPECTRA
 from .children import POOL, OverLimit
 from .job import Job
 
-__all__ = ["PLANT_PROFILE_POINTS", "budgeted", "cached_run", "plant_run", "run_uncached", "thinned"]
+__all__ = ["PLANT_PROFILE_POINTS", "budgeted", "cached_run", "plant_run", "run_spectrum", "run_uncached", "thinned"]
 
 
 def budgeted(key: Settings, job: Job, fn, *args):
@@ -65,6 +67,26 @@ def cached_run(s: Settings, job: Job = Job()) -> SimulationResult:
     if CONTROLLERS[key.controller].closed_loop:
         return RUNS.store(key, compacted(run_closed_loop(key, on_failure="truncate")))
     return RUNS.store(key, compacted(run(key)))
+
+
+def run_spectrum(s: Settings, job: Job = Job()) -> Spectrum:
+    """:func:`~fbr_core.experiment.runner.spectrum_of` for the dashboard: a dense eigenproblem that takes more than
+    THREAD_SECONDS (:func:`~app.runtime.budget.spectrum_seconds`) is computed in a child, where a withdrawal kills
+    it (a thread would compute it to the end: it has no checkpoint), and kept in
+    :data:`~app.runtime.cache.SPECTRA`; a cheaper one here, in fbr_core's cache."""
+    seconds = spectrum_seconds(spectrum_states(s))
+    if POOL.in_thread(seconds, job):
+        return spectrum_of(s)
+    key = run_key(s)
+    check_spectrum_budget(s)  # a refusal is a count, made here
+
+    def computed():
+        try:
+            return POOL.compute(seconds, job, spectrum_of, s)
+        except OverLimit as exc:
+            raise limit_refusal(key, exc.what, exc.limit) from None
+
+    return SPECTRA.get(key, computed)
 
 
 #: points of z at which the plant view keeps its runs' profiles (evenly spaced, both ends included)

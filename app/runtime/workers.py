@@ -29,6 +29,11 @@ class Worker:
         """End the thread once the calls before this one are done."""
         self._calls.put(None)
 
+    def join(self, timeout: float) -> bool:
+        """Wait up to ``timeout`` s for the thread to end; True if it did."""
+        self._thread.join(timeout)
+        return not self._thread.is_alive()
+
     def _loop(self) -> None:
         while True:
             call = self._calls.get()
@@ -39,11 +44,12 @@ class Worker:
 
 
 class Workers:
-    """A session's named workers ("main": the run the user waits for; "background": the stages behind it), each
-    started on first use; none once :meth:`stop` was called."""
+    """A session's named workers ("main": the run the user waits for; "background": the stages behind it; "view":
+    the open view's stage), each started on first use; none once :meth:`stop` was called."""
 
     def __init__(self):
         self._workers: dict | None = {}
+        self._stopped: list[Worker] = []
         self._lock = threading.Lock()
 
     def submit(self, which: str, fn, *args) -> None:
@@ -60,8 +66,16 @@ class Workers:
         """Stop every worker after its current call; later submissions are dropped."""
         with self._lock:
             workers, self._workers = list((self._workers or {}).values()), None
+            self._stopped.extend(workers)
         for worker in workers:
             worker.stop()
+
+    def join(self, timeout: float) -> bool:
+        """Wait up to ``timeout`` s for the threads of the stopped workers to end; True if every one did."""
+        deadline = time.monotonic() + timeout
+        with self._lock:
+            stopped = list(self._stopped)
+        return all([w.join(max(0.0, deadline - time.monotonic())) for w in stopped])
 
 
 class Generations:

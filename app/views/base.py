@@ -7,7 +7,9 @@ registration order.  A view reacts to the session's state
 sets up itself, and knows no other view.  A view with a computation of its
 own (the comparison, the map) gives :meth:`View.stage_text`,
 :meth:`View.compute` and :meth:`View.show`: the pipeline computes it off the
-event loop while the view is open, and shows it on the page.
+event loop while the view is open, and shows it on the page (parts of it too,
+as the computation hands them to ``job.deliver``).  :meth:`View.missing` says
+what the view lacks, for the status line.
 """
 
 from __future__ import annotations
@@ -113,6 +115,11 @@ class View(pn.viewable.Viewer):
     def show(self, outcome) -> None:
         """Put the stage's outcome on the page (on the event loop)."""
         raise NotImplementedError
+
+    def missing(self) -> str:
+        """What the view lacks, in a few words ("no map yet"); empty when it shows what it is for.  The status line
+        never says "ready" while the open view lacks something: it names the view and this instead."""
+        return ""
 
     def __panel__(self):
         return self.box

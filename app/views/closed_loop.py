@@ -71,6 +71,9 @@ class ClosedLoopView(View):
         objects = [self.verdicts, self.outlets]
         return objects + (self._rest() if not self.live else [])
 
+    def missing(self) -> str:
+        return "no run, see the message" if self.state.result is None else ""
+
     def page_loaded(self) -> None:
         """The rest of the view goes in once the first screen is drawn."""
         if not self.complete:

@@ -85,6 +85,11 @@ class ComparisonView(View):
     def show(self, outcome: Comparison | str) -> None:
         self.state.accept_comparison(outcome)
 
+    def missing(self) -> str:
+        if self.state.comparison_message:
+            return "not available, see its note"
+        return "no comparison yet" if self.state.comparison is None else ""
+
     # ---- reactions
     def _on_checks(self, event) -> None:
         checks = event.new or {}

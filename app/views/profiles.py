@@ -108,6 +108,9 @@ class ProfilesView(View):
                        pn.pane.Bokeh(self.figures["X"], sizing_mode="stretch_width"), sizing_mode="stretch_width"),
                 pn.pane.Bokeh(self.figures["heatmap"], sizing_mode="stretch_width")]
 
+    def missing(self) -> str:
+        return "no run, see the message" if self.state.result is None else ""
+
     def _figures(self) -> dict:
         out = {}
         for key, title, unit, color, x_range in (("S", "Substrate S(z)", "S (g COD/l)", "#1f77b4", None),

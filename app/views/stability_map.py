@@ -17,11 +17,11 @@ from bokeh.models import ColumnDataSource, HoverTool, Range1d
 from bokeh.plotting import figure
 
 from app.fields import rounded
-from app.maps import MAP_COLUMNS, MapData, compute_map, map_keys, map_note, picked_value, snap, unique_values
+from app.map_work import PROGRESSIVE_SECONDS, map_cost, map_in_chunks, map_resolution, over_limit, too_heavy
+from app.maps import MAP_COLUMNS, MapData, map_keys, map_note, picked_value, plan_map, snap, unique_values
 from app.messages import describe_failure
-from app.runtime.budget import THREAD_SECONDS
-from app.runtime.children import POOL
-from app.runtime.job import PROGRESS, Job
+from app.runtime.children import OverLimit
+from app.runtime.job import Job
 from fbr_core.control.base import CONTROLLERS
 from fbr_core.errors import InputError, SimulationError
 from fbr_core.experiment.settings import FIELDS
@@ -31,7 +31,8 @@ from .base import Request, View, ViewSpec
 
 __all__ = ["MAP_POINTS", "MapFigure", "MapView"]
 
-#: grid values per key of the map, by controller (an MPC point costs about 0.5 s: its map is coarser)
+#: grid values per key of the map at most, by controller (an MPC point costs 0.6 s or more: its map is coarser, and
+#: coarser still when its points cost more: :func:`app.map_work.map_resolution`)
 MAP_POINTS = {"mpc": 6}
 #: grid values per key of any other controller's map
 MAP_POINTS_DEFAULT = 20
@@ -108,6 +109,13 @@ class MapFigure:
         self.hover.tooltips = _tooltips(kx, ky)
         self.mark(*data.point)
 
+    def clear(self) -> None:
+        """No map: the ``map`` source and the marker empty, the title says so."""
+        self.data, self._axes = None, ((), ())
+        self.source.data = empty_map_columns()
+        self.figure.title.text = "Closed-loop stability map (no map computed yet)"
+        self.mark(None, None)
+
     def mark(self, x: float, y: float) -> None:
         """Mark the current point (x, y) in the keys' units; a value <= 0 (not drawable on log axes) hides it."""
         if x is None or y is None or not (x > 0 and y > 0):
@@ -153,6 +161,7 @@ class MapView(View):
         self.note = self.text("fbr-map-note")
         self.map = None  # the MapFigure, made when the view first opens
         self.map_for = None  # (settings without the two mapped keys, keys) of the map on the page
+        self.shown_kind = None  # the kind of the last outcome shown ("map", "part", "mark", "note")
 
     def build(self) -> list:
         self.map = MapFigure()
@@ -178,37 +187,60 @@ class MapView(View):
         s = request.settings
         if map_keys(s.controller) is None or self._moves_only(s):
             return ""
-        n = MAP_POINTS.get(s.controller, MAP_POINTS_DEFAULT)
-        return f"stability map of {n} x {n} points on the faithful plant ..."
+        n = map_resolution(s, MAP_POINTS.get(s.controller, MAP_POINTS_DEFAULT))
+        if not n:
+            return ""
+        seconds = map_cost(s, n)
+        about = f" (about {seconds:.0f} s)" if seconds >= 2 else ""
+        return f"stability map of {n} x {n} points on the faithful plant{about} ..."
 
     def progress_text(self, done: int, total: int) -> str:
         return f"stability map: {done} of {total} points ..."
 
     def compute(self, request: Request, job: Job) -> tuple:
-        """``("note", text)``, ``("mark", point)`` when only the marker moves, or ``("map", base, MapData)``."""
+        """``("note", text)``, ``("mark", point)`` when only the marker moves, or ``("map", base, MapData)``; on
+        the way, ``("part", MapData)`` with the points so far goes to ``job.deliver``."""
         s = request.settings
         base, point, keys = self._where(s)
         if base is None:
             return ("note", f"No map for controller={s.controller}: choose a closed-loop controller.")
         if self._moves_only(s):
             return ("mark", point)
-        n = MAP_POINTS.get(s.controller, MAP_POINTS_DEFAULT)
-        try:  # always in a child when children compute: a map takes seconds
-            data = POOL.compute(THREAD_SECONDS + 1, job.behind_a_view(), compute_map, s, n, None, 1.0, PROGRESS)
+        n = map_resolution(s, MAP_POINTS.get(s.controller, MAP_POINTS_DEFAULT))
+        if not n:
+            return ("note", too_heavy(s))
+        draw = (lambda part: job.deliver(("part", part))) if map_cost(s, n) > PROGRESSIVE_SECONDS else None
+        try:  # in children, chunk after chunk: a map takes seconds to a minute
+            data = map_in_chunks(plan_map(s, n), job, draw)
+        except OverLimit as exc:
+            return ("note", over_limit(s, n, exc))
         except (InputError, SimulationError) as exc:
             return ("note", f"No map: {describe_failure(exc)}")
         return ("map", base, data)
 
     def show(self, outcome: tuple) -> None:
-        kind = outcome[0]
-        if kind == "note":
+        kind = self.shown_kind = outcome[0]
+        if kind == "note":  # no map of these settings: none is drawn
+            self.map_for = None
+            self.map.clear()
             self.note.object = html.escape(outcome[1])
         elif kind == "mark":
             self.map.mark(*outcome[1])
+        elif kind == "part":  # the points so far: the map is not the settings' map yet
+            self.map_for = None
+            self.map.update(outcome[1])
+            self.note.object = html.escape(map_note(outcome[1]))
         else:
             self.map_for, data = outcome[1], outcome[2]
             self.map.update(data)
             self.note.object = html.escape(map_note(data))
+
+    def missing(self) -> str:
+        if self.shown_kind in ("map", "mark"):
+            return ""
+        if self.shown_kind == "note":
+            return "no map, see its note"
+        return "no map yet"
 
     def _on_pick(self, x, y) -> None:
         """A click on the map: its two values go into the settings (and so into their controls, and the run)."""
