@@ -24,8 +24,12 @@ class AppConfig:
     model_dir : str
         The directory uploaded model files are stored in (and the only one besides the repository's ``models/``
         a link may name a model file in).
+    scheduler : str or None
+        ``tcp://HOST:PORT`` of a running Dask scheduler: the map's points are computed on its workers (as
+        ``fbr sweep --scheduler`` computes a sweep's); None computes them in this machine's children.
     """
 
     children: bool = True
     plant_view: bool = True
     model_dir: str = field(default_factory=default_upload_dir)
+    scheduler: str | None = None

@@ -8,7 +8,9 @@
   value that fits), :func:`over_limit` the one line of a chunk a child's limit stopped;
 * :func:`map_in_chunks` computes the points in child processes, one chunk after another, each within a child's
   CPU limit (:func:`app.maps.map_chunk`), and hands the points so far to the page while it goes (a map predicted
-  to take more than :data:`PROGRESSIVE_SECONDS`).
+  to take more than :data:`PROGRESSIVE_SECONDS`);
+* :func:`map_on_cluster` computes them on the workers of a Dask cluster instead (a server started with
+  ``--args --scheduler tcp://HOST:PORT``), as ``fbr sweep --scheduler`` does, the points so far drawn as they come.
 
 The measurements behind the cost model (fig5 sampled every 0.5 h, one core, one BLAS thread): the plant's response
 took 0.29, 0.95, 6.3 and 19.7 s on upwind2 N = 200, 400 (the faithful plant), 800 and 1200; on the faithful plant
@@ -27,16 +29,18 @@ from dataclasses import replace
 from functools import partial
 
 from app.map_grid import map_keys, map_settings
-from app.maps import CHUNK_SHARE, MapData, MapPlan, map_chunk, map_data
+from app.maps import CHUNK_SHARE, MAP_MEASURES, MapData, MapPlan, map_chunk, map_data, refuse_early
 from app.runtime.budget import CHILD_CPU_SECONDS, CHILD_MEMORY_BYTES, THREAD_SECONDS, grid_key, mpc_size, state_count
 from app.runtime.children import POOL, OverLimit
 from app.runtime.fits import fitting_value, fitting_words
 from app.runtime.job import PARTIAL, PROGRESS, Job
+from fbr_core.errors import Cancelled
 from fbr_core.control.base import CONTROLLERS
 from fbr_core.experiment.settings import FIELDS, Settings
+from fbr_core.studies.sweep import sweep
 
 __all__ = ["MAP_SECONDS", "MEMORY_SHARE", "MIN_MAP_POINTS", "PROGRESSIVE_SECONDS", "map_cost", "map_cost_key",
-           "map_in_chunks", "map_resolution", "over_limit", "point_bytes", "point_seconds", "response_seconds",
+           "map_in_chunks", "map_on_cluster", "map_resolution", "over_limit", "point_bytes", "point_seconds", "response_seconds",
            "too_heavy"]
 
 #: CPU seconds a whole map may be predicted to take: its grid is made coarser to fit, down to MIN_MAP_POINTS
@@ -184,3 +188,44 @@ def map_in_chunks(plan: MapPlan, job: Job, draw: Callable[[MapData], None] | Non
             return map_data(plan, rows, here, time.perf_counter() - t0)
         if draw is not None:
             draw(map_data(plan, rows, here, time.perf_counter() - t0))
+
+
+def _grid_rows(plan: MapPlan, table) -> tuple[list, float | None]:
+    """The rows of a cluster's sweep of ``plan``'s points and then its current point: the grid's rows, and the
+    unstable count at the current point (NaN when it failed)."""
+    rows = [{"status": r["status"], "message": r["message"], "closed_loop_unstable": r["closed_loop_unstable"]}
+            for r in table.to_dict("records")]
+    last = rows.pop()
+    ok = last["status"] == "ok" and last["closed_loop_unstable"] is not None
+    return rows, float(last["closed_loop_unstable"]) if ok else math.nan
+
+
+def map_on_cluster(plan: MapPlan, job: Job, draw: Callable[[MapData], None] | None = None) -> MapData:
+    """Every point of ``plan`` computed on the workers of the Dask scheduler at ``job.cluster``
+    (:func:`fbr_core.studies.sweep.sweep`), ``draw(data)`` with the grid's first points as their rows arrive.
+
+    The current point goes with the grid's.  Settings the controller refuses raise their InputError at once,
+    here; an unreachable scheduler raises the InputError of ``--scheduler``.  Once ``job`` is withdrawn no
+    more points are sent and :class:`~fbr_core.errors.Cancelled` is raised at the next finished chunk (a point
+    being computed on a worker runs to its end there).
+    """
+    t0 = time.perf_counter()
+    refuse_early(plan.settings)
+    points = [*plan.points, dict(zip(plan.keys, plan.point))]
+    index = {tuple(p.values()): i for i, p in enumerate(points)}
+    arrived: list = [None] * len(points)
+
+    def progress(rows):
+        if job.withdrawn():
+            raise Cancelled("withdrawn")
+        for r in rows:
+            arrived[index[tuple(r[k] for k in plan.keys)]] = r
+        done = next((i for i, r in enumerate(arrived) if r is None), len(points))
+        job.report(done, len(points))
+        if draw is not None and 0 < done < len(plan.points):
+            draw(map_data(plan, [r for r in arrived[:done]], None, time.perf_counter() - t0))
+
+    table = sweep(plan.settings, measures=MAP_MEASURES, points=points, scheduler=job.cluster,
+                  progress=progress)
+    rows, here = _grid_rows(plan, table)
+    return map_data(plan, rows, here, time.perf_counter() - t0)

@@ -61,7 +61,8 @@ from fbr_core.studies.sweep import sweep
 __all__ = ["CHUNK_SHARE", "FAILED_COLOR", "FAITHFUL_PLANT", "MAP_COLUMNS", "MAP_KEYS", "MAP_MEASURES",
            "MOST_UNSTABLE", "STABLE_COLOR", "UNSTABLE_COLORS", "MapChunk", "MapData", "MapPlan", "axis_edges",
            "cell_color", "compute_map", "map_axes", "map_chunk", "map_data", "map_keys", "map_note",
-           "map_settings", "own_budget", "picked_value", "plan_map", "plant_label", "snap", "unique_values"]
+           "map_settings", "own_budget", "picked_value", "plan_map", "plant_label", "refuse_early", "snap",
+           "unique_values"]
 
 
 #: what the sweep computes at each point
@@ -151,7 +152,7 @@ def _columns(rows, keys, xs, ys) -> dict:
             "verdict": [_verdict_words(r["status"], u, str(r["message"] or "")) for r, u in zip(rows, unstable)]}
 
 
-def _refuse_early(s: Settings) -> None:
+def refuse_early(s: Settings) -> None:
     """Raise the InputError of settings the controller refuses (Ts = 0 for a discrete-time law), in milliseconds.
 
     The controller is built on its own model, before the plant's response (seconds) is; any other
@@ -308,8 +309,8 @@ def map_chunk(plan: MapPlan, start: int = 0, here: bool = True, budget: float | 
 
 
 def _refused_or(plan: MapPlan) -> tuple:
-    """The arguments of :func:`_point_unstable` at the current point, once :func:`_refuse_early` let them pass."""
-    _refuse_early(plan.settings)
+    """The arguments of :func:`_point_unstable` at the current point, once :func:`refuse_early` let them pass."""
+    refuse_early(plan.settings)
     return plan.settings, plan.keys, plan.point
 
 

@@ -61,7 +61,8 @@ class Dashboard(pn.viewable.Viewer):
         # the address bar first: the pipeline's work then starts with the page's own changes made
         state.param.watch(self._show_url, ["settings", "fd_scheme"], onlychanged=False)
         self.pipeline = Pipeline(state, self.views, ui, self.workers, self.wanted, self.active_view,
-                                 plant_view=config.plant_view and ui.live, children=config.children)
+                                 plant_view=config.plant_view and ui.live, children=config.children,
+                                 cluster=config.scheduler)
         self.layout = pn.Row(self.sidebar, pn.Column(self.status, self.messages.message, self.messages.warning,
                                                      self.tabs, sizing_mode="stretch_width"),
                              sizing_mode="stretch_both")

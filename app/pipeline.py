@@ -118,22 +118,24 @@ class Pipeline:
         Run every design on the faithful plant too.
     children : bool
         Heavy computations may run in child processes.
+    cluster : str or None
+        The address of the Dask scheduler whose workers compute a view's heavy work (None: this machine).
     """
 
     def __init__(self, state: DashboardState, views, ui: Ui, workers, wanted, active, plant_view: bool,
-                 children: bool):
+                 children: bool, cluster: str | None = None):
         self.state, self.views, self.ui, self.workers = state, views, ui, workers
         self.generations = ui.generations
         self.wanted, self.active = wanted, active
-        self.plant_view, self.children = plant_view, children
+        self.plant_view, self.children, self.cluster = plant_view, children, cluster
         self.stage_shown: dict = {}  # view -> the generation whose stage it shows
         self.failed: dict = {}  # view -> the generation whose stage failed
         self.finished = -1  # the generation whose work is done (its status said)
         state.param.watch(self.schedule, ["settings", "fd_scheme"], onlychanged=False)
 
     def job(self, token) -> Job:
-        """The job of a generation's work: its token, this page's wish for it, the server's use of children."""
-        return Job(token=token, wanted=self.wanted, children=self.children)
+        """The job of a generation's work: its token, this page's wish for it, the server's children and cluster."""
+        return Job(token=token, wanted=self.wanted, children=self.children, cluster=self.cluster)
 
     def schedule(self, *events) -> None:
         """Start the computation of the state's settings; the older generation's work is cancelled."""

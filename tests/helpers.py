@@ -9,14 +9,18 @@
   ``DiscreteSystem.rhs`` alone, so it is a second computation of what those give.
 * The command line: :func:`fbr` (a child process), :func:`cli` (in this process), :func:`cli_error` (the one
   line a refused ``fbr simulate`` prints).
-* Processes: :func:`children` and :func:`grandchildren` (from /proc).
+* Processes: :func:`children` and :func:`grandchildren` (from /proc); a Dask cluster on 127.0.0.1
+  (:func:`local_dask_cluster`).
 """
 
 import contextlib
 import io
+import json
 import os
+import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -176,3 +180,49 @@ def grandchildren(pid):
     parents = _parents()
     kids = {c for c, pp in parents.items() if pp == pid}
     return [c for c, pp in parents.items() if pp in kids]
+
+
+def _dask() -> list[str]:
+    exe = shutil.which("dask", path=os.path.dirname(sys.executable))
+    # dask[distributed] is a dependency of fbr: its command must be there (a skip here would prove nothing)
+    assert exe is not None, "the dask command is missing from the environment; reinstall fbr"
+    return [exe]
+
+
+@contextlib.contextmanager
+def local_dask_cluster(directory: Path, root: Path, workers: int = 2):
+    """Yield ``(address, worker processes)`` of a dask scheduler and ``workers`` workers on 127.0.0.1, started with
+    ``root`` on their path (its scheduler file in ``directory``), all stopped afterwards."""
+    dask = _dask()
+    file = Path(directory) / "scheduler.json"
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "PYTHONPATH": str(root)}
+    procs = [subprocess.Popen([*dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                               "--scheduler-file", str(file)], cwd=root, env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        address, deadline = None, time.monotonic() + 60
+        while address is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+            try:
+                address = json.loads(file.read_text())["address"]
+            except (OSError, ValueError, KeyError):
+                continue
+        assert address.startswith("tcp://127.0.0.1:")
+        for _ in range(workers):
+            procs.append(subprocess.Popen([*dask, "worker", address, "--host", "127.0.0.1", "--nthreads", "1",
+                                           "--no-nanny", "--no-dashboard"], cwd=root, env=env,
+                                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        from distributed import Client
+
+        with Client(address, timeout="20s") as client:
+            client.wait_for_workers(workers, timeout=60)
+        yield address, procs[1:]
+    finally:
+        for p in reversed(procs):
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()

@@ -53,6 +53,9 @@ class Job:
     first : bool
         The work of the open view's stage: its child takes the background slot before the other background work
         waiting for it (the plant view's runs).
+    cluster : str or None
+        The address (``tcp://HOST:PORT``) of a Dask scheduler whose workers compute the work that can be spread
+        over many points (the map); None: this machine's children.
     """
 
     token: CancelToken | None = None
@@ -62,6 +65,7 @@ class Job:
     children: bool = True
     partial: Callable[[object], None] | None = None
     first: bool = False
+    cluster: str | None = None
 
     def withdrawn(self) -> bool:
         """True when the work was withdrawn: its token cancelled, or no longer wanted (which cancels the token)."""

@@ -17,7 +17,15 @@ from bokeh.models import ColumnDataSource, HoverTool, Range1d
 from bokeh.plotting import figure
 
 from app.fields import rounded
-from app.map_work import PROGRESSIVE_SECONDS, map_cost, map_in_chunks, map_resolution, over_limit, too_heavy
+from app.map_work import (
+    PROGRESSIVE_SECONDS,
+    map_cost,
+    map_in_chunks,
+    map_on_cluster,
+    map_resolution,
+    over_limit,
+    too_heavy,
+)
 from app.maps import MAP_COLUMNS, MapData, map_keys, map_note, picked_value, plan_map, snap, unique_values
 from app.messages import describe_failure
 from app.runtime.children import OverLimit
@@ -210,8 +218,9 @@ class MapView(View):
         if not n:
             return ("note", too_heavy(s))
         draw = (lambda part: job.deliver(("part", part))) if map_cost(s, n) > PROGRESSIVE_SECONDS else None
-        try:  # in children, chunk after chunk: a map takes seconds to a minute
-            data = map_in_chunks(plan_map(s, n), job, draw)
+        try:  # on the cluster, or in children chunk after chunk: a map takes seconds to a minute
+            plan = plan_map(s, n)
+            data = (map_in_chunks if job.cluster is None else map_on_cluster)(plan, job, draw)
         except OverLimit as exc:
             return ("note", over_limit(s, n, exc))
         except (InputError, SimulationError) as exc:

@@ -52,16 +52,18 @@ def free_port() -> int:
 
 
 @contextlib.contextmanager
-def served_app(stdout=subprocess.PIPE, env=None, timeout=60.0):
+def served_app(stdout=subprocess.PIPE, env=None, timeout=60.0, serve_args=(), app_args=()):
     """Yield ``{"base", "port", "proc"}`` of a running `panel serve app`; stop its process group afterwards.
 
-    ``stdout`` receives the server's output and log (a file, or a pipe by default).
+    ``stdout`` receives the server's output and log (a file, or a pipe by default); ``serve_args`` go to
+    ``panel serve`` (``--num-procs 2``), ``app_args`` to the app after ``--args`` (``--scheduler ADDRESS``).
     """
     port = free_port()
     panel = ROOT / ".venv" / "bin" / "panel"
     # --setup: the server-wide settings before the first request, as scripts/serve.sh starts it (app/main.py)
     cmd = [str(panel) if panel.exists() else "panel", "serve", "app", "--setup", "app/main.py", "--address",
-           "127.0.0.1", "--port", str(port), "--allow-websocket-origin", f"127.0.0.1:{port}"]
+           "127.0.0.1", "--port", str(port), "--allow-websocket-origin", f"127.0.0.1:{port}", *serve_args,
+           *(("--args", *app_args) if app_args else ())]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=stdout, stderr=subprocess.STDOUT, text=True,
                             start_new_session=True, env=env)
     base = f"http://127.0.0.1:{port}"

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -25,6 +24,7 @@ from fbr_core.errors import InputError
 from fbr_core.experiment.scenarios import scenario_settings
 from fbr_core.studies.evaluate import MEASURES, Measure
 from fbr_core.studies.sweep import parse_spec, points_of, read_rows, sweep, write_plot, write_rows
+from tests.helpers import local_dask_cluster
 
 ROOT = Path(__file__).resolve().parents[2]
 FBR = [sys.executable, "-m", "fbr_core.cli"]
@@ -215,49 +215,11 @@ def test_plots_heat_map_line_and_histogram(fig5, tmp_path):
 
 # --- Dask ----------------------------------------------------------------------------------------------------
 
-def _dask() -> list[str]:
-    exe = shutil.which("dask", path=os.path.dirname(sys.executable))
-    # dask[distributed] is a dependency of fbr: its command must be there (a skip here would prove nothing)
-    assert exe is not None, "the dask command is missing from the environment; reinstall fbr"
-    return [exe]
-
-
 @pytest.fixture
 def cluster(tmp_path):
     """A dask scheduler and two workers on 127.0.0.1 (started here, stopped after the test)."""
-    dask = _dask()
-    file = tmp_path / "scheduler.json"
-    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
-    procs = [subprocess.Popen([*dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-                               "--scheduler-file", str(file)], cwd=ROOT, env=env,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
-    try:
-        address, deadline = None, time.monotonic() + 60
-        while address is None and time.monotonic() < deadline:
-            time.sleep(0.1)
-            try:
-                address = json.loads(file.read_text())["address"]
-            except (OSError, ValueError, KeyError):
-                continue
-        assert address.startswith("tcp://127.0.0.1:")
-        for _ in range(2):
-            procs.append(subprocess.Popen([*dask, "worker", address, "--host", "127.0.0.1", "--nthreads", "1",
-                                           "--no-nanny", "--no-dashboard"], cwd=ROOT, env=env,
-                                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        from distributed import Client
-
-        with Client(address, timeout="20s") as client:
-            client.wait_for_workers(2, timeout=60)
-        yield address, procs[1:]
-    finally:
-        for p in reversed(procs):
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
+    with local_dask_cluster(tmp_path, ROOT) as running:
+        yield running
 
 
 @pytest.mark.slow
