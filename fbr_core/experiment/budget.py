@@ -102,7 +102,8 @@ class Budget:
     Attributes
     ----------
     stored : float
-        Floats of the result (1e8: 800 MB).
+        Floats of the result (4.5e7: 360 MB; a run holds about 2.5 times its result at its peak: fig4 on upwind1
+        with N = 15000, 4.8e7 floats, took 32 s and 0.96 GB, with N = 20000 55 s and 1.2 GB).
     sample_work : float
         Sample-states of a sampled loop.
     reference_work, reference_steps : float
@@ -121,7 +122,7 @@ class Budget:
         Floats an MPC's law and update read over the run, samples x (Np n + (n + 1 + lag)^2) (1e10: about 20 s).
     """
 
-    stored: float = 1.0e8
+    stored: float = 4.5e7
     sample_work: float = 5.0e7
     reference_work: float = 2.0e9
     reference_steps: float = 2.5e5
@@ -132,7 +133,7 @@ class Budget:
     law_work: float = 1.0e10
 
 
-#: what the command line and the Python API start: about 800 MB of results and minutes of work at most
+#: what the command line and the Python API start: at most about 1 GB at a run's peak and a minute of work
 CLI_BUDGET = Budget()
 
 #: the largest value of each integer field of a scheme the spectrum's structure is probed on (:func:`spectrum_states`)

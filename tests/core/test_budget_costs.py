@@ -82,3 +82,13 @@ def test_the_paper_scenarios_and_a_default_mpc_are_still_admitted_and_run():
     code, out, err = cli("simulate", "--set", "controller=mpc", "--set", "Ts=0.5", "--out", "-")
     assert code == 0, err
     assert out.splitlines()[-1].startswith("80,")
+
+
+def test_a_result_that_would_take_more_than_a_gigabyte_is_refused_naming_dt_out():
+    # fig4 on upwind1, N = 20000: 1602 rows of 40000 states, 513 MB of result and 1.2 GB at the run's peak (55 s)
+    err = _refused("simulate", "--scenario", "fig4", "--set", "method=upwind1", "--set", "N=20000")
+    assert err.startswith("fbr: dt_out=0.05 ") and "513 MB" in err and "at most 360 MB" in err
+    # N = 15000 (4.8e7 floats, 0.96 GB at its peak and 32 s when it was admitted) is over too; 14000 fits
+    with pytest.raises(InputError):
+        check_budget(scenario_settings("fig4", {"method": "upwind1", "N": 15000}))
+    check_budget(scenario_settings("fig4", {"method": "upwind1", "N": 14000}))
