@@ -126,6 +126,17 @@ def _new_page(browser, url):
     return page
 
 
+def _open_groups(page) -> None:
+    """Open the control groups that start collapsed (their widgets reach the page when first opened)."""
+    sys.path.insert(0, str(ROOT))
+    from app.views.sidebar import COLLAPSED_GROUPS
+
+    for title in COLLAPSED_GROUPS:
+        header = page.get_by_text(title, exact=True)
+        if header.count():
+            header.first.click()
+
+
 def measure(url: str, samples: int, key: str, drag_px: int, loads_n: int = 5, loads_only: bool = False) -> dict:
     from playwright.sync_api import sync_playwright
 
@@ -153,6 +164,10 @@ def measure(url: str, samples: int, key: str, drag_px: int, loads_n: int = 5, lo
         page.wait_for_function(READY, timeout=120000)
         _quiet(page, 0)
         handle = page.locator(f".fbr-{key} .noUi-handle")
+        if not handle.count():  # a key of a control group that starts collapsed: open the groups first
+            _open_groups(page)
+            handle.wait_for(timeout=30000)
+            _quiet(page, 0)
         steps = []
         for i in range(samples):
             handle.focus()
