@@ -29,7 +29,7 @@ from dataclasses import replace
 from functools import partial
 
 from app.map_grid import map_keys, map_settings
-from app.maps import CHUNK_SHARE, MAP_MEASURES, MapData, MapPlan, map_chunk, map_data, refuse_early
+from app.maps import CHUNK_SHARE, MAP_MEASURES, MapData, MapPlan, map_chunk, map_data, map_rows, refuse_early
 from app.runtime.budget import CHILD_CPU_SECONDS, CHILD_MEMORY_BYTES, THREAD_SECONDS, grid_key, mpc_size, state_count
 from app.runtime.children import POOL, OverLimit
 from app.runtime.fits import fitting_value, fitting_words
@@ -193,8 +193,7 @@ def map_in_chunks(plan: MapPlan, job: Job, draw: Callable[[MapData], None] | Non
 def _grid_rows(plan: MapPlan, table) -> tuple[list, float | None]:
     """The rows of a cluster's sweep of ``plan``'s points and then its current point: the grid's rows, and the
     unstable count at the current point (NaN when it failed)."""
-    rows = [{"status": r["status"], "message": r["message"], "closed_loop_unstable": r["closed_loop_unstable"]}
-            for r in table.to_dict("records")]
+    rows = map_rows(table)
     last = rows.pop()
     ok = last["status"] == "ok" and last["closed_loop_unstable"] is not None
     return rows, float(last["closed_loop_unstable"]) if ok else math.nan
@@ -223,7 +222,7 @@ def map_on_cluster(plan: MapPlan, job: Job, draw: Callable[[MapData], None] | No
         done = next((i for i, r in enumerate(arrived) if r is None), len(points))
         job.report(done, len(points))
         if draw is not None and 0 < done < len(plan.points):
-            draw(map_data(plan, [r for r in arrived[:done]], None, time.perf_counter() - t0))
+            draw(map_data(plan, arrived[:done], None, time.perf_counter() - t0))
 
     table = sweep(plan.settings, measures=MAP_MEASURES, points=points, scheduler=job.cluster,
                   progress=progress)

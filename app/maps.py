@@ -60,7 +60,7 @@ from fbr_core.studies.sweep import sweep
 
 __all__ = ["CHUNK_SHARE", "FAILED_COLOR", "FAITHFUL_PLANT", "MAP_COLUMNS", "MAP_KEYS", "MAP_MEASURES",
            "MOST_UNSTABLE", "STABLE_COLOR", "UNSTABLE_COLORS", "MapChunk", "MapData", "MapPlan", "axis_edges",
-           "cell_color", "compute_map", "map_axes", "map_chunk", "map_data", "map_keys", "map_note",
+           "cell_color", "compute_map", "map_axes", "map_chunk", "map_data", "map_keys", "map_note", "map_rows",
            "map_settings", "own_budget", "picked_value", "plan_map", "plant_label", "refuse_early", "snap",
            "unique_values"]
 
@@ -245,10 +245,14 @@ def own_budget() -> float | None:
     return None if soft == resource.RLIM_INFINITY else CHUNK_SHARE * soft - time.process_time()
 
 
-def _rows(sm: Settings, points: list, step) -> list:
-    table = sweep(sm, measures=MAP_MEASURES, points=points, workers=1, chunk=1, progress=step)
+def map_rows(table) -> list:
+    """The rows a map keeps of its sweep's table: ``status``, ``message``, ``closed_loop_unstable``."""
     return [{"status": r["status"], "message": r["message"], "closed_loop_unstable": r["closed_loop_unstable"]}
             for r in table.to_dict("records")]
+
+
+def _rows(sm: Settings, points: list, step) -> list:
+    return map_rows(sweep(sm, measures=MAP_MEASURES, points=points, workers=1, chunk=1, progress=step))
 
 
 def map_chunk(plan: MapPlan, start: int = 0, here: bool = True, budget: float | None = None,

@@ -175,6 +175,19 @@ def children(pid):
     return [c for c, pp in _parents().items() if pp == pid]
 
 
+def alive(pids) -> list:
+    """The processes of ``pids`` that still exist and are not zombies (/proc)."""
+    out = []
+    for p in pids:
+        try:
+            state = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if state != "Z":
+            out.append(p)
+    return out
+
+
 def grandchildren(pid):
     """Process ids two levels below ``pid`` (/proc): the children the fork server forked."""
     parents = _parents()

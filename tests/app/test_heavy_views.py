@@ -10,7 +10,6 @@ import os
 import threading
 import time
 from dataclasses import replace
-from pathlib import Path
 
 from app import page
 from app.map_work import MAP_SECONDS, map_cost, map_in_chunks, map_resolution, too_heavy
@@ -26,7 +25,7 @@ from app.views.base import Request
 from app.views.stability_map import MAP_POINTS, MapView
 from fbr_core.cancel import CancelToken
 from fbr_core.experiment.scenarios import scenario_settings
-from tests.helpers import grandchildren
+from tests.helpers import alive, grandchildren
 
 #: seconds a session's withdrawn work may take to stop, and its children to be gone
 CANCEL_SECONDS, GONE_SECONDS = 1.0, 2.0
@@ -186,18 +185,6 @@ def test_the_status_never_says_ready_while_the_open_map_is_empty_or_has_none():
 
 # ---------------------------------------------------------------- a closed session
 
-def _alive(pids) -> list:
-    out = []
-    for p in pids:
-        try:
-            state = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()[0]
-        except OSError:
-            continue
-        if state != "Z":
-            out.append(p)
-    return out
-
-
 def test_a_destroyed_sessions_heavy_work_stops_within_a_second_and_its_children_die():
     d = page.Dashboard(query={"scenario": "fig3"})
     heavy = replace(d.state.settings, elements=300)  # a dense 3000-state spectrum (10 s), then the run
@@ -210,7 +197,7 @@ def test_a_destroyed_sessions_heavy_work_stops_within_a_second_and_its_children_
     assert token.cancelled
     assert d.workers.join(CANCEL_SECONDS), "the session's thread is still computing"
     stopped = time.monotonic() - t0
-    assert _wait(lambda: not _alive(kids), GONE_SECONDS - stopped), f"children left: {_alive(kids)}"
+    assert _wait(lambda: not alive(kids), GONE_SECONDS - stopped), f"children left: {alive(kids)}"
     gone = time.monotonic() - t0
     print(f"the session's work stopped {stopped:.2f} s after its destruction, its children {gone:.2f} s")
 
@@ -233,4 +220,4 @@ def test_a_withdrawn_map_kills_its_child_and_stops_at_once():
     t0 = time.monotonic()
     token.cancel("the page was closed")
     assert done.wait(CANCEL_SECONDS) and type(errors[0]).__name__ == "Cancelled"
-    assert _wait(lambda: not _alive(kids), GONE_SECONDS - (time.monotonic() - t0))
+    assert _wait(lambda: not alive(kids), GONE_SECONDS - (time.monotonic() - t0))

@@ -25,7 +25,7 @@ from playwright.sync_api import TimeoutError as PlaywrightTimeout
 from fbr_core.experiment.scenarios import SCENARIOS
 from fbr_core.experiment.settings import settings_from_json
 from tests.browser.served import RENDERED, Session, served_app, stop
-from tests.helpers import DIGITS, children, cli_error, grandchildren
+from tests.helpers import DIGITS, alive, children, cli_error, grandchildren
 
 pytestmark = pytest.mark.browser
 
@@ -77,22 +77,10 @@ def _children(server, timeout=30.0):
     return []
 
 
-def _alive(pids) -> list:
-    out = []
-    for p in pids:
-        try:
-            state = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()[0]
-        except OSError:
-            continue
-        if state != "Z":
-            out.append(p)
-    return out
-
-
 def _gone_within(pids, timeout) -> float | None:
     start = time.monotonic()
     while time.monotonic() - start < timeout:
-        if not _alive(pids):
+        if not alive(pids):
             return time.monotonic() - start
         time.sleep(0.05)
     return None
@@ -187,7 +175,7 @@ def test_a_heavy_run_blocks_neither_other_sessions_nor_static_files(session, ser
     S = other.data("outlet", "S_out")
     other.press("lam")
     other.wait_change("outlet", "S_out", S, timeout=10000)
-    assert _alive(kids), "the heavy run ended before the other session was measured"
+    assert alive(kids), "the heavy run ended before the other session was measured"
     heavy.page.wait_for_function(RENDERED, timeout=120000)
     assert heavy.data("outlet", "t")[-1] == pytest.approx(200.0)
     heavy.check_clean()
@@ -343,7 +331,7 @@ def measure_heavy_beside_light(browser, srv, pairs=3) -> dict:
         loaded["first_plot"].append(_first_plot(browser, srv))
         loaded["keys"] += _key_presses(light)
         loaded_cpu.append(_cpu_share(pid, 0.5))
-        still = still and bool(_alive(kids))
+        still = still and bool(alive(kids))
         start = time.monotonic()
         heavy.close()
         while _cpu_share(pid, 0.5) > max(0.1, 2 * idle_cpu) and time.monotonic() - start < 30:
