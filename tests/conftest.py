@@ -16,3 +16,24 @@ settings.register_profile("ci", max_examples=500, deadline=None, print_blob=True
 settings.register_profile("dev", max_examples=40, deadline=None, print_blob=True,
                           suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(scope="session", autouse=True)
+def compiled_kernels():
+    """The compiled kernels of the shipped networks, compiled (or loaded from their cache) before any test runs.
+
+    The compile (about 15 s a network on a fresh machine) then happens here, once, and not inside the first
+    test that runs a banded plant, whose stderr and timing it would otherwise change.
+    """
+    from pathlib import Path
+
+    from fbr_core.compiled.plant import warmed_module
+    from fbr_core.experiment.build import network_of
+    from fbr_core.experiment.settings import Settings
+
+    root = Path(__file__).resolve().parent.parent
+    for model in ("digester", "two_step", f"file:{root / 'models' / 'tfbbr.toml'}"):
+        warmed_module(network_of(Settings(model=model)).expressions)

@@ -33,6 +33,7 @@ from fbr_core.experiment.build import (
 from fbr_core.experiment.keys import clear_caches, keyed_cache, model_keys, scheme_keys
 from fbr_core.experiment.settings import Settings, spec_of
 from fbr_core.results import SimulationResult
+from fbr_core.compiled import kernel_mode
 from fbr_core.solvers.closed_loop import simulate_closed_loop
 from fbr_core.solvers.open_loop import simulate
 from fbr_core.spatial.base import SCHEMES
@@ -53,9 +54,10 @@ def run(s: Settings, check: bool = True, budget: Budget = CLI_BUDGET) -> Simulat
     with :class:`~fbr_core.errors.InputError` before it starts.
     """
     check_budget(s, budget)
-    if CONTROLLERS[s.controller].closed_loop:
-        return run_closed_loop(s, check=check)
-    return run_open_loop(s, check=check)
+    with kernel_mode(s.kernel):
+        if CONTROLLERS[s.controller].closed_loop:
+            return run_closed_loop(s, check=check)
+        return run_open_loop(s, check=check)
 
 
 def run_open_loop(s: Settings, check: bool = True) -> SimulationResult:

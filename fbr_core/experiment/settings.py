@@ -25,6 +25,7 @@ import fbr_core.control  # noqa: F401  (registers the built-in controllers)
 import fbr_core.model  # noqa: F401  (registers the built-in model presets)
 import fbr_core.solvers  # noqa: F401  (registers the built-in schemes and the reference solver)
 from fbr_core.control.base import CONTROLLERS
+from fbr_core.compiled import KERNELS
 from fbr_core.errors import InputError
 from fbr_core.fields import FieldSpec, choice, integer, number, optional_number
 from fbr_core.model.base import MODELS
@@ -71,6 +72,8 @@ _INPUTS = (
 _RUN = (
     number("t_end", 80.0, "h", "horizon", 0, 1e5, lo_open=True, group="Run", ui=(10.0, 400.0, 5.0)),
     number("dt_out", 0.05, "h", "output interval", 0, 1e5, lo_open=True, group="Run"),
+    choice("kernel", "compiled", KERNELS, "how a run is computed: compiled kernels where they apply (banded "
+           "plants), or the Python objects everywhere (the independent check)", group="Run"),
 )
 #: the inputs of time and the run's horizon: read by every run
 INPUT_FIELDS = _INPUTS + _RUN

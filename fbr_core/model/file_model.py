@@ -28,7 +28,7 @@ from fbr_core.fields import FieldSpec
 from fbr_core.inputs import Constant
 from fbr_core.model.expressions import evaluate, parse_expression
 from fbr_core.model.file_checks import NUMPY_FUNCTIONS, CheckedModel
-from fbr_core.model.network import ReactionNetwork
+from fbr_core.model.network import RateExpressions, ReactionNetwork
 from fbr_core.model.profile import exact_steady_state
 
 __all__ = ["FileModel", "FilePreset", "SYMPY_FUNCTIONS"]
@@ -175,7 +175,10 @@ class FileModel:
                                K2=K[n1:], rates=rates, rates_jacobian=rates_jacobian,
                                fixed_steady=fixed_steady if st is not None else None, fixed_guess=fixed_guess,
                                float_sources=_float_sources(self, K, pv, rates, n1), A=A, H=H,
-                               name=self.name)
+                               name=self.name,
+                               expressions=RateExpressions((*self.fixed, *self.flowing), self.parameters,
+                                                           tuple(float(v) for v in pv),
+                                                           tuple(e.text for e in self.checked.rates)))
 
 
 def _float_sources(model: "FileModel", K: np.ndarray, pv: tuple, rates, n1: int):

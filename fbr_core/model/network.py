@@ -24,7 +24,31 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["ReactionNetwork"]
+__all__ = ["RateExpressions", "ReactionNetwork"]
+
+
+@dataclass(frozen=True)
+class RateExpressions:
+    """The rates of a network written as arithmetic expressions: what its compiled kernel is generated from.
+
+    Parameters
+    ----------
+    names : tuple of str
+        The components, fixed then flowing, in the order of the state.
+    parameters : tuple of str
+        The names of the parameters the expressions read.
+    values : tuple of float
+        Their values (the compiled kernel takes them as an argument, so it does not depend on them).
+    rates : tuple of str
+        One expression per reaction, in g/l/h, in the syntax of
+        :func:`fbr_core.model.expressions.parse_expression`; the concentrations
+        they read are clipped to zero below zero, and 0/0 counts as 0.
+    """
+
+    names: tuple
+    parameters: tuple
+    values: tuple
+    rates: tuple
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,6 +98,10 @@ class ReactionNetwork:
         Axial dispersion coefficient of every flowing component, m^2/h (0: plug
         flow, the paper's model; > 0 adds ``Dax d^2 xi2/dz^2`` with Danckwerts
         conditions, :mod:`fbr_core.model.dispersion`).
+    expressions : RateExpressions, optional
+        The same rates as ``rates``, as expressions: the source of the
+        compiled kernel (:mod:`fbr_core.compiled`); without them the network
+        runs on the Python path only.
     """
 
     fixed: tuple
@@ -90,6 +118,7 @@ class ReactionNetwork:
     float_sources: Callable | None = None
     name: str = "network"
     Dax: float = 0.0
+    expressions: RateExpressions | None = None
 
     def __post_init__(self):
         K1 = np.atleast_2d(np.asarray(self.K1, dtype=float))

@@ -10,6 +10,7 @@ settings fields.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 from dataclasses import dataclass
@@ -21,7 +22,7 @@ from fbr_core.fields import number
 from fbr_core.inputs import Constant
 from fbr_core.model import kinetics
 from fbr_core.model.base import MODELS, ModelSpec
-from fbr_core.model.network import ReactionNetwork
+from fbr_core.model.network import RateExpressions, ReactionNetwork
 from fbr_core.model.profile import exact_steady_state
 
 __all__ = ["Digester", "TwoStepDigester", "PRESETS"]
@@ -121,6 +122,7 @@ class Digester:
             A=self.A,
             H=self.H,
             name="digester",
+            expressions=_rate_expressions(self, ("X", "S"), ("mumax * S / (Kc * X + S) * X", "kd * X")),
         )
 
     @property
@@ -167,6 +169,13 @@ class Digester:
     def outlet_truth(self, X_out, S_out) -> dict:
         """``Z_true = S_out + k1 X_out`` and ``rho_true = mu_out / S_out`` (l/(g h)) of the plant."""
         return _contois_truth(X_out, S_out, self.k1, self.mumax, self.Kc)
+
+
+def _rate_expressions(preset, names: tuple, rates: tuple) -> RateExpressions:
+    """The preset's rates as expressions, its parameters in the order of its fields (the order of its model file,
+    so that the preset and the file share one compiled kernel)."""
+    keys = tuple(f.name for f in dataclasses.fields(preset) if f.name not in ("A", "H"))
+    return RateExpressions(names, keys, tuple(float(getattr(preset, k)) for k in keys), rates)
 
 
 @dataclass(frozen=True)
@@ -226,6 +235,10 @@ class TwoStepDigester:
             A=p.A,
             H=p.H,
             name="two-step",
+            expressions=_rate_expressions(
+                p, ("X1", "X2", "S1", "S2"),
+                ("mu1max * S1 / (Kc1 * X1 + S1) * X1", "mu2max * S2 / (Kc2 * X2 + S2 + S2 * S2 / Ki2) * X2",
+                 "kd1 * X1", "kd2 * X2")),
         )
 
     #: inlet of the volatile fatty acids S2, g COD/l (constant)

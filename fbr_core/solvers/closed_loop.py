@@ -57,6 +57,7 @@ from fbr_core.inputs import Inputs
 from fbr_core.results import SimulationResult
 from fbr_core.cancel import checkpoint
 from fbr_core.solvers.kernels import fused_rhs
+from fbr_core.compiled.plant import CompiledRadau, compiled_plant
 from fbr_core.solvers.radau import BandedRadau
 from fbr_core.solvers.switched import integrate_switched
 from fbr_core.solvers.open_loop import (
@@ -64,6 +65,7 @@ from fbr_core.solvers.open_loop import (
     DEFAULT_RTOL,
     build_result,
     output_times,
+    segment_affine,
     segment_inlet,
     segment_input,
 )
@@ -513,11 +515,18 @@ class ClosedLoop:
         """The permutation from the plant's node-major order back to its component-major one."""
         return np.argsort(self.plant.node_order)
 
-    def _banded_radau(self) -> BandedRadau | None:
-        """The sampled loop's plant integrator on a banded plant ("auto" method), or None (then :meth:`_integrate`)."""
+    def _banded_radau(self) -> BandedRadau | CompiledRadau | None:
+        """The sampled loop's plant integrator on a banded plant ("auto" method), or None (then :meth:`_integrate`).
+
+        On the compiled kernel (:mod:`fbr_core.compiled`) when the plant has one and every inlet is affine
+        between its breakpoints; else :class:`BandedRadau` on the Python objects.
+        """
         bands = self.plant.band_widths
         if not self.digital.sampled or bands is None or self.options.method != "auto":
             return None
+        compiled = compiled_plant(self.plant)
+        if compiled is not None and all(segment_affine(u, 0.0, 1.0) is not None for u in self.inputs.inlet):
+            return CompiledRadau(compiled, self.options.rtol, self.options.atol)
         return BandedRadau(bands[0], bands[1], self.options.rtol, self.options.atol)
 
     def _hold_banded(self, held, a: float, b: float) -> None:
@@ -526,6 +535,9 @@ class ClosedLoop:
         Plant and controller do not interact while m and F are held: the
         controller's own states (if any move) are integrated apart, by LSODA.
         """
+        if isinstance(self.radau, CompiledRadau):
+            self._hold_compiled(held, a, b)
+            return
         m, r, F, F_law = held
         plant, n, radau = self.plant, self.n, self.radau
         perm, inlet = plant.node_order, segment_inlet(self.inputs, a, b)
@@ -558,6 +570,28 @@ class ClosedLoop:
                     self.seen[int(k)] = x[inv]
                 j = stop
         rows[-1, :n] = radau.y[inv]
+        self.add_counts(radau.nfev - counts[0], radau.njev - counts[1], radau.nlu - counts[2])
+        rows[:, n:] = self._controller_held(held, a, t_eval)
+        self.out.store(idx, rows)
+        self.y = rows[-1]
+
+    def _hold_compiled(self, held, a: float, b: float) -> None:
+        """:meth:`_hold_banded` on the compiled kernel: the whole interval in one call."""
+        checkpoint()
+        F, n, radau = held[2], self.n, self.radau
+        idx, t_eval = self.out.pending(a, b)
+        ks = np.nonzero((self.t_seen > a) & (self.t_seen <= b))[0] if self.digital.delay > 0 else np.array([], int)
+        affine = [segment_affine(u, a, b) for u in self.inputs.inlet]
+        inlet = (np.array([v for v, _ in affine]), np.array([s for _, s in affine]))
+        counts = (radau.nfev, radau.njev, radau.nlu)
+        at_eval, at_seen, y_end = radau.hold(F, inlet, a, b, self.y[:n][self.plant.node_order], t_eval,
+                                             self.t_seen[ks])
+        inv = self.inverse_order
+        rows = np.empty((t_eval.size, n + self.nc))
+        rows[:, :n] = at_eval[:, inv]
+        rows[-1, :n] = y_end[inv]
+        for k, x in zip(ks, at_seen):
+            self.seen[int(k)] = x[inv]
         self.add_counts(radau.nfev - counts[0], radau.njev - counts[1], radau.nlu - counts[2])
         rows[:, n:] = self._controller_held(held, a, t_eval)
         self.out.store(idx, rows)
@@ -680,7 +714,8 @@ class ClosedLoop:
         sig = {"S_star": R}
         for key, val in self.controller.signals(Xc.T, M, R).items():
             sig[key] = np.asarray(val, float) * np.ones(t_out.size)
-        method = self.method if self.radau is None else "Radau (banded)"
+        method = {BandedRadau: "Radau (banded)", CompiledRadau: "Radau (banded, compiled)"}.get(type(self.radau),
+                                                                                             self.method)
         info = {"wall_time": wall, "method": method, "rtol": opts.rtol, "atol": opts.atol, "Ts": self.digital.Ts,
                 "samples": n_samples, "samples_at_bound": n_bound, "failure": failure, **self.stats}
         res = build_result(self.plant, self.inputs, t_out, Y[:, : self.n], nz=opts.nz, F_values=F_out, extra=sig,

@@ -35,6 +35,7 @@ import warnings
 import numpy as np
 from scipy.integrate import ODEintWarning, odeint, solve_ivp
 
+from fbr_core.compiled.plant import compiled_plant
 from fbr_core.cancel import checkpoint
 from fbr_core.errors import SimulationError
 from fbr_core.inputs import Constant, Inputs, PiecewiseLinear
@@ -42,7 +43,7 @@ from fbr_core.results import SimulationResult
 from fbr_core.solvers.kernels import open_loop_rhs
 from fbr_core.system import DiscreteSystem
 
-__all__ = ["DEFAULT_RTOL", "DEFAULT_ATOL", "LSODA_RTOL", "LSODA_ATOL", "output_times", "segment_input", "simulate", "segment_inlet", "build_result"]
+__all__ = ["DEFAULT_RTOL", "DEFAULT_ATOL", "LSODA_RTOL", "LSODA_ATOL", "output_times", "segment_affine", "segment_input", "simulate", "segment_inlet", "build_result"]
 
 #: tolerances of the solve_ivp methods (``method`` other than "auto"/"LSODA"), relative and g/l
 DEFAULT_RTOL = 1e-6
@@ -93,18 +94,26 @@ def segment_input(u, a: float, b: float):
     (callable, bool)
         ``f(t) -> float`` and whether f is constant on (a, b).
     """
+    affine = segment_affine(u, a, b)
+    if affine is None:
+        return (lambda t: float(u(t))), False
+    v0, slope = affine
+    if slope == 0.0:
+        return (lambda t: v0), True
+    return (lambda t: v0 + slope * (t - a)), False
+
+
+def segment_affine(u, a: float, b: float) -> tuple[float, float] | None:
+    """``(u(a), slope)`` of an input that is affine on (a, b) (a :class:`Constant` or a :class:`PiecewiseLinear`
+    between two breakpoints), None for any other callable; ``u(t) = u(a) + slope (t - a)`` there (slope per h)."""
     if isinstance(u, Constant):
-        v = float(u.value)
-        return (lambda t: v), True
+        return float(u.value), 0.0
     if isinstance(u, PiecewiseLinear):
         t1, t2 = a + 0.25 * (b - a), a + 0.75 * (b - a)
         v1, v2 = float(u(t1)), float(u(t2))
         slope = (v2 - v1) / (t2 - t1)
-        if slope == 0.0:
-            return (lambda t: v1), True
-        v0 = v1 - slope * (t1 - a)
-        return (lambda t: v0 + slope * (t - a)), False
-    return (lambda t: float(u(t))), False
+        return (v1, 0.0) if slope == 0.0 else (v1 - slope * (t1 - a), slope)
+    return None
 
 
 def simulate(system: DiscreteSystem, inputs: Inputs, x0: np.ndarray, t_end: float, dt_out: float, *,
@@ -217,6 +226,9 @@ def _lsoda_segment(system, inputs, x, a, b, t_eval, rtol, atol, stats, make_fast
         perm = system.node_order
         y0 = x[perm]
         rhs, jac = system.rhs_node_major, system.jacobian_banded
+        compiled = compiled_plant(system)
+        if compiled is not None:
+            rhs, jac = (lambda y, F, xin: compiled.rhs(0.0, y, F, xin)), compiled.jacobian_banded
         extra = {"ml": bands[0], "mu": bands[1]}
     else:
         perm, y0, extra = None, x, {}

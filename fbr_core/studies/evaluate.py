@@ -57,6 +57,7 @@ from fbr_core.experiment.verdicts import (
 )
 from fbr_core.registry import Registry
 from fbr_core.results import SimulationResult
+from fbr_core.compiled import kernel_mode
 from fbr_core.solvers.open_loop import simulate
 from fbr_core.spatial.base import SCHEMES
 
@@ -241,12 +242,13 @@ class _Point:
         return self._shared("result", self._integrate)
 
     def _integrate(self) -> SimulationResult:
-        integrate, finish = self._integrator()
-        if "seconds" in self.study.measures:
-            self.seconds, res = _median_time(integrate, self.study.repeats)
-        else:
-            res = integrate()
-        return finish(res)
+        with kernel_mode(self.s.kernel):
+            integrate, finish = self._integrator()
+            if "seconds" in self.study.measures:
+                self.seconds, res = _median_time(integrate, self.study.repeats)
+            else:
+                res = integrate()
+            return finish(res)
 
     def _integrator(self):
         """(integrate, finish): the timed call with its set-up done, and what follows it."""

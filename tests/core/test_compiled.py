@@ -1,0 +1,155 @@
+"""The compiled kernels (fbr_core.compiled) against the Python objects they replace."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.linalg import solve_banded
+
+from fbr_core.compiled import kernel_mode, mode
+from fbr_core.compiled.codegen import kernel_source
+from fbr_core.compiled.plant import compiled_plant, warmed_module
+from fbr_core.errors import InputError
+from fbr_core.experiment.build import initial_state, network_of, system_of
+from fbr_core.experiment.runner import run
+from fbr_core.experiment.scenarios import scenario_settings
+from fbr_core.experiment.settings import Settings
+from fbr_core.studies import bench as B
+from fbr_core.system import DiscreteSystem
+
+ROOT = Path(__file__).resolve().parents[2]
+TFBBR = f"file:{ROOT / 'models' / 'tfbbr.toml'}"
+
+PLANTS = {
+    "upwind1": dict(method="upwind1", N=40),
+    "upwind2": dict(method="upwind2", N=40),
+    "upwind2, dispersion": dict(method="upwind2", N=40, Dax=0.01),
+    "two-step, upwind1": dict(model="two_step", method="upwind1", N=30),
+    "TFBBR file, upwind2": dict(model=TFBBR, method="upwind2", N=30),
+}
+
+
+def _perturbed_state(s: Settings, system: DiscreteSystem) -> np.ndarray:
+    x = initial_state(s, system) * (1 + 0.2 * np.random.default_rng(1).random(system.n))
+    return x[system.node_order]
+
+
+@pytest.mark.parametrize("name", PLANTS)
+def test_right_hand_side_and_jacobian_equal_the_python_objects(name):
+    s = Settings(**PLANTS[name])
+    system = system_of(s)
+    plant = compiled_plant(system)
+    assert plant is not None
+    y = _perturbed_state(s, system)
+    xin = np.full(system.network.n2, 3.7)
+    reference = system.rhs_node_major(y, 0.0031, xin)
+    assert np.max(np.abs(plant.rhs(0.0, y, 0.0031, xin) - reference)) <= 1e-13 * np.max(np.abs(reference))
+    J, J_ref = plant.jacobian_banded(y, 0.0031), system.jacobian_banded(y, 0.0031)
+    # the two-step preset's Python Jacobian is by central differences; every other one is analytic
+    tol = 1e-6 if s.model == "two_step" else 1e-13
+    assert J.shape == J_ref.shape
+    assert np.max(np.abs(J - J_ref)) <= tol * np.max(np.abs(J_ref))
+
+
+def test_the_built_in_presets_share_the_kernel_of_their_model_files():
+    for preset, file in (("digester", "digester.toml"), ("two_step", "two_step.toml")):
+        built_in = network_of(Settings(model=preset)).expressions
+        from_file = network_of(Settings(model=f"file:{ROOT / 'models' / file}")).expressions
+        assert kernel_source(built_in) == kernel_source(from_file)
+        assert built_in.values == from_file.values
+
+
+@pytest.mark.parametrize("dtype", [float, complex])
+def test_band_factorisation_solves_like_lapack_with_pivoting(dtype):
+    rng = np.random.default_rng(3)
+    n, kl, ku = 60, 4, 1
+    module = warmed_module(network_of(Settings()).expressions)
+    JT = rng.normal(size=(n, kl + ku + 1))  # transposed band storage, diagonals ku..-kl
+    cval = 0.3 if dtype is float else 0.3 - 0.2j  # small: the pivots must be searched for
+    ab = np.empty((n, 2 * kl + ku + 1), dtype)
+    piv = np.empty(n, np.int64)
+    assert module.factor(JT, cval, ab, kl, ku, piv) == 0
+    assert np.any(piv != np.arange(n))  # rows were exchanged
+    b = rng.normal(size=n).astype(dtype)
+    x = b.copy()
+    module.band_solve(ab, kl, ku, piv, x)
+    band = np.array(-JT.T, dtype)
+    band[ku] += cval
+    expected = solve_banded((kl, ku), band, b)
+    assert np.max(np.abs(x - expected)) <= 1e-11 * np.max(np.abs(expected))
+
+
+def test_a_sampled_loop_takes_the_python_radau_steps():
+    """MPC on upwind2 N = 100 over Fig. 5's first 60 h: the same decisions, the same states to round-off."""
+    runs = {k: run(scenario_settings("fig5", dict(plant="upwind2", plant_N=100, Ts=0.5, controller="mpc",
+                                                  t_end=60.0, kernel=k))) for k in ("compiled", "python")}
+    fast, slow = runs["compiled"], runs["python"]
+    assert fast.info["method"] == "Radau (banded, compiled)" and slow.info["method"] == "Radau (banded)"
+    assert (fast.info["nfev"], fast.info["njev"], fast.info["nlu"]) == (slow.info["nfev"], slow.info["njev"],
+                                                                         slow.info["nlu"])
+    assert np.max(np.abs(fast.S_out - slow.S_out)) < 1e-9
+    assert np.max(np.abs(fast.F - slow.F)) < 1e-12
+
+
+def test_a_delayed_noisy_pi_loop_agrees_on_both_paths():
+    """The analyser's delay reads the plant inside a held interval (the dense output at the delayed times)."""
+    over = dict(plant="upwind1", plant_N=80, Ts=0.5, delay=0.75, noise=0.01, seed=4, t_end=40.0)
+    fast, slow = (run(scenario_settings("fig8", dict(over, kernel=k))) for k in ("compiled", "python"))
+    assert fast.info["method"] == "Radau (banded, compiled)"
+    assert np.max(np.abs(fast.S_out - slow.S_out)) < 1e-8
+    assert np.max(np.abs(fast.F - slow.F)) < 1e-8
+
+
+def test_the_open_loop_on_a_banded_plant_agrees_on_both_paths():
+    fast, slow = (run(Settings(method="upwind2", N=200, Dax=0.005, kernel=k)) for k in ("compiled", "python"))
+    assert fast.info["nfev"] > 100
+    assert np.max(np.abs(fast.S_out - slow.S_out)) < 1e-8
+
+
+def test_the_work_precision_figures_are_the_same_on_both_paths():
+    """``fbr bench``'s quick rows: the finite-difference rows run on the kernel, and their errors do not move."""
+    cases = [c for c in B.quick_cases() if c.method != "collocation"]
+    rows = {k: B.bench(cases, repeats=1, base=scenario_settings("fig3", dict(kernel=k))) for k in ("compiled", "python")}
+    for fast, slow in zip(rows["compiled"], rows["python"]):
+        assert (fast.method, fast.N) == (slow.method, slow.N)
+        assert fast.error == pytest.approx(slow.error, rel=1e-9)
+
+
+def test_kernel_setting_names_its_choices():
+    with pytest.raises(InputError, match="compiled.*python"):
+        Settings(kernel="numba")
+
+
+def test_the_python_mode_and_a_network_without_expressions_take_the_python_path():
+    system = system_of(Settings(method="upwind1", N=20))
+    with kernel_mode("python"):
+        assert mode() == "python" and compiled_plant(system) is None
+    assert mode() == "compiled" and compiled_plant(system) is not None
+    bare = dataclasses.replace(system, network=dataclasses.replace(system.network, expressions=None))
+    assert compiled_plant(bare) is None
+    assert compiled_plant(system_of(Settings(method="collocation"))) is None  # dense: no band
+    assert compiled_plant(system_of(Settings(method="collocation", p=3, elements=5))) is None
+    with pytest.raises(ValueError, match="kernel must be one of compiled, python"):
+        with kernel_mode("fortran"):
+            pass
+
+
+@pytest.mark.slow
+def test_the_compile_is_reported_once_and_then_loaded_from_the_cache(tmp_path):
+    """A fresh cache: the first run compiles and says so on stderr; the second loads the machine code."""
+    env = dict(os.environ, HOME=str(tmp_path))
+    argv = [sys.executable, "-m", "fbr_core.cli", "simulate", "--set", "method=upwind1", "--set", "N=30",
+            "--set", "t_end=2", "--out", "-"]
+    first = subprocess.run(argv, capture_output=True, text=True, env=env, cwd=ROOT, timeout=300)
+    assert first.returncode == 0, first.stderr
+    assert "fbr: compiling kernels, once:" in first.stderr
+    assert any((tmp_path / ".cache" / "fbr" / "kernels").glob("fbr_kernel_*.py"))
+    second = subprocess.run(argv, capture_output=True, text=True, env=env, cwd=ROOT, timeout=300)
+    assert second.returncode == 0 and "compiling" not in second.stderr
+    assert second.stdout == first.stdout
