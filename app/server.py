@@ -12,6 +12,7 @@ from tornado import httputil
 from fbr_core.cancel import cancel_all
 
 from .runtime.children import POOL
+from .runtime.warm import warm_kernels
 
 __all__ = ["MAX_URL_ARGUMENTS", "configure_server", "local_resources"]
 
@@ -39,12 +40,14 @@ def local_resources(doc) -> None:
 
 
 def configure_server(children: bool = True) -> None:
-    """Tornado's query-argument limit (:data:`MAX_URL_ARGUMENTS`), the fork server of the child computations (when
-    ``children``), and every session's work cancelled when the interpreter exits (the workers are daemon threads;
-    the children are daemonic processes, which multiprocessing terminates at exit)."""
+    """Tornado's query-argument limit (:data:`MAX_URL_ARGUMENTS`), the compiled kernels of the registered models
+    (compiled now, or loaded from their cache, rather than on a user's first press), the fork server of the child
+    computations (when ``children``), and every session's work cancelled when the interpreter exits (the workers
+    are daemon threads; the children are daemonic processes, which multiprocessing terminates at exit)."""
     if hasattr(httputil, "set_parse_body_config"):  # tornado >= 6.5.5
         httputil.set_parse_body_config(httputil.ParseBodyConfig(
             urlencoded=httputil.ParseUrlEncodedConfig(max_arguments=MAX_URL_ARGUMENTS)))
+    warm_kernels()
     if children:
         POOL.start()
     cancel_at_exit()

@@ -23,17 +23,15 @@ import pytest  # noqa: E402
 
 @pytest.fixture(scope="session", autouse=True)
 def compiled_kernels():
-    """The compiled kernels of the shipped networks, compiled (or loaded from their cache) before any test runs.
+    """The compiled kernels of the built-in networks, compiled (or loaded from their cache) before any test runs.
 
     The compile (about 15 s a network on a fresh machine) then happens here, once, and not inside the first
-    test that runs a banded plant, whose stderr and timing it would otherwise change.
+    test that runs a banded plant, whose stderr and timing it would otherwise change.  (A model file's network
+    is compiled where a test first runs it on a banded plant: loading one here would register its keys.)
     """
-    from pathlib import Path
-
     from fbr_core.compiled.plant import warmed_module
     from fbr_core.experiment.build import network_of
     from fbr_core.experiment.settings import Settings
 
-    root = Path(__file__).resolve().parent.parent
-    for model in ("digester", "two_step", f"file:{root / 'models' / 'tfbbr.toml'}"):
+    for model in ("digester", "two_step"):
         warmed_module(network_of(Settings(model=model)).expressions)
