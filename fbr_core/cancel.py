@@ -77,11 +77,26 @@ def cancel_all(reason: str = "the server is stopping") -> int:
 
 def exit_with_parent(parent: int) -> None:
     """In a pool's worker process: exit within :data:`PARENT_POLL` s once ``parent`` (the process that started
-    the pool) is gone, killed or timed out, instead of computing on for nobody."""
+    the pool) is gone, killed or timed out, instead of computing on for nobody.
+
+    The worker's own parent is ``parent`` when the pool forks, and the fork server when it uses the
+    "forkserver" context: then ``parent`` is watched by its pid, beside the worker's own parent.
+    """
+    own = os.getppid()
+
+    def gone(pid: int) -> bool:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return True
+        except PermissionError:
+            return False
+        return False
+
     def watch():
         while True:
             time.sleep(PARENT_POLL)
-            if os.getppid() != parent:
+            if os.getppid() != own or (own != parent and gone(parent)):
                 os._exit(1)
 
     threading.Thread(target=watch, name="fbr-parent-watch", daemon=True).start()
