@@ -16,6 +16,7 @@ import pytest
 import scipy.sparse as sp
 
 from fbr_core.analysis.steady import discrete_steady_state
+from fbr_core.compiled import kernel_mode
 from fbr_core.control.digital import Digital
 from fbr_core.control.pi import PIController
 from fbr_core.control.sensor import Sensor
@@ -285,8 +286,9 @@ def test_a_sample_reads_the_inlet_when_the_analyser_saw_the_bed(delay):
     assert inlet == {t: (SIN if t - delay < 0.5 else 2 * SIN) for t in (0.0, 0.25, 0.5, 0.75, 1.0, 1.25)}
 
 
+@pytest.mark.parametrize("kernel, radau", [("compiled", "Radau (banded, compiled)"), ("python", "Radau (banded)")])
 @pytest.mark.parametrize("delay", [0.5, 1.0])
-def test_a_delay_of_whole_samples_reads_the_same_states_on_both_paths(delay):
+def test_a_delay_of_whole_samples_reads_the_same_states_on_both_paths(delay, kernel, radau):
     # the analyser's times t_k - delay fall on segment ends: the banded path must keep them all
     plant, x = _plant()
     runs = {}
@@ -294,8 +296,9 @@ def test_a_delay_of_whole_samples_reads_the_same_states_on_both_paths(delay):
         loop = ClosedLoop(plant, Sensor(plant, plant.scheme.z), PIController(F0, 0.004, 4.0),
                           Inputs(F=Constant(F0), inlet=(Step(SIN, 1.5 * SIN, 0.7),)), Constant(2.0),
                           Digital(Ts=0.5, delay=delay), SolverOptions(method=method, rtol=1e-9, atol=1e-11))
-        runs[method] = loop.run(x, 4.0, 0.25)
-    assert runs["auto"].info["method"] == "Radau (banded)" and runs["BDF"].info["method"] == "BDF"
+        with kernel_mode(kernel):
+            runs[method] = loop.run(x, 4.0, 0.25)
+    assert runs["auto"].info["method"] == radau and runs["BDF"].info["method"] == "BDF"
     np.testing.assert_allclose(runs["auto"].F, runs["BDF"].F, rtol=1e-7)
     np.testing.assert_allclose(runs["auto"].S_out, runs["BDF"].S_out, rtol=1e-6)
 

@@ -92,24 +92,30 @@ def _with_method(method, s):
         kw["method"] = old
 
 
+#: the name the result gives the banded Radau of each kernel
+RADAU = {"compiled": "Radau (banded, compiled)", "python": "Radau (banded)"}
+
+
+@pytest.mark.parametrize("kernel", sorted(RADAU))
 @pytest.mark.parametrize("extra", [{}, {"delay": 0.75}, {"noise": 0.002}])
-def test_sampled_loop_on_a_banded_plant_agrees_with_bdf(extra):
+def test_sampled_loop_on_a_banded_plant_agrees_with_bdf(extra, kernel):
     """The banded path (auto) against solve_ivp's BDF on every held segment: the same loop to the tolerance."""
     s = scenario_settings("fig8", {"plant": "upwind1", "plant_N": 100, "t_end": 80.0, "Kp": 0.0017, "Ti": 6.3,
-                                   **extra})
+                                   "kernel": kernel, **extra})
     auto, bdf = _with_method("auto", s), _with_method("BDF", s)
-    assert auto.info["method"] == "Radau (banded)" and bdf.info["method"] == "BDF"
+    assert auto.info["method"] == RADAU[kernel] and bdf.info["method"] == "BDF"
     assert np.max(np.abs(auto.S_out - bdf.S_out)) < 2e-5  # measured 7.3e-6 to 7.5e-6 g/l
     assert np.max(np.abs(auto.F - bdf.F)) < 4e-8  # measured 1.0e-8 to 1.2e-8 m^3/h
 
 
+@pytest.mark.parametrize("kernel", sorted(RADAU))
 @pytest.mark.parametrize("controller, ds, dF", [("gmv", 6e-5, 4e-8), ("mpc", 1.2e-4, 6e-7)])
-def test_gmv_and_mpc_loops_agree_with_bdf(controller, ds, dF):
+def test_gmv_and_mpc_loops_agree_with_bdf(controller, ds, dF, kernel):
     """GMV's continuous estimator states (integrated apart, by LSODA) and MPC's discrete ones (held) on upwind2."""
     s = scenario_settings("fig5", {"plant": "upwind2", "plant_N": 100, "t_end": 130.0, "Ts": 0.5,
-                                   "controller": controller})
+                                   "controller": controller, "kernel": kernel})
     auto, bdf = _with_method("auto", s), _with_method("BDF", s)
-    assert auto.info["method"] == "Radau (banded)"
+    assert auto.info["method"] == RADAU[kernel]
     assert np.max(np.abs(auto.S_out - bdf.S_out)) < ds  # measured 2.2e-5 (gmv), 4.0e-5 (mpc) g/l
     assert np.max(np.abs(auto.F - bdf.F)) < dF  # measured 9.9e-9, 1.6e-7 m^3/h
 
