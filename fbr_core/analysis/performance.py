@@ -52,7 +52,7 @@ def indices(t, y, r, F, t_from: float = 0.0, band: float = 0.01) -> Performance:
     t_from : float
         Start of the window, h (e.g. the start of a disturbance).
     band : float
-        Settling band as a fraction of |S*| (default 1 %).
+        Settling band as a fraction of ``|S*|`` (default 1 %).
     """
     t = np.asarray(t, float)
     y = np.asarray(y, float)

@@ -71,7 +71,7 @@ class LeastSquaresEstimator:
         Filter constant, 1/h (> 0).
     gamma : float
         Forgetting rate, 1/h (>= 0); at steady excitation the adaptation rate
-        Gamma |Psi|^2 tends to gamma.
+        ``Gamma |Psi|^2`` tends to gamma.
     Gamma0 : float
         Initial gain, Gamma(0) = Gamma0 I (> 0); for the paper's rho (l/(g h)),
         whose filtered regressor Psi is in (g/l)^2 h, the unit is (l/g)^4 / h^3.
