@@ -41,7 +41,7 @@ Python thread, and ``OPENBLAS_NUM_THREADS=1`` gives steadier timings.
 Run from the repository root: ``.venv/bin/python benchmarks/bench_core.py``
 (``--json`` for machine-readable output, ``--only NAME`` to run one case).
 Pointing ``PYTHONPATH`` at another checkout measures that one (how the
-"before" column of the README was taken).
+"before" column of docs/explanation/performance.md was taken).
 """
 
 from __future__ import annotations

@@ -35,7 +35,8 @@ from fbr_core.experiment.settings import Settings  # noqa: E402
 from fbr_core.experiment.verdicts import after_disturbance, performance_of  # noqa: E402
 import fbr_core.solvers.closed_loop as closed_loop  # noqa: E402
 
-#: the PI `fbr tune --controller pi` finds on upwind2 N = 400 at Ts = 0.5 h without noise or delay (README)
+#: the PI `fbr tune --controller pi` finds on upwind2 N = 400 at Ts = 0.5 h without noise or delay
+#: (docs/howto/tune-on-the-plant.md)
 BEST_PI = (0.00177, 6.26)
 PLANTS = {"model": {}, "faithful": {"plant": "upwind2", "plant_N": 400}}
 CONDITIONS = {"nominal": {}, "kd_ctrl=0.06": {"kd_ctrl": 0.06}, "noise=0.002": {"noise": 0.002},

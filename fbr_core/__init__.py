@@ -1,6 +1,6 @@
 """fbr: fixed-bed bioreactor models, discretisations, simulation and control.
 
-The public API in one place; see the README for a tour.  An extension (a
+The public API in one place; see docs/ for a tour.  An extension (a
 spatial scheme, a controller, a model preset, a study measure) needs only
 ``import fbr_core``: the contracts (:class:`SpatialScheme`,
 :class:`Controller`, :class:`ModelPreset`), their specs and registries

@@ -38,7 +38,7 @@ from fbr_core.experiment.scenarios import scenario_settings
 from fbr_core.experiment.settings import FIELDS, Settings
 from fbr_core.experiment.verdicts import closed_loop_verdict_of
 
-#: the PI `fbr tune` found on the faithful plant (README): stable there
+#: the PI `fbr tune` found on the faithful plant (docs/howto/tune-on-the-plant.md): stable there
 TUNED = {"Kp": 0.00177, "Ti": 6.26}
 
 
@@ -158,7 +158,7 @@ def test_the_tuned_pi_is_stable_and_the_papers_pi_is_unstable_on_the_faithful_pl
     assert tuned_map.point_unstable == 0
     j = _cell_at(paper_map, 0.1, 2.0)
     assert paper_map.columns["stable"][j] == 0.0 and paper_map.columns["unstable"][j] > 0
-    assert paper_map.point_unstable == 20  # README: 20 unstable closed-loop multipliers
+    assert paper_map.point_unstable == 20  # docs/explanation/sweeps.md: 20 unstable closed-loop multipliers
     assert 0 < tuned_map.stable < tuned_map.total
 
 

@@ -4,7 +4,7 @@ With A = d rhs/dx and B = d rhs/dF (both by central differences of ``DiscreteSys
 analytic Jacobian or the flow derivative the zero dynamics read) and C the outlet row, the zeros are the
 finite generalized eigenvalues of the pencil ``[[A, B], [C, 0]] - s diag(I, 0)`` (scipy's QZ).  They must
 equal the eigenvalues of the reduced matrix of :mod:`fbr_core.analysis.zero_dynamics`, and so decide the
-minimum-phase verdicts of the README.
+minimum-phase verdicts of docs/explanation/findings.md.
 """
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""Claims of the Péclet study (benchmarks/pe_study.py, README "What it found"), checked fast.
+"""Claims of the Péclet study (benchmarks/pe_study.py, docs/explanation/findings.md), checked fast.
 
 Pe = (F0/A) H / Dax with F0 = 0.002 m^3/h, A = 0.02 m^2, H = 1 m: Dax = 0.1 / Pe m^2/h.
 """
