@@ -1,6 +1,6 @@
 """Reference pages generated at build time from fbr's own tables.
 
-Directives (usable from MyST as ```{fbr-cli}``` and so on):
+Directives, for reStructuredText pages (their body is generated reStructuredText, parsed in place):
 
 ``fbr-cli``
     Every ``fbr`` command: its one-line help and what ``fbr COMMAND --help`` prints, produced by calling the
@@ -25,18 +25,18 @@ import re
 from docutils import nodes
 from docutils.statemachine import StringList
 from sphinx.util.docutils import SphinxDirective
+from sphinx.util.nodes import nested_parse_with_titles
 
 
 def _cell(text) -> str:
-    """One list-table cell: literal text on one line, ``-`` when empty."""
-    text = " ".join(str(text).split())
-    return text if text else "-"
+    """One list-table cell: the text on one line (an empty cell stays empty)."""
+    return " ".join(str(text).split())
 
 
 def _literal(text) -> str:
-    """Literal text for a list-table cell, ``-`` when empty."""
+    """Literal text for a list-table cell (an empty cell stays empty)."""
     text = " ".join(str(text).split())
-    return f"``{text}``" if text else "-"
+    return f"``{text}``" if text else ""
 
 
 def _escape(text: str) -> str:
@@ -44,15 +44,15 @@ def _escape(text: str) -> str:
     out = " ".join(str(text).split())
     for ch in ("\\", "*", "`", "|", "_"):
         out = out.replace(ch, "\\" + ch)
-    return out or "-"
+    return out
 
 
 def _list_table(title: str, header: list[str], rows: list[list[str]], widths: str = "auto") -> list[str]:
     lines = [f".. list-table:: {title}" if title else ".. list-table::", "   :header-rows: 1",
              f"   :widths: {widths}", ""]
     for row in [header, *rows]:
-        lines.append(f"   * - {row[0]}")
-        lines.extend(f"     - {cell}" for cell in row[1:])
+        lines.append(f"   * - {row[0]}".rstrip())
+        lines.extend(f"     - {cell}".rstrip() for cell in row[1:])
     lines.append("")
     return lines
 
@@ -65,16 +65,16 @@ class _RstDirective(SphinxDirective):
 
     def run(self):
         node = nodes.container()
-        self.state.nested_parse(StringList(self.lines(), source="fbr_reference"), self.content_offset, node)
+        nested_parse_with_titles(self.state, StringList(self.lines(), source=f"{self.name} directive"), node)
         return node.children
 
 
 def _help(*argv: str) -> str:
-    """What ``fbr ARGV --help`` prints, from the installed command's own parser, 100 columns wide."""
+    """What ``fbr ARGV --help`` prints, from the installed command's own parser, 88 columns wide."""
     from fbr_core.cli import main
 
     out, before = io.StringIO(), os.environ.get("COLUMNS")
-    os.environ["COLUMNS"] = "100"
+    os.environ["COLUMNS"] = "88"
     try:
         with contextlib.redirect_stdout(out):
             try:

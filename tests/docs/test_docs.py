@@ -112,12 +112,14 @@ def test_the_site_loads_nothing_from_outside(site):
 
 def test_the_reference_holds_every_command_and_every_settings_key(site):
     cli = (site["out"] / "reference" / "cli.html").read_text()
+    assert "usage: fbr collocation" in cli  # each command's --help, as printed
     top = subprocess.run([sys.executable, "-m", "fbr_core.cli", "--help"], capture_output=True, text=True).stdout
     commands = re.search(r"\{([a-z,]+)\}", top).group(1).split(",")
     assert len(commands) >= 9
     for command in commands:
         assert f"fbr {command}" in cli
     settings = (site["out"] / "reference" / "settings.html").read_text()
+    assert settings.count("<table") >= 8 and "list-table::" not in settings  # tables, not their source
     keys = [f.key for f in FIELDS] + [k for spec in MODELS.values() for k in spec.keys]
     missing = [k for k in keys if f">{k}<" not in settings]
     assert not missing, missing
