@@ -128,3 +128,14 @@ def test_the_reference_holds_every_command_and_every_settings_key(site):
 def test_the_index_takes_every_how_to_guide_by_a_glob():
     index = (DOCS / "index.md").read_text()
     assert re.search(r"^howto/\*$", index, flags=re.M)
+
+
+def test_the_readme_is_short_names_the_two_commands_and_its_links_resolve():
+    readme = (ROOT / "README.md").read_text()
+    assert len(readme.splitlines()) <= 200
+    assert "| start the dashboard at <http://127.0.0.1:5006/app> | `bash scripts/serve.sh` |" in readme
+    assert "| run the whole test suite | `bash scripts/test.sh` |" in readme
+    links = [link for link in re.findall(r"\]\(([^)#\s]+)\)", readme) if not link.startswith("http")]
+    assert len(links) > 20
+    missing = [link for link in links if not (ROOT / link).exists()]
+    assert not missing, missing
