@@ -10,7 +10,8 @@ Directives, for reStructuredText pages (their body is generated reStructuredText
     read from :data:`fbr_core.FIELDS`; then each model preset's own keys (:data:`fbr_core.MODELS`).
 ``fbr-registry``
     The registered parts of one registry (argument: ``schemes``, ``controllers``, ``models``,
-    ``scenarios``, ``measures``), with their documentation lines.
+    ``measures``), the scenarios (``scenarios``) or the numbers ``fbr sweep`` derives from the measures
+    (``sweep-measures``), with their documentation lines.
 
 Nothing on these pages is typed by hand: a key, a command or a part added to the code appears in the next build.
 """
@@ -47,9 +48,9 @@ def _escape(text: str) -> str:
     return out
 
 
-def _list_table(title: str, header: list[str], rows: list[list[str]], widths: str = "auto") -> list[str]:
-    lines = [f".. list-table:: {title}" if title else ".. list-table::", "   :header-rows: 1",
-             f"   :widths: {widths}", ""]
+def _list_table(header: list[str], rows: list[list[str]], widths: str = "auto") -> list[str]:
+    """The RST lines of a list-table with a header row; cells are RST text already."""
+    lines = [".. list-table::", "   :header-rows: 1", f"   :widths: {widths}", ""]
     for row in [header, *rows]:
         lines.append(f"   * - {row[0]}".rstrip())
         lines.extend(f"     - {cell}".rstrip() for cell in row[1:])
@@ -142,12 +143,12 @@ class SettingsDirective(_RstDirective):
             if not specs:
                 continue
             out += [group, "-" * len(group), ""]
-            out += _list_table("", ["key", "kind", "default", "unit", "allowed", "meaning"],
+            out += _list_table(["key", "kind", "default", "unit", "allowed", "meaning"],
                                [self._row(f) for f in specs], "12 8 10 10 25 35")
         for model in MODELS.values():
             title = f"model={model.name}"
             out += [title, "-" * len(title), "", _escape(model.doc), ""]
-            out += _list_table("", ["key", "kind", "default", "unit", "allowed", "meaning"],
+            out += _list_table(["key", "kind", "default", "unit", "allowed", "meaning"],
                                [self._row(f) for f in model.fields], "12 8 10 10 25 35")
         return out
 
@@ -177,16 +178,16 @@ class RegistryDirective(_RstDirective):
         if which == "scenarios":
             rows = [[_literal(name), _escape(sc.figure), _escape(sc.description)]
                     for name, sc in fbr_core.SCENARIOS.items()]
-            return _list_table("", ["name", "figure", "description"], rows, "12 18 70")
+            return _list_table(["name", "figure", "description"], rows, "12 18 70")
         if which == "sweep-measures":
             from fbr_core.studies.sweep import DERIVED
 
             rows = [[_literal(name), _literal(source), _escape(doc)] for name, (source, _, doc) in DERIVED.items()]
-            return _list_table("", ["measure", "computed from", "meaning"], rows, "20 20 60")
+            return _list_table(["measure", "computed from", "meaning"], rows, "20 20 60")
         attr, extra, extra_header = _REGISTRIES[which]
         registry = getattr(fbr_core, attr)
         rows = [[_literal(spec.name), *map(_escape, extra(spec)), _escape(spec.doc)] for spec in registry.values()]
-        return _list_table("", ["name", *extra_header, "documentation"], rows)
+        return _list_table(["name", *extra_header, "documentation"], rows)
 
 
 def setup(app):
