@@ -72,7 +72,7 @@ DIFF_STEP = 1e-3
 FIT_RTOL, FIT_ATOL = 1e-7, 1e-10
 #: relative standard error above which a key is not identifiable from the log
 MAX_RELATIVE_STD = 0.5
-#: |correlation| above which a pair of keys is named as strongly correlated
+#: ``|correlation|`` above which a pair of keys is named as strongly correlated
 CORRELATED = 0.95
 #: fits repeated with re-estimated σ at most
 SIGMA_PASSES = 4

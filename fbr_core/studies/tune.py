@@ -11,7 +11,7 @@ settings' own plant (``plant=...``; the controller's model when
    response, computed once, :mod:`fbr_core.experiment.response`), with no
    time integration;
 2. the points stable on both are simulated (the sweep engine, on local
-   processes) and ranked by ``iae_after``, the integral of |S_out - S*| after
+   processes) and ranked by ``iae_after``, the integral of ``|S_out - S*|`` after
    the disturbance (g h/l);
 3. a Nelder-Mead search in the logarithms of the keys from the best point
    (at most ``refine`` more simulations); a tuning unstable on the plant or
@@ -61,7 +61,7 @@ class TuneResult:
     iae_after : float or None
         Its IAE after the disturbance on the plant, g h/l.
     max_dev_after : float or None
-        Its largest |S_out - S*| after the disturbance, g/l.
+        Its largest ``|S_out - S*|`` after the disturbance, g/l.
     grid_points, stable_points, simulations : int
         Points of the grid, those stable on plant and model, closed-loop runs in all.
     seconds : float
