@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from fbr_core.analysis.steady import discrete_steady_state
+from fbr_core.compiled import kernel_mode
 from fbr_core.experiment.runner import run
 from fbr_core.experiment.settings import Settings
 from fbr_core.inputs import Constant, Inputs, PiecewiseLinear, Step
@@ -101,10 +102,14 @@ def test_lsoda_on_a_banded_system_reports_its_evaluations_and_jacobians():
     base, x = _system(N=200)  # stiff (advection at -20 1/h): LSODA switches to BDF and its Jacobians
     sy = CountingSystem(base.network, base.scheme)
     CountingSystem.reset()
-    res = simulate(sy, Inputs(F=Constant(F0), inlet=(Step(SIN, 1.2 * SIN, 1.3),)), x, 30.0, 0.5)
+    inputs = Inputs(F=Constant(F0), inlet=(Step(SIN, 1.2 * SIN, 1.3),))
+    with kernel_mode("python"):  # the Python objects' calls are what is counted
+        res = simulate(sy, inputs, x, 30.0, 0.5)
     assert res.info["method"] == "LSODA"
     assert res.info["nfev"] == CountingSystem.node_major_calls > 0
     assert res.info["njev"] == res.info["nlu"] == CountingSystem.banded_jacobians > 0
+    compiled = simulate(base, inputs, x, 30.0, 0.5)  # the compiled kernel: the same integration, counted alike
+    assert (compiled.info["nfev"], compiled.info["njev"]) == (res.info["nfev"], res.info["njev"])
 
 
 def test_the_result_holds_time_first_arrays_of_each_component():
