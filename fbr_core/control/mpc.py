@@ -211,14 +211,27 @@ def _augmented(lm: LinearModel, lag: int):
     return Aa, np.concatenate([lm.bF, pad]), np.concatenate([lm.bS, pad]), ca
 
 
+#: the filter gains solved lately, by their problem (the Riccati equation is most of a design's cost, and it
+#: does not read the move penalty or the horizon: a press of either reuses it)
+_GAINS: dict = {}
+_GAINS_KEPT = 16
+
+
 def _filter_gain(Aa: np.ndarray, ca: np.ndarray, n: int, Ts: float, noise: float,
                  drift: float = DIST_VARIANCE) -> np.ndarray:
     """The steady Kalman gain of the posterior x+ = x- + L (y - ca x-), the disturbance d at index ``n``."""
+    key = (Aa.shape, Aa.tobytes(), ca.tobytes(), n, float(Ts), float(noise), float(drift))
+    if key in _GAINS:
+        return _GAINS[key].copy()
     Q = np.zeros_like(Aa)
     Q[n, n] = drift * Ts
     R = np.array([[max(noise, QUIET_NOISE) ** 2]])
     Pm = sla.solve_discrete_are(Aa.T, ca[:, None], Q, R)
-    return (Pm @ ca) / (ca @ Pm @ ca + R[0, 0])
+    gain = (Pm @ ca) / (ca @ Pm @ ca + R[0, 0])
+    if len(_GAINS) >= _GAINS_KEPT:
+        _GAINS.pop(next(iter(_GAINS)))
+    _GAINS[key] = gain
+    return gain.copy()
 
 
 def _target_gains(lm: LinearModel):
