@@ -111,7 +111,8 @@ def _source(names: tuple, parameters: tuple, rates: tuple) -> str:
             for a in range(c) for b in range(c)]
     template = (Path(__file__).with_name("template.py")).read_text()
     functions = ("node_sources", "node_jacobian", "plant_rhs", "plant_jacobian", "band_lu", "band_solve", "factor",
-                 "rms", "predict_factor", "newton", "dense_at", "workspace", "radau_segment", "step", "solve_stages", "accept")
+                 "rms", "predict_factor", "newton", "dense_at", "workspace", "radau_segment", "step", "solve_stages",
+                 "accept", "react_node", "characteristics_steps")
     tail = ["", "", "from numba import njit  # noqa: E402", "",
             "_compile = njit(cache=True, error_model='numpy', nogil=True)"]
     tail += [f"{f} = _compile({f})" for f in functions]
@@ -156,6 +157,7 @@ def kernel_module(ex: RateExpressions):
 
 def report_compile(module, started: float, label: str) -> None:
     """Say on stderr that the kernels were compiled (not loaded from the cache), and how long it took."""
-    misses = sum(sum(f.stats.cache_misses.values()) for f in (module.radau_segment, module.plant_rhs))
+    misses = sum(sum(f.stats.cache_misses.values())
+                 for f in (module.radau_segment, module.plant_rhs, module.characteristics_steps))
     if misses:
         print(f"fbr: compiling kernels, once: {time.perf_counter() - started:.1f} s ({label})", file=sys.stderr)

@@ -19,7 +19,7 @@ from fbr_core.compiled.codegen import kernel_module, report_compile
 from fbr_core.errors import SimulationError
 from fbr_core.system import DiscreteSystem
 
-__all__ = ["CompiledPlant", "CompiledRadau", "compiled_plant", "STATUS"]
+__all__ = ["CompiledPlant", "CompiledRadau", "compiled_network", "compiled_plant", "STATUS"]
 
 #: what radau_segment's status codes mean
 STATUS = {0: "done", 1: "more", 2: "the step size fell below its minimum", 3: "the state became non-finite",
@@ -135,6 +135,20 @@ def _warm_up(module, expressions) -> None:
     module.radau_segment(plant, 1.0, np.zeros(n2), np.zeros(n2), 0.0, 1e-3, y, np.full(3, np.nan),
                          np.zeros(4, np.int64), 1e-6, 1e-8, np.array([1e-3]), np.empty((1, n)), np.empty(0),
                          np.empty((0, n)))
+    xi = np.ones((M + 1, c))
+    module.characteristics_steps(xi, np.empty_like(xi), n1, np.ones((2, n2)), 0.1, 0, 1, np.array([0.0, 0.1]), 1,
+                                 np.empty((2, c * M)), plant[12], plant[13])
+
+
+def compiled_network(network):
+    """``(module, parameter values, [K1; K2])`` of a network's compiled kernel, or None for the Python path.
+
+    None when the kernel mode is "python" or the network has no rate expressions.
+    """
+    if mode() != "compiled" or network.expressions is None:
+        return None
+    K = np.ascontiguousarray(np.vstack([network.K1, network.K2]), float)
+    return warmed_module(network.expressions), np.array(network.expressions.values, float), K
 
 
 class CompiledRadau:

@@ -440,3 +440,68 @@ def accept(P, F, s0, s1, ta, t_new, y, w, counts, flags, recompute_jac, fac):
         f[q] = f_new[q]
     flags[0] = False
     return fac
+
+
+def react_node(x, h, p, K, k1, k2, k3, k4, xs, s):
+    """One classical RK4 step of h (h) of a node's reactions ``dx/dt = K phi(x)``, in place on x (c,)."""
+    c = x.shape[0]
+    for stage in range(4):
+        for a in range(c):
+            if stage == 0:
+                v = x[a]
+            elif stage == 1:
+                v = x[a] + 0.5 * h * k1[a]
+            elif stage == 2:
+                v = x[a] + 0.5 * h * k2[a]
+            else:
+                v = x[a] + h * k3[a]
+            xs[a] = v if v > 0.0 else 0.0
+        node_sources(xs, p, K, s)  # noqa: F821 (defined by the generated module)
+        for a in range(c):
+            if stage == 0:
+                k1[a] = s[a]
+            elif stage == 1:
+                k2[a] = s[a]
+            elif stage == 2:
+                k3[a] = s[a]
+            else:
+                k4[a] = s[a]
+    for a in range(c):
+        x[a] = x[a] + h / 6.0 * (k1[a] + 2 * k2[a] + 2 * k3[a] + k4[a])
+
+
+def characteristics_steps(xi, prev, n1, feed, dt, n_start, n_stop, t_out, k_out, X, p, K):
+    """Steps n_start..n_stop-1 of the method of characteristics on the node-major grid ``xi`` (N+1, c), in place.
+
+    Each step: react dt/2, shift the flowing components one cell, feed the inlet, react dt/2, feed it again (the
+    splitting of :func:`fbr_core.solvers.characteristics.characteristics_simulate`).  The output rows ``X[k]``
+    (component-major states at nodes 1..N) of the times ``t_out`` reached are interpolated linearly between
+    steps.  Returns (status, next output row): ``NOT_FINITE`` if the state became non-finite at an output.
+    """
+    M1, c = xi.shape
+    N = M1 - 1
+    k1, k2, k3, k4, xs, s = np.empty(c), np.empty(c), np.empty(c), np.empty(c), np.empty(c), np.empty(c)
+    for n in range(n_start, n_stop):
+        prev[:, :] = xi
+        for j in range(M1):
+            react_node(xi[j], 0.5 * dt, p, K, k1, k2, k3, k4, xs, s)
+        for j in range(N, 0, -1):
+            for a in range(n1, c):
+                xi[j, a] = xi[j - 1, a]
+        for a in range(n1, c):
+            xi[0, a] = feed[n + 1, a - n1]
+        for j in range(M1):
+            react_node(xi[j], 0.5 * dt, p, K, k1, k2, k3, k4, xs, s)
+        for a in range(n1, c):
+            xi[0, a] = feed[n + 1, a - n1]
+        t, t_new = n * dt, (n + 1) * dt
+        while k_out < t_out.shape[0] and t_out[k_out] <= t_new + 1e-9 * dt:
+            w = (t_out[k_out] - t) / dt
+            for a in range(c):
+                for j in range(1, M1):
+                    v = (1.0 - w) * prev[j, a] + w * xi[j, a]
+                    if not math.isfinite(xi[j, a]):
+                        return NOT_FINITE, k_out
+                    X[k_out, a * N + j - 1] = v
+            k_out += 1
+    return DONE, k_out

@@ -24,6 +24,7 @@ import time
 import numpy as np
 
 from fbr_core.cancel import checkpoint
+from fbr_core.compiled.plant import compiled_network
 from fbr_core.errors import InputError, SimulationError
 from fbr_core.inputs import Constant, Inputs
 from fbr_core.model.network import ReactionNetwork
@@ -98,8 +99,11 @@ def characteristics_simulate(network: ReactionNetwork, inputs: Inputs, xi1_0: np
     feed = inputs.inlet_at(dt * np.arange(n_steps + 1)).reshape(n_steps + 1, network.n2)  # inlet at every step
     t = 0.0
     xi2[:, 0] = feed[0]
+    kernel = compiled_network(network)
+    if kernel is not None:
+        _compiled_steps(kernel, np.vstack([xi1, xi2]).T.copy(), network.n1, feed, dt, n_steps, t_out, X, N)
     prev = (xi1, xi2)  # no step writes into the arrays of the step before: they stay the state at t
-    for n in range(n_steps):
+    for n in range(0 if kernel is not None else n_steps):
         if n % 64 == 0:
             checkpoint()
         xi1, xi2 = _react(network, xi1, xi2, 0.5 * dt)
@@ -122,6 +126,24 @@ def characteristics_simulate(network: ReactionNetwork, inputs: Inputs, xi1_0: np
                        info={"wall_time": wall, "method": "characteristics", "steps": n_steps, "dt": dt})
     res.label = f"characteristics N={N}"
     return res
+
+
+#: steps per call into the compiled kernel (a withdrawn run stops within one such chunk)
+CHUNK = 256
+
+
+def _compiled_steps(kernel, xi, n1, feed, dt, n_steps, t_out, X, N) -> None:
+    """The steps on the compiled kernel, node-major ``xi`` (N+1, c), CHUNK at a time; output rows into X."""
+    module, p, K = kernel
+    prev, k_out = np.empty_like(xi), 1
+    feed = np.ascontiguousarray(feed, float)
+    for start in range(0, n_steps, CHUNK):
+        checkpoint()
+        status, k_out = module.characteristics_steps(xi, prev, n1, feed, dt, start, min(start + CHUNK, n_steps),
+                                                     t_out, k_out, X, p, K)
+        if status != 0:
+            raise SimulationError(f"characteristics N={N}: the solution became non-finite by t = "
+                                  f"{min(start + CHUNK, n_steps) * dt:g} h")
 
 
 def _solve(network, inputs, xi1_0, xi2_0, t_end, dt_out, params):

@@ -153,3 +153,13 @@ def test_the_compile_is_reported_once_and_then_loaded_from_the_cache(tmp_path):
     second = subprocess.run(argv, capture_output=True, text=True, env=env, cwd=ROOT, timeout=300)
     assert second.returncode == 0 and "compiling" not in second.stderr
     assert second.stdout == first.stdout
+
+
+@pytest.mark.parametrize("model", ["digester", "two_step"])
+def test_the_characteristics_reference_is_the_same_on_both_paths(model):
+    """The reference solver's steps on the kernel: the same arithmetic per cell, the same numbers (measured equal)."""
+    fast, slow = (run(Settings(model=model, method="characteristics", N=120, t_end=30.0, kernel=k))
+                  for k in ("compiled", "python"))
+    assert fast.info["steps"] == slow.info["steps"] > 100
+    assert np.max(np.abs(fast.S_out - slow.S_out)) <= 1e-12 * np.max(np.abs(slow.S_out))
+    assert np.max(np.abs(fast.xi1 - slow.xi1)) <= 1e-12 * np.max(np.abs(slow.xi1))
