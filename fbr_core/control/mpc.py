@@ -155,7 +155,7 @@ def prediction_model(system: DiscreteSystem, S_out: float, Sin: float, inlet, F_
     bS = (system.rhs(0.0, x, F, xin + e0) - system.rhs(0.0, x, F, xin - e0)) / 2.0
     aug = np.zeros((n + 2, n + 2))
     aug[:n, :n], aug[:n, n], aug[:n, n + 1] = J, system.flow_derivative(x, xin), bS
-    E = sla.expm(aug * Ts)
+    E = _EXPM.get((aug.shape, aug.tobytes(), float(Ts)), lambda: sla.expm(aug * Ts))
     c = np.zeros(n)
     c[system.outlet_index(0)] = 1.0
     return LinearModel(E[:n, :n], E[:n, n].copy(), E[:n, n + 1].copy(), c, float(F), float(Sin), float(S_out))
@@ -211,27 +211,38 @@ def _augmented(lm: LinearModel, lag: int):
     return Aa, np.concatenate([lm.bF, pad]), np.concatenate([lm.bS, pad]), ca
 
 
-#: the filter gains solved lately, by their problem (the Riccati equation is most of a design's cost, and it
-#: does not read the move penalty or the horizon: a press of either reuses it)
-_GAINS: dict = {}
-_GAINS_KEPT = 16
+class _Kept:
+    """The last ``size`` results of an expensive pure computation on arrays, by the bytes of its inputs (copies
+    out, so that no caller changes what another gets)."""
+
+    def __init__(self, size: int):
+        self.size, self.items = size, {}
+
+    def get(self, key, compute) -> np.ndarray:
+        if key not in self.items:
+            if len(self.items) >= self.size:
+                self.items.pop(next(iter(self.items)))
+            self.items[key] = compute()
+        return self.items[key].copy()
+
+
+#: the filter gains and the discretised models solved lately: the Riccati equation and the matrix exponential
+#: are most of a design's cost, and neither reads the move penalty or the horizon (a press of either reuses them)
+_GAINS = _Kept(16)
+_EXPM = _Kept(16)
 
 
 def _filter_gain(Aa: np.ndarray, ca: np.ndarray, n: int, Ts: float, noise: float,
                  drift: float = DIST_VARIANCE) -> np.ndarray:
     """The steady Kalman gain of the posterior x+ = x- + L (y - ca x-), the disturbance d at index ``n``."""
-    key = (Aa.shape, Aa.tobytes(), ca.tobytes(), n, float(Ts), float(noise), float(drift))
-    if key in _GAINS:
-        return _GAINS[key].copy()
-    Q = np.zeros_like(Aa)
-    Q[n, n] = drift * Ts
-    R = np.array([[max(noise, QUIET_NOISE) ** 2]])
-    Pm = sla.solve_discrete_are(Aa.T, ca[:, None], Q, R)
-    gain = (Pm @ ca) / (ca @ Pm @ ca + R[0, 0])
-    if len(_GAINS) >= _GAINS_KEPT:
-        _GAINS.pop(next(iter(_GAINS)))
-    _GAINS[key] = gain
-    return gain.copy()
+    def solve():
+        Q = np.zeros_like(Aa)
+        Q[n, n] = drift * Ts
+        R = np.array([[max(noise, QUIET_NOISE) ** 2]])
+        Pm = sla.solve_discrete_are(Aa.T, ca[:, None], Q, R)
+        return (Pm @ ca) / (ca @ Pm @ ca + R[0, 0])
+
+    return _GAINS.get((Aa.shape, Aa.tobytes(), ca.tobytes(), n, float(Ts), float(noise), float(drift)), solve)
 
 
 def _target_gains(lm: LinearModel):

@@ -250,16 +250,16 @@ def test_a_smaller_drift_lets_the_analyser_noise_move_the_outlet_less():
 
 
 def test_a_design_with_another_move_penalty_reuses_the_filter_gain_and_matches_a_fresh_one():
-    """The Riccati equation does not read the move penalty: a second design takes the cached gain, equal to the
+    """The Riccati equation does not read the move penalty: a second design takes the kept gain, equal to the
     gain solved afresh."""
     from fbr_core.control import mpc
 
     ctrl, _, _, s = _started(move_penalty=1e4)
     lm = ctrl.plan.model
     again = mpc.design(lm, s.Ts, s.horizon, 9e4, ctrl.noise, ctrl.lag, ctrl.drift)
-    mpc._GAINS.clear()
+    mpc._GAINS.items.clear()
     fresh = mpc.design(lm, s.Ts, s.horizon, 9e4, ctrl.noise, ctrl.lag, ctrl.drift)
     assert np.array_equal(again.L, fresh.L) and np.array_equal(again.L, ctrl.plan.L)
-    assert len(mpc._GAINS) == 1
+    assert len(mpc._GAINS.items) == 1
     again.L[0] += 1.0  # a design's gain is its own copy
     assert np.array_equal(mpc.design(lm, s.Ts, s.horizon, 1e4, ctrl.noise, ctrl.lag, ctrl.drift).L, fresh.L)
