@@ -19,6 +19,7 @@ from fbr_core.errors import InputError
 from fbr_core.experiment.scenarios import SCENARIOS
 from fbr_core.experiment.settings import Settings
 from fbr_core.results import SimulationResult
+from fbr_core.studies.lesson import Lesson
 
 from .comparison import DEFAULT_FD_SCHEME, FD_SCHEMES, Comparison, compute_comparison
 from .fields import SPECS, available, coerced, default_scenario
@@ -80,6 +81,8 @@ class DashboardState(param.Parameterized):
     comparison = param.ClassSelector(class_=Comparison, doc="collocation vs FD vs reference")
     comparison_message = param.String(default="", doc="why the comparison is not available (empty when it is)")
     plant = param.ClassSelector(class_=PlantOutcome, doc="every design on the faithful plant (the plant stage)")
+    lesson = param.ClassSelector(class_=Lesson, doc="the lesson's steps as far as they have come (the Lesson view)")
+    lesson_message = param.String(default="", doc="why the lesson is not available (empty when it is)")
     message = param.String(default="", doc="what went wrong and what to change; empty when all is well")
     refused = param.String(default="", doc="what of the link was refused (kept until the next change)")
     warnings = param.List(default=[], doc="warnings about the last good run (F on a bound, ...)")
@@ -208,6 +211,13 @@ class DashboardState(param.Parameterized):
             self.comparison_message = cmp_
             return
         self.param.update(comparison_message="", comparison=cmp_)
+
+    def accept_lesson(self, les: Lesson | str):
+        """Take the lesson (or its first steps), or the message saying why there is none (the last lesson stays)."""
+        if isinstance(les, str):
+            self.lesson_message = les
+            return
+        self.param.update(lesson_message="", lesson=les)
 
     def accept_plant(self, plant: PlantOutcome):
         """Take the plant stage as far as it has come."""

@@ -8,12 +8,14 @@ Source names the tests read: ``compare`` (t, S_ref, S_colloc, S_fd, err_colloc, 
 from __future__ import annotations
 
 import html
+import io
 
 import panel as pn
 from bokeh.models import ColumnDataSource, Span
 
 from app import verdicts
-from app.comparison import REFERENCE_N, Comparison, compute_comparison
+from app.comparison import REFERENCE_N, Comparison, comparison_keys, compute_comparison
+from app.notebooks import comparison_notebook, notebook_text
 from app.plotting import comparison_data, empty_columns, legend_outside, new_figure, spectrum_data
 from app.runtime.job import Job
 
@@ -38,6 +40,9 @@ class ComparisonView(View):
                         for k in ("collocation", "fd", "zero")}
         self.table = self.text("fbr-table", "fbr-comparison")
         self.zero_dynamics = self.text("fbr-verdicts-comparison")
+        self.download = pn.widgets.FileDownload(callback=self._notebook, filename="fbr_comparison.ipynb",
+                                                label="Export this view as a notebook", button_type="primary",
+                                                css_classes=["fbr-comparison-export"], width=280)
         self.state.param.watch(self._on_checks, ["checks"], onlychanged=False)
         self.state.param.watch(self._on_comparison, ["comparison", "comparison_message"], onlychanged=False)
 
@@ -68,7 +73,7 @@ class ComparisonView(View):
                                f"collocation (p, alpha, beta) and by finite differences (scheme below the presets, N "
                                f"points), both against the method of characteristics on {REFERENCE_N} cells.</p>")
         intro.show(True)
-        return [intro, self.table, pn.pane.Bokeh(fo, sizing_mode="stretch_width"),
+        return [intro, self.download, self.table, pn.pane.Bokeh(fo, sizing_mode="stretch_width"),
                 pn.pane.Bokeh(fe, sizing_mode="stretch_width"),
                 pn.Row(pn.pane.Bokeh(fsp, sizing_mode="stretch_width"), self.zero_dynamics,
                        sizing_mode="stretch_width")]
@@ -108,6 +113,12 @@ class ComparisonView(View):
         for key, entry in (("collocation", cmp_.collocation), ("fd", cmp_.fd)):
             self.spectra[key].data = spectrum_data(entry.spectrum.eigenvalues if entry.spectrum is not None else None)
         self.table.object = verdicts.comparison_html(cmp_)
+
+    def _notebook(self):
+        """The ``.ipynb`` of the comparison for the current settings (the download's callback)."""
+        st = self.state
+        return io.StringIO(notebook_text(comparison_notebook(comparison_keys(st.settings, st.fd_scheme),
+                                                             st.fd_scheme)))
 
 
 VIEWS.register(ViewSpec("comparison", ComparisonView, "collocation against finite differences and the reference"))

@@ -27,7 +27,7 @@ from fbr_core.spatial.base import SCHEMES
 from fbr_core.studies.dispersive_reference import dispersive_reference, reference_key
 
 __all__ = ["SchemeError", "Comparison", "open_loop_settings", "reference_settings", "reference_run", "scheme_error",
-           "compare", "REFERENCE_N", "FD_SCHEMES", "FD_FAMILY"]
+           "compare", "comparison_numbers", "REFERENCE_N", "FD_SCHEMES", "FD_FAMILY"]
 
 #: cells of the reference grid: its outlet error against N = 1600 is about 2e-5 g/l for the Fig. 3 experiment
 REFERENCE_N = 400
@@ -205,3 +205,18 @@ def compare(s: Settings, fd_scheme: str = "upwind1", reference: SimulationResult
     colloc = scheme_error(replace(base, method="collocation"), reference)
     fd = scheme_error(replace(base, method=fd_scheme), reference)
     return Comparison(reference=reference, collocation=colloc, fd=fd)
+
+
+def comparison_numbers(collocation: SchemeError, fd: SchemeError) -> dict:
+    """The numbers of a comparison's rows as plain JSON values (what the comparison view's table shows and an
+    exported notebook checks): per row (``collocation``, ``fd``) its ``label``, ``outlet_max_error``,
+    ``outlet_rms_error`` and ``profile_max_error`` (g/l; None when the row has no run), ``max_real`` (1/h) and
+    ``stable`` (None without a spectrum); the computing times are measurements and are left out."""
+    out = {}
+    for key, row in (("collocation", collocation), ("fd", fd)):
+        errors = {k: (float(getattr(row, k)) if row.result is not None else None)
+                  for k in ("outlet_max_error", "outlet_rms_error", "profile_max_error")}
+        sp_ = row.spectrum
+        out[key] = {"label": row.label, **errors, "max_real": None if sp_ is None else float(sp_.max_real),
+                    "stable": None if sp_ is None else bool(sp_.stable)}
+    return out
