@@ -40,7 +40,7 @@ class ComparisonView(View):
                         for k in ("collocation", "fd", "zero")}
         self.table = self.text("fbr-table", "fbr-comparison")
         self.zero_dynamics = self.text("fbr-verdicts-comparison")
-        self.download = pn.widgets.FileDownload(callback=self._notebook, filename="fbr_comparison.ipynb",
+        self.download = pn.widgets.FileDownload(callback=self.notebook, filename="fbr_comparison.ipynb",
                                                 label="Export this view as a notebook", button_type="primary",
                                                 css_classes=["fbr-comparison-export"], width=280)
         self.state.param.watch(self._on_checks, ["checks"], onlychanged=False)
@@ -114,7 +114,7 @@ class ComparisonView(View):
             self.spectra[key].data = spectrum_data(entry.spectrum.eigenvalues if entry.spectrum is not None else None)
         self.table.object = verdicts.comparison_html(cmp_)
 
-    def _notebook(self):
+    def notebook(self):
         """The ``.ipynb`` of the comparison for the current settings (the download's callback)."""
         st = self.state
         return io.StringIO(notebook_text(comparison_notebook(comparison_keys(st.settings, st.fd_scheme),

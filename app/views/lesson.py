@@ -45,7 +45,7 @@ class LessonView(View):
         self.sources = {name: ColumnDataSource(empty_columns(name), name=name) for name in SOURCE_NAMES}
         self.note = self.text("fbr-lesson-note")
         self.steps = [self.text("fbr-lesson-step", f"fbr-lesson-step{k}") for k in range(1, 5)]
-        self.download = pn.widgets.FileDownload(callback=self._notebook, filename="fbr_lesson.ipynb",
+        self.download = pn.widgets.FileDownload(callback=self.notebook, filename="fbr_lesson.ipynb",
                                                 label="Export this view as a notebook", button_type="primary",
                                                 css_classes=["fbr-lesson-export"], width=280)
         self.state.param.watch(self._on_lesson, ["lesson", "lesson_message"], onlychanged=False)
@@ -96,7 +96,7 @@ class LessonView(View):
             box.object = texts[k] if k < len(texts) else "<p>computing ...</p>"
         self.note.object = settings_note(st.settings)
 
-    def _notebook(self):
+    def notebook(self):
         """The ``.ipynb`` of the lesson shown (the download's callback)."""
         les = self.state.lesson
         s = les.settings if les is not None else self.state.settings

@@ -31,17 +31,16 @@ from fbr_core.experiment.runner import spectrum_of
 from fbr_core.experiment.settings import Settings
 from fbr_core.spatial.collocation import Collocation
 from fbr_core.studies import bench
+from fbr_core.studies.compare import FD_SCHEMES
 
-__all__ = ["ChartStep", "InterpolantStep", "Lesson", "NodesStep", "SpectrumStep", "FD_GRID_SCHEMES", "P_MAX",
+__all__ = ["ChartStep", "InterpolantStep", "Lesson", "NodesStep", "SpectrumStep", "P_MAX",
            "chart_step", "interpolant_step", "lesson", "lesson_numbers", "lesson_settings", "nodes_step",
-           "spectrum_step", "study_rows"]
+           "fd_grid_schemes", "spectrum_step", "study_rows"]
 
 #: the spectrum step goes up to this p at least (the dashboard's p slider reaches 14)
 P_MAX = 14
 #: points on [0, H] where the interpolant and the exact profile are compared
 PROFILE_POINTS = 201
-#: the finite-difference schemes whose grid of equal error the chart marks
-FD_GRID_SCHEMES = ("upwind1", "upwind2")
 #: what a step may fail with on settings that are valid one by one (a singular Jacobian, no steady state)
 STEP_FAILURES = (InputError, SteadyStateError, np.linalg.LinAlgError, ValueError)
 
@@ -103,6 +102,8 @@ class InterpolantStep:
     nodal : ndarray (p + 2,)
         The discrete steady state at the nodes (the inlet node reads the rest feed, or the bed side of
         Danckwerts' jump with dispersion), g/l.
+    nodal_slope : ndarray (p + 2,)
+        The derivative matrix times ``nodal``: the interpolant's derivative at the nodes, g/l per m.
     z : ndarray (PROFILE_POINTS,)
         Positions on [0, H], m.
     interpolant, slope : ndarray
@@ -118,6 +119,7 @@ class InterpolantStep:
     component: str
     z_nodes: np.ndarray
     nodal: np.ndarray
+    nodal_slope: np.ndarray
     z: np.ndarray
     interpolant: np.ndarray
     slope: np.ndarray
@@ -156,10 +158,12 @@ def interpolant_step(s: Settings) -> InterpolantStep:
     nodal = np.concatenate(([inlet], values))
     z = np.linspace(0.0, ls.H, PROFILE_POINTS)
     L = scheme.interpolation_matrix(z)
-    interpolant, slope = L @ nodal, L @ (scheme.full_matrix @ nodal)
+    nodal_slope = scheme.full_matrix @ nodal
+    interpolant, slope = L @ nodal, L @ nodal_slope
     xi1, xi2 = steady_profile_of(ls, z)
     exact, exact_slope = xi2[0], _exact_slope(ls, z, xi1, xi2)
-    return InterpolantStep(component=network_of(ls).flowing[0], z_nodes=scheme.nodes.copy(), nodal=nodal, z=z,
+    return InterpolantStep(component=network_of(ls).flowing[0], z_nodes=scheme.nodes.copy(), nodal=nodal,
+                           nodal_slope=nodal_slope, z=z,
                            interpolant=interpolant, slope=slope, exact=exact, exact_slope=exact_slope,
                            value_error=float(np.max(np.abs(interpolant - exact))),
                            slope_error=float(np.max(np.abs(slope - exact_slope))),
@@ -227,6 +231,11 @@ def spectrum_step(s: Settings, p_max: int = P_MAX) -> SpectrumStep:
 
 # ---------------------------------------------------------------- 4. the work-precision chart
 
+def fd_grid_schemes() -> tuple[str, ...]:
+    """The finite-difference schemes of the study whose grid of equal error the chart marks (registry order)."""
+    return tuple(name for name in FD_SCHEMES if name in bench.study_methods())
+
+
 def study_rows(path: str | Path) -> list[bench.BenchRow]:
     """The rows of a work-precision study written by ``fbr bench --json`` (a JSON list of
     :class:`~fbr_core.studies.bench.BenchRow` fields)."""
@@ -265,9 +274,9 @@ def chart_step(s: Settings, rows, repeats: int = 3) -> ChartStep:
     ls = lesson_settings(s)
     case = bench.Case("collocation", p=ls.p, alpha=float(ls.alpha), beta=float(ls.beta))
     row = bench.run_case(case, bench.base_settings(), repeats=repeats)
-    equal = {k: (bench.equivalent_fd(rows, row, k) if row.error is not None else None) for k in FD_GRID_SCHEMES}
+    equal = {k: (bench.equivalent_fd(rows, row, k) if row.error is not None else None) for k in fd_grid_schemes()}
     fd_rows = {k: sorted((r.N, r.error, r.seconds) for r in rows if r.method == k and r.error is not None)
-               for k in FD_GRID_SCHEMES}
+               for k in fd_grid_schemes()}
     return ChartStep(case=case, row=row, equal=equal, fd_rows=fd_rows)
 
 

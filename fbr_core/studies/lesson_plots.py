@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from fbr_core.spatial.base import SCHEMES
 from fbr_core.studies import bench
+from fbr_core.studies.compare import FD_FAMILY
 
 __all__ = ["SOURCE_NAMES", "empty_columns", "lesson_columns", "lesson_figures", "study_lines"]
 
@@ -28,6 +30,7 @@ _EMPTY = {"lesson_nodes": ("x", "y"), "lesson_weight": ("z", "w"),
           "lesson_eigenvalues": ("re", "im"), "lesson_study": ("xs", "ys", "family", "color"),
           "lesson_current": ("seconds", "error", "label"), "lesson_equal": ("seconds", "error", "label")}
 _STABLE, _UNSTABLE = "#2ca02c", "#d62728"
+_GREYS = ("#000000", "#555555", "#999999")
 _PALETTE = ("#1f77b4", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#17becf", "#bcbd22")
 
 
@@ -58,8 +61,8 @@ def study_lines(rows) -> dict:
         out["xs"].append([r.seconds for r in pts])
         out["ys"].append([r.error for r in pts])
         out["family"].append(fam)
-        fd = {"upwind1": "black", "upwind2": "#555555"}
-        out["color"].append(fd.get(pts[0].method, _PALETTE[k % len(_PALETTE)]))
+        grey = getattr(SCHEMES.get(pts[0].method), "family", "") == FD_FAMILY
+        out["color"].append(_GREYS[k % len(_GREYS)] if grey else _PALETTE[k % len(_PALETTE)])
     return out
 
 
@@ -88,8 +91,7 @@ def lesson_columns(les, rows) -> dict:
     if it is not None:
         out["lesson_profile"] = {"z": it.z, "exact": it.exact, "interpolant": it.interpolant,
                                  "exact_slope": it.exact_slope, "slope": it.slope}
-        at_nodes = np.interp(it.z_nodes, it.z, it.slope)
-        out["lesson_nodal"] = {"z": it.z_nodes, "value": it.nodal, "slope": at_nodes}
+        out["lesson_nodal"] = {"z": it.z_nodes, "value": it.nodal, "slope": it.nodal_slope}
     sp_ = les.spectra
     if sp_ is not None:
         keep = np.isfinite(sp_.max_real)
