@@ -143,12 +143,12 @@ def lesson_figures(sources: dict, **kw) -> list:
                  height=380, **kw)
     fw.multi_line("xs", "ys", source=s["lesson_study"], color="color", line_width=2, alpha=0.7,
                   legend_field="family")
-    fw.scatter("seconds", "error", source=s["lesson_current"], marker="star", size=22, color="#d62728",
-               legend_label="current setting")
-    fw.scatter("seconds", "error", source=s["lesson_equal"], marker="diamond", size=16, color="black",
-               legend_label="finite differences, equal error")
+    fw.scatter("seconds", "error", source=s["lesson_current"], marker="star", size=24, fill_color="#d62728",
+               fill_alpha=1.0, line_color="black", legend_label="current setting")
+    fw.scatter("seconds", "error", source=s["lesson_equal"], marker="diamond", size=18, fill_color="#ffdd00",
+               fill_alpha=1.0, line_color="black", legend_label="finite differences, equal error")
     for f in (fn, fv, fd, fw):
         f.legend.background_fill_alpha = 0.6
         f.legend.click_policy = "hide"
-    fw.legend.location = "bottom_left"
+    fw.add_layout(fw.legend[0], "right")
     return [fn, fv, fd, fs, fe, fw]

@@ -81,6 +81,15 @@ def test_an_unstable_p_is_explained_and_a_refused_value_leaves_the_lesson_as_it_
     assert st.lesson.nodes.p == 4 and view.missing() == ""
 
 
+def test_a_setting_without_an_exact_steady_profile_is_one_note_and_the_next_setting_is_a_lesson_again(board):
+    view, st = _view(board, "Lesson"), board.state
+    st.set_values(method="upwind2", N=200, Dax=1e-12)  # Pe = 1e11: the dispersive profile is not found
+    assert st.lesson_message and "Traceback" not in st.lesson_message and "\n" not in st.lesson_message
+    assert view.note.object.startswith("<p><b>Lesson not available:</b>") and view.missing()
+    st.set_values(method="collocation", Dax=0.0)
+    assert st.lesson_message == "" and st.lesson.chart is not None and view.missing() == ""
+
+
 def test_the_exported_lesson_notebook_executes_and_prints_the_views_numbers(board):
     view = _view(board, "Lesson")
     nb = nbformat.reads(view.notebook().getvalue(), as_version=4)
