@@ -122,8 +122,10 @@ def _chart_text(les: Lesson) -> str:
         why = "it is unstable there" if not row.stable else "its run failed"
         return head + f"Collocation p = {row.p}, ({row.alpha:g}, {row.beta:g}) has no point {experiment}: {why}.</p>"
     words = "; ".join(_equal_words(k, v, chart) for k, v in chart.equal.items())
+    when = ("the study's median" if chart.timed == "study"
+            else "median measured now; the study has no row of this setting")
     return (head + f"Collocation p = {row.p}, ({row.alpha:g}, {row.beta:g}) {experiment} has a relative RMS error of "
-            f"S_out of {row.error:.3e}, in {row.seconds * 1e3:.3g} ms per simulation measured now. {words}.</p>")
+            f"S_out of {row.error:.3e} (measured now), in {row.seconds * 1e3:.3g} ms per simulation ({when}). {words}.</p>")
 
 
 def step_texts(les: Lesson) -> list[str]:

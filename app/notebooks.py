@@ -8,8 +8,6 @@ that the notebook opens offline.  It runs where ``fbr_core`` imports (the reposi
 
 from __future__ import annotations
 
-import json
-
 import nbformat
 from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
 
@@ -20,8 +18,19 @@ _SHOW = ("from bokeh.io import output_notebook, show\n"
          "output_notebook(INLINE, hide_banner=True)\n")
 
 
-def _settings_cell(name: str, s) -> str:
-    return f"{name} = Settings.from_mapping(json.loads({json.dumps(s.to_json())}))\n"
+def _settings_cell(name: str, s, width: int = 110) -> str:
+    """``name = Settings.from_mapping({...})`` with every key of ``s`` written out (a Python literal), a few keys a
+    line."""
+    lines, line = [], ""
+    for key, value in s.to_dict().items():
+        item = f"{key!r}: {value!r}, "
+        if line and len(line) + len(item) > width:
+            lines.append(line.rstrip())
+            line = ""
+        line += item
+    lines.append(line.rstrip().rstrip(","))
+    body = "\n    ".join(lines)
+    return f"{name} = Settings.from_mapping({{\n    {body}}})\n"
 
 
 def _notebook(cells) -> nbformat.NotebookNode:

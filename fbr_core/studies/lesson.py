@@ -253,7 +253,11 @@ class ChartStep:
         The collocation (p, alpha, beta) as a row of the study.
     row : BenchRow
         It measured now on the study's experiment (scenario fig3): error against the study's reference
-        (dimensionless relative RMS of S_out) and median seconds of one simulation; no numbers when unstable.
+        (dimensionless relative RMS of S_out) and seconds of one simulation (the study's median when the study
+        has the row, so that the point sits among lines timed alike; else the median measured now); no numbers
+        when unstable.
+    timed : str
+        "study" or "now": where ``row.seconds`` comes from.
     equal : dict
         scheme -> ``(N, seconds)``: the grid of the study's rows of that finite-difference scheme with the same
         error, by log-log interpolation between the two rows that bracket it (:func:`~fbr_core.studies.bench.
@@ -266,18 +270,27 @@ class ChartStep:
     row: bench.BenchRow
     equal: dict
     fd_rows: dict
+    timed: str = "now"
 
 
 def chart_step(s: Settings, rows, repeats: int = 3) -> ChartStep:
     """Step 4: the settings' p, alpha, beta measured on the study's experiment (:func:`~fbr_core.studies.bench.
-    run_case`, ``repeats`` timed runs), and the study's finite-difference grids of the same error."""
+    run_case`, ``repeats`` timed runs), and the study's finite-difference grids of the same error.
+
+    The error is always measured now; the seconds are the study's when it has the row (a time measured now, beside
+    a server's other work, is not comparable with the study's lines)."""
     ls = lesson_settings(s)
     case = bench.Case("collocation", p=ls.p, alpha=float(ls.alpha), beta=float(ls.beta))
     row = bench.run_case(case, bench.base_settings(), repeats=repeats)
+    same = [r for r in rows if (r.method, r.p, r.alpha, r.beta, r.elements) == ("collocation", row.p, row.alpha,
+                                                                                row.beta, None)]
+    timed = "now"
+    if row.error is not None and same and same[0].seconds is not None:
+        row, timed = replace(row, seconds=same[0].seconds), "study"
     equal = {k: (bench.equivalent_fd(rows, row, k) if row.error is not None else None) for k in fd_grid_schemes()}
     fd_rows = {k: sorted((r.N, r.error, r.seconds) for r in rows if r.method == k and r.error is not None)
                for k in fd_grid_schemes()}
-    return ChartStep(case=case, row=row, equal=equal, fd_rows=fd_rows)
+    return ChartStep(case=case, row=row, equal=equal, fd_rows=fd_rows, timed=timed)
 
 
 # ---------------------------------------------------------------- the whole lesson

@@ -115,7 +115,7 @@ def _figure(title, x_label, y_label, **kw):
 def lesson_figures(sources: dict, **kw) -> list:
     """The lesson's figures, in the order of the steps, drawing the named ``sources`` (name -> ColumnDataSource);
     ``kw`` goes to every figure (``sizing_mode="stretch_width"``, ``width=...``)."""
-    from bokeh.models import Span
+    from bokeh.models import BasicTickFormatter, FixedTicker, Span
 
     s = sources
     fn = _figure("Step 1: the collocation nodes on [0, 1] and the Jacobi weight", "z / H", "weight (scaled)",
@@ -151,4 +151,8 @@ def lesson_figures(sources: dict, **kw) -> list:
         f.legend.background_fill_alpha = 0.6
         f.legend.click_policy = "hide"
     fw.add_layout(fw.legend[0], "right")
+    ticks = [m * 10.0**e for e in range(-8, 3) for m in (1, 2, 5)]  # labelled 1-2-5 ticks, as the study's chart
+    for axis in (fw.xaxis, fw.yaxis):
+        axis.ticker = FixedTicker(ticks=ticks)
+        axis.formatter = BasicTickFormatter(use_scientific=False)
     return [fn, fv, fd, fs, fe, fw]

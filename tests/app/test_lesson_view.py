@@ -12,6 +12,9 @@ from nbclient import NotebookClient
 from numpy.testing import assert_allclose
 
 from app.jupyter import dashboard
+from app.runtime.job import Job
+from app.views.base import Request
+from fbr_core.experiment.settings import Settings
 from app.lesson import step_texts
 from fbr_core.studies.compare import comparison_numbers
 from fbr_core.studies.lesson import lesson_numbers
@@ -83,10 +86,13 @@ def test_an_unstable_p_is_explained_and_a_refused_value_leaves_the_lesson_as_it_
 
 def test_a_setting_without_an_exact_steady_profile_is_one_note_and_the_next_setting_is_a_lesson_again(board):
     view, st = _view(board, "Lesson"), board.state
-    st.set_values(method="upwind2", N=200, Dax=1e-12)  # Pe = 1e11: the dispersive profile is not found
-    assert st.lesson_message and "Traceback" not in st.lesson_message and "\n" not in st.lesson_message
+    # Pe = 1e11: the dispersive steady profile is not found (the view's stage alone, without the page's other runs)
+    bad = Settings.from_mapping({"Dax": 1e-12}, st.settings)
+    view.show(view.compute(Request(bad, st.fd_scheme), Job()))
+    assert "dispersive steady profile" in st.lesson_message and "\n" not in st.lesson_message
     assert view.note.object.startswith("<p><b>Lesson not available:</b>") and view.missing()
-    st.set_values(method="collocation", Dax=0.0)
+    assert "Traceback" not in view.note.object and st.lesson is not None  # the figures keep the last lesson
+    view.show(view.compute(Request(st.settings, st.fd_scheme), Job()))
     assert st.lesson_message == "" and st.lesson.chart is not None and view.missing() == ""
 
 

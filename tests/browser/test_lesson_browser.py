@@ -7,6 +7,7 @@ import json
 import time
 from pathlib import Path
 
+import nbformat
 import pytest
 
 from scripts.screenshots import FIGURES, SHOTS, STATUS, holds_data, shoot
@@ -72,6 +73,13 @@ def test_moving_p_and_alpha_moves_the_nodes_and_the_numbers_and_ready_means_ever
     for status, filled in seen + seen_p + seen_a:
         assert filled or not status.startswith("ready"), status
     assert s.message() == ""
+    with s.page.expect_download() as got:
+        s.page.locator(".fbr-lesson-export button").click()
+    nb = nbformat.read(got.value.path(), as_version=4)
+    nbformat.validate(nb)
+    code = "".join(c.source for c in nb.cells if c.cell_type == "code")
+    assert got.value.suggested_filename == "fbr_lesson.ipynb" and "lesson_numbers(les)" in code
+    assert "'p': 5," in code and "'alpha': 0.5," in code  # the settings on the page
     s.check_clean()
 
 

@@ -69,6 +69,9 @@ def test_the_current_setting_is_measured_as_the_study_measured_it_and_upwind1_of
     chart = chart_step(FIG3, ROWS, repeats=1)
     study = next(r for r in ROWS if (r.method, r.p, r.alpha, r.beta) == ("collocation", 4, 0.0, 4.0))
     assert_allclose(chart.row.error, study.error, rtol=1e-6)
+    assert chart.timed == "study" and chart.row.seconds == study.seconds
+    off_study = chart_step(replace(FIG3, p=4, beta=3.0), ROWS, repeats=1)
+    assert off_study.timed == "now" and off_study.row.seconds > 0
     N, seconds = chart.equal["upwind1"]
     assert 200 < N < 500 and seconds > 0
     assert chart.equal["upwind2"] is None  # even upwind2 N = 25 is more accurate
