@@ -100,3 +100,21 @@ def test_every_figure_source_of_a_complete_lesson_holds_data_and_the_numbers_are
 def test_moving_p_alpha_or_beta_moves_the_nodes(key):
     s = replace(FIG3, **{key: getattr(FIG3, key) + 1})
     assert not np.allclose(nodes_step(s.p, s.alpha, s.beta).nodes[:6], nodes_step(4, 0.0, 4.0).nodes[:6])
+
+
+def test_the_figures_draw_the_jacobi_weight_and_the_studys_measured_rows():
+    les = lesson(replace(FIG3, alpha=1.0, beta=2.0), ROWS, repeats=1)
+    cols = lesson_columns(les, ROWS)
+    z, w = np.asarray(cols["lesson_weight"]["z"]), np.asarray(cols["lesson_weight"]["w"])
+    exact = z**2 * (1 - z)
+    assert_allclose(w, exact / exact.max(), atol=1e-12)
+    lines = cols["lesson_study"]
+    measured = [r for r in ROWS if r.error is not None and r.seconds is not None]
+    assert sum(len(xs) for xs in lines["xs"]) == len(measured)
+    k = lines["family"].index("collocation (1,2)") if "collocation (1,2)" in lines["family"] else None
+    assert k is None  # (1, 2) is no family of the study: its point is measured now
+    assert les.chart.timed == "now" and cols["lesson_current"]["error"] == [les.chart.row.error]
+    up1 = lines["family"].index("upwind1")
+    assert lines["ys"][up1] == [r.error for r in sorted((r for r in measured if r.method == "upwind1"),
+                                                        key=lambda r: r.N)]
+    assert cols["lesson_equal"]["error"] == [les.chart.row.error] * len(cols["lesson_equal"]["error"])
