@@ -1,5 +1,6 @@
 """The Lesson view in headless Chromium: moving p or alpha moves the nodes and the numbers; the status line says
-"ready" only when every figure of the view holds data; the page asks nothing of any other server.  The screenshot
+"ready" only when every figure of the view holds data; the page asks nothing of any other server; the Lesson and
+the Comparison views download their notebooks for the settings on the page.  The screenshot
 script's picture of the view is taken only with every figure on the screen holding data, and the record of the
 pictures in assets/ says the same of each of them."""
 
@@ -98,3 +99,16 @@ def test_every_picture_in_assets_was_taken_with_every_figure_on_its_screen_holdi
         assert holds_data(shown["figures"]), name
         if name.startswith("dashboard_"):
             assert shown["status"].startswith("ready"), name
+
+
+def test_the_comparison_view_exports_its_notebook_for_the_settings_on_the_page(session):
+    s = session("?scenario=fig3&p=5")
+    s.open_tab("Collocation vs finite differences")
+    with s.page.expect_download() as got:
+        s.page.locator(".fbr-comparison-export button").click()
+    nb = nbformat.read(got.value.path(), as_version=4)
+    nbformat.validate(nb)
+    code = "".join(c.source for c in nb.cells if c.cell_type == "code")
+    assert got.value.suggested_filename == "fbr_comparison.ipynb" and "comparison_numbers(collocation, fd)" in code
+    assert "'method': 'collocation', 'p': 5," in code and "'method': 'characteristics'" in code
+    s.check_clean()
