@@ -76,7 +76,8 @@ RENDERED = ("() => { window.__hook(); const d = window.Bokeh && Bokeh.documents[
 READY = ("() => [...Bokeh.documents[0]._all_models.values()].some(m => m.css_classes &&"
          " m.css_classes.includes('fbr-status') && (m.text || '').includes('ready'))")
 #: [settled: the last change of the model's view or the end of a long task it caused, busy ms after t0 until then,
-#:  long tasks, first outlet change after t0, outlet changes, first plant data after t0, last change of any kind]
+#:  long tasks, first outlet change after t0, outlet changes, first plant data after t0, last change of any kind,
+#:  last plant data after t0: when the plant view holds every run of the new setting]
 SINCE = """(t0) => {
   // what follows the plant view's first change after t0 is the plant's (its figure's ranges, its redraws)
   const pv = window.__plantv.filter(c => c > t0);
@@ -91,7 +92,7 @@ SINCE = """(t0) => {
   const all = window.__lt.filter(([s, d]) => s + d > t0).map(([s, d]) => s + d)
     .concat(window.__changes.filter(c => c > t0), window.__apart.filter(c => c > t0));
   return [settled, busy, lt.length, outlet.length ? outlet[0] : null, outlet.length, plant.length ? plant[0] : null,
-          all.length ? Math.max(...all) : t0];
+          all.length ? Math.max(...all) : t0, plant.length ? Math.max(...plant) : null];
 }"""
 #: the plant view has all its runs and verdicts (or there is none)
 PLANT_DONE = ("() => { const m = [...Bokeh.documents[0]._all_models.values()].find(m => m.css_classes &&"
@@ -151,7 +152,7 @@ def measure(url: str, samples: int, key: str, drag_px: int, loads_n: int = 5, lo
             busy = page.evaluate(f"() => window.__lt.filter(([s, d]) => s < {first}).reduce((a, [s, d]) => a + d, 0)")
             models = page.evaluate("() => Bokeh.documents[0]._all_models.size")
             page.wait_for_function(READY, timeout=120000)
-            *_, last = _quiet(page, 0)
+            last = _quiet(page, 0)[6]
             loads.append({"first_plot_ms": first, "busy_before_first_plot_ms": busy, "models": models,
                           "settled_ms": last})
             page.close()
@@ -173,9 +174,10 @@ def measure(url: str, samples: int, key: str, drag_px: int, loads_n: int = 5, lo
             handle.focus()
             t0 = page.evaluate("() => performance.now()")
             handle.press("ArrowRight" if i % 2 == 0 else "ArrowLeft")
-            last, busy, n_lt, data, _, plant, _ = _quiet(page, t0)
+            last, busy, n_lt, data, _, plant, _, plant_last = _quiet(page, t0)
             steps.append({"busy_ms": busy, "long_tasks": n_lt, "data_ms": None if data is None else data - t0,
-                          "settled_ms": last - t0, "plant_ms": None if plant is None else plant - t0})
+                          "settled_ms": last - t0, "plant_ms": None if plant is None else plant - t0,
+                          "plant_last_ms": None if plant_last is None else plant_last - t0})
         out["steps"] = steps
 
         # a drag of the handle across drag_px pixels in 2 s, then back to settle
@@ -191,7 +193,7 @@ def measure(url: str, samples: int, key: str, drag_px: int, loads_n: int = 5, lo
         t_up = page.evaluate("() => performance.now()")
         page.mouse.up()
         during = page.evaluate("(a) => window.__outlet.filter(c => c > a[0] && c <= a[1]).length", [t0, t_up])
-        last, busy, _, _, n_outlet, _, _ = _quiet(page, t_up)
+        last, busy, _, _, n_outlet, _, _, _ = _quiet(page, t_up)
         released = page.evaluate(VALUE, f"fbr-{key}")
         shown = page.evaluate("() => window.location.search")
         out["drag"] = {"frames_during": during, "outlet_changes_total": n_outlet + during,
@@ -204,7 +206,7 @@ def measure(url: str, samples: int, key: str, drag_px: int, loads_n: int = 5, lo
             handle.press("ArrowLeft")
             page.wait_for_timeout(150)
         t_last = page.evaluate("() => performance.now()") - 150
-        last, busy, _, _, n_outlet, _, _ = _quiet(page, t_last)
+        last, busy, _, _, n_outlet, _, _, _ = _quiet(page, t_last)
         out["burst"] = {"settled_after_last_press_ms": last - t_last, "busy_after_last_ms": busy,
                         "outlet_changes": n_outlet, "value": page.evaluate(VALUE, f"fbr-{key}"),
                         "url": page.evaluate("() => window.location.search")}
@@ -261,7 +263,8 @@ def main(argv=None) -> int:
         print(f"slider step on {args.key} ({len(st)} isolated presses): busy median {med(st, 'busy_ms'):.0f} ms "
               f"(each: {_each(st, 'busy_ms')}), data {med(st, 'data_ms'):.0f} ms, "
               f"settled median {med(st, 'settled_ms'):.0f} ms (each: {_each(st, 'settled_ms')}); the plant's first "
-              f"curve after {med(st, 'plant_ms'):.0f} ms")
+              f"change after {med(st, 'plant_ms'):.0f} ms, its last (every run of the new setting drawn) after "
+              f"{med(st, 'plant_last_ms'):.0f} ms (each: {_each(st, 'plant_last_ms')})")
         d = r["drag"]
         print(f"2-s drag over {args.drag_px} px: {d['frames_during']} outlet updates during the drag, settled "
               f"{d['settled_after_release_ms']:.0f} ms after release; slider {d['released_value']}, "

@@ -5,6 +5,8 @@ This is the path the CLI, the dashboard and the studies share.
 
 from __future__ import annotations
 
+import functools
+
 from dataclasses import replace
 
 import numpy as np
@@ -54,12 +56,22 @@ def run(s: Settings, check: bool = True, budget: Budget = CLI_BUDGET) -> Simulat
     with :class:`~fbr_core.errors.InputError` before it starts.
     """
     check_budget(s, budget)
-    with kernel_mode(s.kernel):
-        if CONTROLLERS[s.controller].closed_loop:
-            return run_closed_loop(s, check=check)
-        return run_open_loop(s, check=check)
+    if CONTROLLERS[s.controller].closed_loop:
+        return run_closed_loop(s, check=check)
+    return run_open_loop(s, check=check)
 
 
+def _on_its_kernel(fn):
+    """``fn(s, ...)`` run in the kernel mode its settings name (``s.kernel``: compiled or python)."""
+    @functools.wraps(fn)
+    def on_kernel(s: Settings, *args, **kwargs):
+        with kernel_mode(s.kernel):
+            return fn(s, *args, **kwargs)
+
+    return on_kernel
+
+
+@_on_its_kernel
 def run_open_loop(s: Settings, check: bool = True) -> SimulationResult:
     """The open loop (flow held at F0) by the settings' scheme or reference solver."""
     spec = SCHEMES[s.method]
@@ -197,6 +209,7 @@ def _check_plant(s: Settings, model: DiscreteSystem, plant: DiscreteSystem) -> N
     check_stability(s)
 
 
+@_on_its_kernel
 def run_closed_loop(s: Settings, check: bool = True, on_failure: str = "raise") -> SimulationResult:
     """Simulate the settings' plant under the settings' controller.
 

@@ -163,3 +163,16 @@ def test_the_characteristics_reference_is_the_same_on_both_paths(model):
     assert fast.info["steps"] == slow.info["steps"] > 100
     assert np.max(np.abs(fast.S_out - slow.S_out)) <= 1e-12 * np.max(np.abs(slow.S_out))
     assert np.max(np.abs(fast.xi1 - slow.xi1)) <= 1e-12 * np.max(np.abs(slow.xi1))
+
+
+def test_every_entry_point_runs_on_the_kernel_its_settings_name():
+    """run, run_closed_loop (the dashboard's runs) and a study's point (sweeps, tune) all read ``kernel``."""
+    from fbr_core.experiment.runner import run_closed_loop
+    from fbr_core.studies.evaluate import evaluate
+
+    over = dict(plant="upwind1", plant_N=40, Ts=0.5, t_end=5.0)
+    for kernel, method in (("compiled", "Radau (banded, compiled)"), ("python", "Radau (banded)")):
+        s = scenario_settings("fig8", dict(over, kernel=kernel))
+        assert run(s).info["method"] == method
+        assert run_closed_loop(s).info["method"] == method
+        assert evaluate(s, ("result",), strict=True)["result"].info["method"] == method
