@@ -114,7 +114,7 @@ def _quiet(page, t0: float, quiet_ms: float = 1500, timeout_s: float = 120) -> l
     while True:
         figures = page.evaluate(SINCE, t0)
         now = page.evaluate("() => performance.now()")
-        if (now - figures[-1] >= quiet_ms and page.evaluate(PLANT_DONE)) or time.monotonic() > deadline:
+        if (now - figures[6] >= quiet_ms and page.evaluate(PLANT_DONE)) or time.monotonic() > deadline:
             return figures
         page.wait_for_timeout(200)
 
@@ -252,7 +252,7 @@ def main(argv=None) -> int:
     r["cores"] = os.cpu_count()
 
     def _each(rows, k):
-        return " ".join(f"{x[k]:.0f}" for x in rows)
+        return " ".join("-" if x[k] is None else f"{x[k]:.0f}" for x in rows)
 
     def med(rows, k):
         vals = [x[k] for x in rows if x[k] is not None]
