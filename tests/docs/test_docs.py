@@ -23,6 +23,7 @@ from nbclient import NotebookClient
 from nbclient.exceptions import CellExecutionError
 
 from fbr_core import FIELDS, MODELS
+from fbr_core.model.files import is_file_reference
 
 ROOT = Path(__file__).resolve().parents[2]
 DOCS = ROOT / "docs"
@@ -120,7 +121,11 @@ def test_the_reference_holds_every_command_and_every_settings_key(site):
         assert f"fbr {command}" in cli
     settings = (site["out"] / "reference" / "settings.html").read_text()
     assert settings.count("<table") >= 8 and "list-table::" not in settings  # tables, not their source
-    keys = [f.key for f in FIELDS] + [k for spec in MODELS.values() for k in spec.keys]
+    # the built-in models' keys: a model file that an earlier test of this process loaded registered its own
+    # keys here, and the site is built in a process that never read it
+    built_in = {k for name in MODELS.names() if not is_file_reference(name) for k in MODELS[name].keys}
+    files_only = {k for name in MODELS.names() if is_file_reference(name) for k in MODELS[name].keys} - built_in
+    keys = [f.key for f in FIELDS if f.key not in files_only] + sorted(built_in)
     missing = [k for k in keys if f">{k}<" not in settings]
     assert not missing, missing
 
