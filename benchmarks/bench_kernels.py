@@ -44,6 +44,10 @@ CASES = {
                                                               Kp=0.0017, Ti=6.3, kernel=k)),
     "fig5_4point": lambda k: scenario_settings("fig5", dict(kernel=k)),
     "upwind1_N500": lambda k: Settings(method="upwind1", N=500, kernel=k),
+    # dense operators: the compiled plant keeps them in band storage
+    "colloc_p20_open": lambda k: Settings(method="collocation", p=20, alpha=1, beta=1, kernel=k),
+    "fig5_mpc_4point_plant": lambda k: scenario_settings("fig5", dict(plant="collocation", plant_p=4, Ts=0.5,
+                                                                      controller="mpc", kernel=k)),
 }
 
 #: flops of one right-hand side per state, digester on upwind (per node: 10 in the kinetics and the yields,

@@ -3,8 +3,10 @@
 Starts ``panel serve app`` (as scripts/serve.sh does) on a free loopback port, opens the default scenario
 and measures, all on the page's ``performance.now()`` clock:
 
-* **a slider step**: ``--samples`` isolated presses (right, left, ...) on the ``--key`` handle, each from a
-  settled page.  *Busy* is the sum of the main thread's long tasks (a ``PerformanceObserver`` on
+* **a slider step**: ``--samples`` isolated presses on the ``--key`` handle, each from a settled page:
+  right, left, ... (``--direction alternate``: the runs of the two values are computed once, then served
+  from the caches), or right every time (``--direction up``: every press is a setting not run before, so
+  the plant view's runs are computed for it).  *Busy* is the sum of the main thread's long tasks (a ``PerformanceObserver`` on
   ``longtask``: tasks over 50 ms) after the press until the model's view has settled; *data* is when the
   ``outlet`` source first holds the new run; *settled* is the last change of the model's view (every model
   but the status line, before the plant view's first change: what follows that is the plant's) or the end
@@ -138,7 +140,8 @@ def _open_groups(page) -> None:
             header.first.click()
 
 
-def measure(url: str, samples: int, key: str, drag_px: int, loads_n: int = 5, loads_only: bool = False) -> dict:
+def measure(url: str, samples: int, key: str, drag_px: int, loads_n: int = 5, loads_only: bool = False,
+            direction: str = "alternate") -> dict:
     from playwright.sync_api import sync_playwright
 
     out: dict = {}
@@ -173,7 +176,7 @@ def measure(url: str, samples: int, key: str, drag_px: int, loads_n: int = 5, lo
         for i in range(samples):
             handle.focus()
             t0 = page.evaluate("() => performance.now()")
-            handle.press("ArrowRight" if i % 2 == 0 else "ArrowLeft")
+            handle.press("ArrowRight" if direction == "up" or i % 2 == 0 else "ArrowLeft")
             last, busy, n_lt, data, _, plant, _, plant_last = _quiet(page, t0)
             steps.append({"busy_ms": busy, "long_tasks": n_lt, "data_ms": None if data is None else data - t0,
                           "settled_ms": last - t0, "plant_ms": None if plant is None else plant - t0,
@@ -224,6 +227,9 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=None, help="also write the figures to this file")
     ap.add_argument("--loads", type=int, default=5, help="page loads (the first warms the server's caches)")
     ap.add_argument("--loads-only", action="store_true", help="measure the page loads only")
+    ap.add_argument("--direction", choices=("alternate", "up"), default="alternate",
+                    help="the presses: right and left in turn (two values, cached after the first two) or all "
+                         "right (a new setting each)")
     args = ap.parse_args(argv)
     proc = None
     if args.url is None:
@@ -243,7 +249,8 @@ def main(argv=None) -> int:
     else:
         url = args.url + args.query
     try:
-        r = measure(url, max(10, args.samples), args.key, args.drag_px, max(2, args.loads), args.loads_only)
+        r = measure(url, max(10, args.samples), args.key, args.drag_px, max(2, args.loads), args.loads_only,
+                    args.direction)
     finally:
         if proc is not None:
             os.killpg(proc.pid, signal.SIGTERM)

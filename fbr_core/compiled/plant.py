@@ -1,10 +1,13 @@
 """A discretised plant on the compiled kernel: its right-hand side, its banded Jacobian and held intervals by Radau.
 
 :func:`compiled_plant` gives the :class:`CompiledPlant` of a
-:class:`~fbr_core.system.DiscreteSystem` whose operator is banded (the
-finite-difference schemes, collocation on elements) and whose network has
-:class:`~fbr_core.model.network.RateExpressions`; otherwise, or when the
-kernel mode is "python", None, and the callers take the Python path.
+:class:`~fbr_core.system.DiscreteSystem` whose network has
+:class:`~fbr_core.model.network.RateExpressions`, whatever its scheme: a
+banded operator (finite differences) is kept as its diagonals, a dense one
+(collocation, globally or on elements) as its nonzero diagonals, so that
+the node-major Jacobian is in band storage in every case (full for global
+collocation).  Otherwise, or when the kernel mode is "python", None, and
+the callers take the Python path.
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ class CompiledPlant:
     Parameters
     ----------
     system : DiscreteSystem
-        A plant with a banded operator and rate expressions.
+        A plant whose network has rate expressions (any scheme).
     module
         Its network's compiled module (:func:`fbr_core.compiled.codegen.kernel_module`).
     """
@@ -40,10 +43,11 @@ class CompiledPlant:
     def __init__(self, system: DiscreteSystem, module):
         net, op = system.network, system.transport_operator
         n1, n2, M, _, n = system.layout
-        ml, mu = system.band_widths
+        bands = [group.bands if group.bands is not None else diagonals(group.D) for _, group in op.groups]
+        ml, mu = band_widths(bands, n1 + n2)
         bk, bg, boff, data = [], [], [], []
-        for g, (_, group) in enumerate(op.groups):
-            for k, d in group.bands:
+        for g, group_bands in enumerate(bands):
+            for k, d in group_bands:
                 bk.append(k)
                 bg.append(g)
                 boff.append(sum(len(x) for x in data))
@@ -88,17 +92,45 @@ class CompiledPlant:
         return status, out_eval, out_seen
 
 
+def diagonals(D: np.ndarray) -> list:
+    """A dense operator (M, M) as its nonzero diagonals ``[(k, d_k)]``, ``D[i, i - k] = d_k[min(i, i - k)]``.
+
+    The storage of :attr:`fbr_core.system.LinearTransport.groups`' banded
+    operators: global collocation gives every diagonal, collocation on
+    elements only those within an element and its inlet node.
+    """
+    D = np.asarray(D, float)
+    M = D.shape[0]
+    out = []
+    for k in range(-(M - 1), M):
+        d = np.diagonal(D, -k).copy()
+        if np.any(d != 0.0):
+            out.append((k, d))
+    return out
+
+
+def band_widths(bands, c: int) -> tuple[int, int]:
+    """(lower, upper) bandwidths of the node-major Jacobian with ``c`` components per node and these diagonals.
+
+    The rule of :attr:`fbr_core.system.DiscreteSystem.band_widths`: a lag k
+    between nodes is ``k c`` rows, and the kinetics couple the ``c``
+    components of a node.
+    """
+    ks = [k for group in bands for k, _ in group] or [0]
+    lo, hi = min(min(ks), 0), max(max(ks), 0)
+    return max(hi * c, c - 1), max(-lo * c, c - 1)
+
+
 _PLANTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def compiled_plant(system: DiscreteSystem) -> CompiledPlant | None:
     """The :class:`CompiledPlant` of ``system``, or None when the Python path runs it.
 
-    None when the kernel mode is "python" (:func:`fbr_core.compiled.kernel_mode`),
-    when the operator is dense (global collocation: no band widths), or when
-    the network has no rate expressions (a plug-in's network written in Python).
+    None when the kernel mode is "python" (:func:`fbr_core.compiled.kernel_mode`)
+    or when the network has no rate expressions (a plug-in's network written in Python).
     """
-    if mode() != "compiled" or system.band_widths is None or system.network.expressions is None:
+    if mode() != "compiled" or system.network.expressions is None:
         return None
     plant = _PLANTS.get(system)
     if plant is None:

@@ -516,18 +516,19 @@ class ClosedLoop:
         return np.argsort(self.plant.node_order)
 
     def _banded_radau(self) -> BandedRadau | CompiledRadau | None:
-        """The sampled loop's plant integrator on a banded plant ("auto" method), or None (then :meth:`_integrate`).
+        """The sampled loop's plant integrator ("auto" method), or None (then :meth:`_integrate`).
 
-        On the compiled kernel (:mod:`fbr_core.compiled`) when the plant has one and every inlet is affine
-        between its breakpoints; else :class:`BandedRadau` on the Python objects.
+        On the compiled kernel (:mod:`fbr_core.compiled`, every scheme: a dense operator in band storage) when
+        the plant has one and every inlet is affine between its breakpoints; else :class:`BandedRadau` on the
+        Python objects of a banded plant.
         """
-        bands = self.plant.band_widths
-        if not self.digital.sampled or bands is None or self.options.method != "auto":
+        if not self.digital.sampled or self.options.method != "auto":
             return None
         compiled = compiled_plant(self.plant)
         if compiled is not None and all(segment_affine(u, 0.0, 1.0) is not None for u in self.inputs.inlet):
             return CompiledRadau(compiled, self.options.rtol, self.options.atol)
-        return BandedRadau(bands[0], bands[1], self.options.rtol, self.options.atol)
+        bands = self.plant.band_widths
+        return None if bands is None else BandedRadau(bands[0], bands[1], self.options.rtol, self.options.atol)
 
     def _hold_banded(self, held, a: float, b: float) -> None:
         """:meth:`_hold` on a banded plant: the plant (node-major) by Radau from the last step size.

@@ -34,7 +34,10 @@ It is the loops' private fast path (the public objects remain the
 reference, and the tests compare the two to round-off): available for a
 dense (collocation) system whose network gives ``float_sources`` and, for
 the closed loop, a controller that gives a scalar kernel; otherwise the
-builders return None and the loop is assembled from the objects.  On a
+builders return None and the loop is assembled from the objects.  The open
+loop prefers the compiled plant (:mod:`fbr_core.compiled`) where there is
+one: LSODA on its band storage was measured faster at every p (the paper's
+4-point model included).  On a
 finite-difference grid (25 to thousands of nodes) the vectorised
 :meth:`DiscreteSystem.rhs` is the faster one and no fast path is offered.
 """

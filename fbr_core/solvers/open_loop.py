@@ -166,8 +166,8 @@ def simulate(system: DiscreteSystem, inputs: Inputs, x0: np.ndarray, t_end: floa
     x = x0
     stats = {"nfev": 0, "njev": 0, "nlu": 0}
     start = time.perf_counter()
-    # a dense system: the right-hand side in plain floats (fbr_core.solvers.kernels), built once per run
-    make_fast = open_loop_rhs(system) if meth == "LSODA" else None
+    # a dense system without a compiled kernel: the right-hand side in plain floats (fbr_core.solvers.kernels)
+    make_fast = open_loop_rhs(system) if meth == "LSODA" and compiled_plant(system) is None else None
     for a, b in zip(edges[:-1], edges[1:]):
         if b <= a:
             continue
@@ -216,17 +216,19 @@ def _gave_up(system, meth, a, b, message):
 def _lsoda_segment(system, inputs, x, a, b, t_eval, rtol, atol, stats, make_fast=None):
     """Integrate (a, b] by LSODA; returns the states at t_eval, shape (len(t_eval), n).
 
-    ``make_fast`` is :func:`fbr_core.solvers.kernels.open_loop_rhs` of a dense system, or None.
+    ``make_fast`` is :func:`fbr_core.solvers.kernels.open_loop_rhs` of a dense system, or None; without it
+    the compiled kernel (:func:`~fbr_core.compiled.plant.compiled_plant`, banded storage also for a dense
+    operator) when there is one, else the system's own banded or dense right-hand side and Jacobian.
     """
     Ff, F_const = segment_input(inputs.F, a, b)
     inlet = segment_inlet(inputs, a, b)
 
-    bands = system.band_widths
+    compiled = compiled_plant(system) if make_fast is None else None
+    bands = system.band_widths if compiled is None else (compiled.ml, compiled.mu)
     if bands is not None:
         perm = system.node_order
         y0 = x[perm]
         rhs, jac = system.rhs_node_major, system.jacobian_banded
-        compiled = compiled_plant(system)
         if compiled is not None:
             rhs, jac = (lambda y, F, xin: compiled.rhs(0.0, y, F, xin)), compiled.jacobian_banded
         extra = {"ml": bands[0], "mu": bands[1]}
@@ -261,6 +263,7 @@ def _lsoda_segment(system, inputs, x, a, b, t_eval, rtol, atol, stats, make_fast
             checkpoint()
             return jac(y, Ff(t))
 
+    fun, dfun = _guarded(system, fun, dfun, x, inlet(a))
     tt = np.concatenate(([a], t_eval))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ODEintWarning)
@@ -278,6 +281,43 @@ def _lsoda_segment(system, inputs, x, a, b, t_eval, rtol, atol, stats, make_fast
         c = system.network.n1 + system.network.n2
         Y = Y.reshape(len(Y), system.M, c).transpose(0, 2, 1).reshape(len(Y), system.n)
     return Y
+
+
+#: a run is stopped when a concentration falls below minus this many times the largest initial or inlet value
+RUNAWAY = 1.0
+
+
+def _guarded(system, fun, dfun, x0, xin):
+    """``fun`` and ``dfun`` that stop the integration when the state runs away (or is no longer finite).
+
+    An unstable or non-positivity-preserving discretisation can grow
+    without bound; LSODA then takes ever smaller steps and the run would
+    not end.  The state is checked at every Jacobian and every 64th
+    right-hand side: a concentration below ``-RUNAWAY`` times the largest
+    initial or inlet value (g/l) raises :class:`SimulationError` at once.
+    """
+    floor = -RUNAWAY * max(float(np.max(np.abs(x0))), float(np.max(np.abs(xin))), 1e-12)
+    calls = [0]
+
+    def check(t, y):
+        lo = float(np.min(y))
+        if not lo >= floor:
+            raise SimulationError(
+                f"{system.label}: the solution ran away (a concentration of {lo:.3g} g/l at t = {t:.3g} h; the "
+                "scheme is not stable or not positivity-preserving on this grid); refine the grid (larger N or "
+                "p), choose other alpha, beta, or use upwind1")
+
+    def guarded_fun(t, y):
+        calls[0] += 1
+        if calls[0] % 64 == 0:
+            check(t, y)
+        return fun(t, y)
+
+    def guarded_dfun(t, y):
+        check(t, y)
+        return dfun(t, y)
+
+    return guarded_fun, guarded_dfun
 
 
 def _solve_ivp_segment(system, inputs, x, a, b, t_eval, meth, rtol, atol, stats):

@@ -8,6 +8,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from fbr_core.analysis.steady import discrete_steady_state
+from fbr_core.compiled import kernel_mode
 from fbr_core.control.digital import Digital
 from fbr_core.control.pi import PIController
 from fbr_core.control.sensor import Sensor
@@ -129,12 +130,21 @@ def test_a_failed_sample_truncates_the_sampled_loop_before_its_output():
 
 
 def test_the_loop_reports_the_integrators_evaluations_it_made():
-    # a sampled loop on a dense plant runs DOP853 segment by segment: its nfev is every call of the plant's
-    # rhs (counted here), no Jacobian, no LU
+    # on the Python path a sampled loop on a dense plant is integrated segment by segment by SciPy: its nfev is
+    # every call of the plant's rhs (counted here), no Jacobian, no LU
     base, x0, sp = _pi_plant("collocation", dict(p=4))
     plant = CountingSystem(base.network, base.scheme)
     CountingSystem.reset()
-    res = simulate_closed_loop(plant, Sensor(plant, plant.scheme.z), PIController(F0, KP, TI),
-                               Inputs(F=Constant(F0), inlet=(Constant(SIN),)), sp, x0, 3.0, 0.5, Digital(Ts=0.5))
+    with kernel_mode("python"):
+        res = simulate_closed_loop(plant, Sensor(plant, plant.scheme.z), PIController(F0, KP, TI),
+                                   Inputs(F=Constant(F0), inlet=(Constant(SIN),)), sp, x0, 3.0, 0.5, Digital(Ts=0.5))
     assert res.info["nfev"] == CountingSystem.calls > 0
     assert res.info["njev"] == res.info["nlu"] == 0
+
+
+def test_on_the_kernel_the_loop_reports_the_compiled_radau_counts():
+    base, x0, sp = _pi_plant("collocation", dict(p=4))
+    res = simulate_closed_loop(base, Sensor(base, base.scheme.z), PIController(F0, KP, TI),
+                               Inputs(F=Constant(F0), inlet=(Constant(SIN),)), sp, x0, 3.0, 0.5, Digital(Ts=0.5))
+    assert res.info["method"] == "Radau (banded, compiled)"
+    assert res.info["nfev"] > res.info["njev"] > 0 and res.info["nlu"] >= res.info["njev"]

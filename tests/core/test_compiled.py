@@ -33,6 +33,12 @@ PLANTS = {
     "two-step, upwind1": dict(model="two_step", method="upwind1", N=30),
     "TFBBR file, upwind2": dict(model=TFBBR, method="upwind2", N=30),
 }
+#: dense operators: the compiled plant keeps them in band storage (global collocation: every diagonal)
+DENSE = {
+    "collocation p=4": dict(method="collocation"),
+    "collocation p=12, dispersion": dict(method="collocation", p=12, alpha=1, beta=1, Dax=0.01),
+    "collocation on elements": dict(method="collocation", p=3, elements=5),
+}
 
 
 def _perturbed_state(s: Settings, system: DiscreteSystem) -> np.ndarray:
@@ -40,9 +46,21 @@ def _perturbed_state(s: Settings, system: DiscreteSystem) -> np.ndarray:
     return x[system.node_order]
 
 
-@pytest.mark.parametrize("name", PLANTS)
+def _python_jacobian_banded(system: DiscreteSystem, y: np.ndarray, F: float, ml: int, mu: int) -> np.ndarray:
+    """The system's own Jacobian (banded, or dense then put in band storage) at a node-major state."""
+    if system.band_widths is not None:
+        return system.jacobian_banded(y, F)
+    perm = system.node_order
+    J = np.asarray(system.jacobian(y[np.argsort(perm)], F))[np.ix_(perm, perm)]
+    band = np.zeros((ml + mu + 1, system.n))
+    for i, j in zip(*np.nonzero(J)):
+        band[mu + i - j, j] = J[i, j]
+    return band
+
+
+@pytest.mark.parametrize("name", [*PLANTS, *DENSE])
 def test_right_hand_side_and_jacobian_equal_the_python_objects(name):
-    s = Settings(**PLANTS[name])
+    s = Settings(**{**PLANTS, **DENSE}[name])
     system = system_of(s)
     plant = compiled_plant(system)
     assert plant is not None
@@ -50,7 +68,7 @@ def test_right_hand_side_and_jacobian_equal_the_python_objects(name):
     xin = np.full(system.network.n2, 3.7)
     reference = system.rhs_node_major(y, 0.0031, xin)
     assert np.max(np.abs(plant.rhs(0.0, y, 0.0031, xin) - reference)) <= 1e-13 * np.max(np.abs(reference))
-    J, J_ref = plant.jacobian_banded(y, 0.0031), system.jacobian_banded(y, 0.0031)
+    J, J_ref = plant.jacobian_banded(y, 0.0031), _python_jacobian_banded(system, y, 0.0031, plant.ml, plant.mu)
     # the two-step preset's Python Jacobian is by central differences; every other one is analytic
     tol = 1e-6 if s.model == "two_step" else 1e-13
     assert J.shape == J_ref.shape
@@ -114,11 +132,48 @@ def test_the_open_loop_on_a_banded_plant_agrees_on_both_paths():
 
 def test_the_work_precision_figures_are_the_same_on_both_paths():
     """``fbr bench``'s quick rows: the finite-difference rows run on the kernel, and their errors do not move."""
-    cases = [c for c in B.quick_cases() if c.method != "collocation"]
+    cases = B.quick_cases()
+    assert any(c.method == "collocation" for c in cases)
     rows = {k: B.bench(cases, repeats=1, base=scenario_settings("fig3", dict(kernel=k))) for k in ("compiled", "python")}
     for fast, slow in zip(rows["compiled"], rows["python"]):
         assert (fast.method, fast.N) == (slow.method, slow.N)
-        assert fast.error == pytest.approx(slow.error, rel=1e-9)
+        # collocation: LSODA on the band storage instead of dense, so the steps differ within its tolerance
+        assert fast.error == pytest.approx(slow.error, rel=COLLOCATION_REL if fast.method == "collocation" else 1e-9)
+
+
+#: how far a collocation row's error may move between the two paths (LSODA's tolerance, not round-off)
+COLLOCATION_REL = 1e-4
+
+
+@pytest.mark.parametrize("plant", [dict(plant="collocation", plant_p=4),
+                                   dict(plant="collocation", plant_p=12, plant_alpha=1, plant_beta=1)])
+def test_a_sampled_loop_on_a_collocation_plant_runs_on_the_kernel(plant):
+    """The MPC of Fig. 5 (Ts = 0.5 h) on a dense plant: Radau on the kernel against LSODA on the objects."""
+    fast, slow = (run(scenario_settings("fig5", dict(plant, controller="mpc", Ts=0.5, t_end=60.0, kernel=k)))
+                  for k in ("compiled", "python"))
+    assert fast.info["method"] == "Radau (banded, compiled)" and slow.info["method"] == "LSODA"
+    # two integrators: they agree to their tolerance (rtol 1e-6 on S of about 0.26 g/l), not to round-off
+    tol = 10 * fast.info["rtol"] * np.max(np.abs(slow.S_out))
+    assert np.max(np.abs(fast.S_out - slow.S_out)) < tol
+    assert np.max(np.abs(fast.F - slow.F)) < 10 * fast.info["rtol"] * np.max(slow.F)
+
+
+def test_the_open_loop_on_a_collocation_plant_agrees_on_both_paths():
+    fast, slow = (run(Settings(method="collocation", p=12, alpha=1, beta=1, kernel=k)) for k in ("compiled", "python"))
+    assert np.max(np.abs(fast.S_out - slow.S_out)) < 1e-6
+
+
+@pytest.mark.parametrize("kernel", ["compiled", "python"])
+def test_a_run_that_runs_away_stops_with_a_message(kernel):
+    """Collocation on 20 elements of (0, 4) at p = 4 grows without bound from about 10 h: it is stopped there."""
+    from fbr_core.errors import SimulationError
+    from fbr_core.experiment.build import inputs_of
+    from fbr_core.solvers.open_loop import simulate
+
+    s = Settings(method="collocation", p=4, elements=20, t_end=80.0, kernel=kernel)
+    system = system_of(s)
+    with kernel_mode(kernel), pytest.raises(SimulationError, match="ran away.*refine the grid"):
+        simulate(system, inputs_of(s), initial_state(s, system), s.t_end, s.dt_out)
 
 
 def test_kernel_setting_names_its_choices():
@@ -133,8 +188,12 @@ def test_the_python_mode_and_a_network_without_expressions_take_the_python_path(
     assert mode() == "compiled" and compiled_plant(system) is not None
     bare = dataclasses.replace(system, network=dataclasses.replace(system.network, expressions=None))
     assert compiled_plant(bare) is None
-    assert compiled_plant(system_of(Settings(method="collocation"))) is None  # dense: no band
-    assert compiled_plant(system_of(Settings(method="collocation", p=3, elements=5))) is None
+    dense = compiled_plant(system_of(Settings(method="collocation")))  # 2 components x 5 nodes, every diagonal
+    assert (dense.ml, dense.mu) == (2 * 4, 2 * 4)
+    on_elements = system_of(Settings(method="collocation", p=3, elements=5))
+    rows, cols = np.nonzero(on_elements.scheme.D)
+    elements = compiled_plant(on_elements)  # only the diagonals within an element and its inlet node
+    assert (elements.ml, elements.mu) == (2 * np.max(rows - cols), 2 * np.max(cols - rows)) and elements.ml < 2 * 19
     with pytest.raises(ValueError, match="kernel must be one of compiled, python"):
         with kernel_mode("fortran"):
             pass

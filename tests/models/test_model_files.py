@@ -49,9 +49,12 @@ def test_the_digester_file_reproduces_the_builtin_simulation_and_spectrum():
     sb, sf = system_of(b), system_of(f)
     assert _relative(initial_state(b, sb), initial_state(f, sf)) < 1e-14
     rb, rf = run(b), run(f)
-    # the integrator (LSODA, rtol 1e-6) carries the 1e-16 rounding of the symbolic Jacobian into the start
-    assert _relative(rb.S_out, rf.S_out) < 1e-11
-    assert _relative(rb.xi1, rf.xi1) < 1e-11 and _relative(rb.xi2, rf.xi2) < 1e-11
+    # the starts differ by the 1e-16 rounding of the symbolic Jacobian; LSODA's step choices may then differ by a
+    # few evaluations (365 and 369 on the compiled kernel), so the runs agree far inside its tolerance, not to
+    # round-off
+    tol = 1e-3 * rb.info["rtol"]
+    assert _relative(rb.S_out, rf.S_out) < tol
+    assert _relative(rb.xi1, rf.xi1) < tol and _relative(rb.xi2, rf.xi2) < tol
     eb, ef = (np.sort_complex(spectrum_of(s).eigenvalues) for s in (b, f))
     assert _relative(eb, ef) < 1e-12
 
