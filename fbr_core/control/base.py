@@ -46,6 +46,14 @@ refers to the items by their names):
   overrides it (:func:`updates_at_samples`) runs sampled only; its
   linearised verdict is the sampled-data one
   (:mod:`fbr_core.loops.loop_spectrum`).
+- **dropout**: ``dropout`` (str), what the controller does at a sample
+  that brings no new reading (an analyser dropout,
+  :class:`~fbr_core.control.faults.AnalyserFaults`): ``"hold"``, the flow
+  of the last sample is held and the controller's states stay still until
+  the next reading; or ``"predict"``, the sample runs as usual on the
+  reading its own model predicts,
+  ``predicted_measurement(t, xc, m_last)`` -> m (g/l), from its states and
+  the last reading ``m_last`` (itself a prediction in a longer dropout).
 - **switching**: ``switching(Fmin, Fmax)`` -> None, or the modes of a
   saturated integrator
   (:class:`~fbr_core.control.switching.IntegralAntiWindup`): a continuous
@@ -54,7 +62,8 @@ refers to the items by their names):
   (:mod:`fbr_core.solvers.switched`).
 
 :class:`ControllerBase` supplies the signals, guard, scalar kernel, sample
-update and switching items for a controller that needs none of them.
+update, dropout (``"hold"``) and switching items for a controller that needs
+none of them.
 """
 
 from __future__ import annotations
@@ -93,10 +102,12 @@ class Controller(Protocol):
 
 
 class ControllerBase:
-    """Defaults for five items of the contract: no signals, guard, scalar kernel, sample update or switching."""
+    """Defaults for six items of the contract: no signals, guard, scalar kernel, sample update or switching;
+    without a new reading the controller holds."""
 
     label = "controller"
     guard = None
+    dropout = "hold"
 
     def signals(self, xc, m, r) -> dict:
         return {}
@@ -110,6 +121,10 @@ class ControllerBase:
     def update(self, t, xc, m, r, F):
         """The sample update: the states after sample t (h) with applied flow F (m^3/h); the default keeps ``xc``."""
         return xc
+
+    def predicted_measurement(self, t, xc, m_last):
+        """The reading the controller's model predicts at sample t (h), g/l; only for ``dropout = "predict"``."""
+        raise NotImplementedError(f"{self.label} holds at a dropout: it has no prediction of the reading")
 
     def switching(self, Fmin: float, Fmax: float):
         """The switching: the modes of a saturated integrator between the bounds (m^3/h); the default has none."""

@@ -301,7 +301,7 @@ def design(lm: LinearModel, Ts: float, horizon: float, move_penalty: float, nois
 
 
 class MPCController(ControllerBase):
-    """The linear offset-free MPC of the module docstring.
+    """The linear offset-free MPC of the module docstring; without a new reading it predicts with its model.
 
     Parameters
     ----------
@@ -326,6 +326,8 @@ class MPCController(ControllerBase):
     drift : float
         Variance of the output disturbance's random walk the filter assumes, (g/l)^2 / h (> 0).
     """
+
+    dropout = "predict"
 
     def __init__(self, system: DiscreteSystem, inlet, F0: float, Ts: float, horizon: float, move_penalty: float,
                  Fmin: float = 0.0, Fmax: float = np.inf, noise: float = 0.0, delay: float = 0.0,
@@ -431,6 +433,15 @@ class MPCController(ControllerBase):
         xa = self.corrected(np.asarray(xc, float), np.asarray(m, float))
         prior = plan.Aa @ xa + plan.bFa * (F - lm.F_lin) + plan.bSa * (m[0] - lm.Sin_lin)
         return np.append(prior, F)
+
+    def predicted_measurement(self, t, xc, m_last):
+        """The reading at sample t (h) as the model predicts it (g/l): ``m_last`` with the outlet replaced by the
+        prior estimate of what the analyser shows (its delay and the disturbance estimate included); the
+        correction of the sample is then zero and the estimate runs open loop on the model."""
+        plan = self._designed()
+        m = np.array(m_last, float)
+        m[-1] = plan.model.S_lin + plan.ca @ np.asarray(xc, float)[:-1]
+        return m
 
     def signals(self, xc, m, r) -> dict:
         """``d_hat`` (the disturbance estimate, g/l) and ``S_out_hat`` (g/l, the prior estimate of the outlet now)."""

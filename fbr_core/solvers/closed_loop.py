@@ -29,6 +29,12 @@ controller's own nodes (see :class:`~fbr_core.control.sensor.Sensor`).
   discrete-time controller (one with the contract's sample update ``update``,
   :mod:`fbr_core.control.base`) has its states updated at each sample once F_k is known
   (e.g. F_{k-1} := F_k, the flow applied); it runs sampled only.
+* A sampled loop may also have a pump rate limit (``Digital.rate``), an
+  analyser that drifts or drops out (:class:`~fbr_core.control.faults.AnalyserFaults`:
+  without a new reading the controller holds or predicts, its ``dropout``
+  item) and a plant whose parameters change during the run
+  (:class:`~fbr_core.solvers.plant_schedule.PlantSchedule`), on the compiled
+  and on the Python kernel alike.
 
 :class:`ClosedLoop` is the loop as an object with named steps (one
 integration segment, one sample, the result); :func:`simulate_closed_loop`
@@ -51,6 +57,7 @@ from scipy.integrate import ODEintWarning, odeint, solve_ivp
 
 from fbr_core.control.base import updates_at_samples
 from fbr_core.control.digital import Digital
+from fbr_core.control.faults import DROPOUT_BEHAVIOURS, AnalyserFaults
 from fbr_core.control.sensor import Sensor
 from fbr_core.errors import SimulationError
 from fbr_core.inputs import Inputs
@@ -59,6 +66,7 @@ from fbr_core.cancel import checkpoint
 from fbr_core.solvers.kernels import fused_rhs
 from fbr_core.compiled.plant import CompiledRadau, compiled_plant
 from fbr_core.solvers.radau import BandedRadau
+from fbr_core.solvers.plant_schedule import PlantSchedule
 from fbr_core.solvers.switched import integrate_switched
 from fbr_core.solvers.open_loop import (
     DEFAULT_ATOL,
@@ -238,20 +246,28 @@ class ClosedLoop:
         Integrator, tolerances and profile grid (default: ``SolverOptions()``).
     fused : bool
         Continuous loop: use :func:`~fbr_core.solvers.kernels.fused_rhs` when it applies.
+    faults : AnalyserFaults, optional
+        The analyser's drift and dropouts (sampled loop only; default: none).
+    plants : PlantSchedule, optional
+        The plant by time (sampled loop only; its first system must be ``plant``); default ``plant`` throughout.
 
     After :meth:`run`, ``stats`` holds the integrators' counts (``nfev``,
     ``njev``, ``nlu``) summed over the segments.
     """
 
     def __init__(self, plant: DiscreteSystem, sensor: Sensor, controller, inputs: Inputs, setpoint,
-                 digital: Digital | None = None, options: SolverOptions | None = None, fused: bool = True):
+                 digital: Digital | None = None, options: SolverOptions | None = None, fused: bool = True,
+                 faults: AnalyserFaults | None = None, plants: PlantSchedule | None = None):
         self.plant, self.sensor, self.controller = plant, sensor, controller
+        self.faults = AnalyserFaults() if faults is None else faults
+        self.plants = PlantSchedule.constant(plant) if plants is None else plants
         self.inputs, self.setpoint = inputs, setpoint
         self.digital = Digital() if digital is None else digital
         self.options = SolverOptions() if options is None else options
         self.fused = fused
         self.n, self.nc = plant.n, controller.n_states
         self.discrete = updates_at_samples(controller)
+        self._check_sampled_only()
         if self.discrete and not self.digital.sampled:
             raise ValueError(f"{controller.label} updates its states at samples (a discrete-time controller): "
                              "it needs a sampled loop, Ts > 0")
@@ -269,7 +285,18 @@ class ClosedLoop:
         self.rng: np.random.Generator | None = None
         self.history: tuple[list, list] = ([], [])
         self.seen: dict[int, np.ndarray] = {}
+        self.frozen = False  # a dropout under a holding controller: its states do not move until the next reading
         self.radau = self._banded_radau()
+
+    def _check_sampled_only(self) -> None:
+        """Refuse analyser faults or a plant schedule on a continuous loop, and a schedule not starting at the plant."""
+        if self.plants.systems[0] is not self.plant:
+            raise ValueError("the plant schedule's first system must be the loop's plant")
+        if not self.digital.sampled and (not self.faults.none or len(self.plants.systems) > 1):
+            raise ValueError("analyser faults and a plant schedule act on a sampled loop: set Ts > 0")
+        behaviour = getattr(self.controller, "dropout", "hold")
+        if self.faults.dropouts and behaviour not in DROPOUT_BEHAVIOURS:
+            raise ValueError(f"{self.controller.label}: dropout must be one of {DROPOUT_BEHAVIOURS}, got {behaviour!r}")
 
     @property
     def label(self) -> str:
@@ -408,7 +435,8 @@ class ClosedLoop:
         Ts = self.digital.Ts
         K = int(np.ceil(t_end / Ts - 1e-9))
         t_samp = np.arange(K) * Ts
-        edges = sorted(set(t_samp.tolist()) | set(_breaks(self.inputs.inlet, t_end)) | {float(t_end)})
+        switches = [b for b in self.plants.breakpoints if 0.0 < b < t_end]
+        edges = sorted(set(t_samp.tolist()) | set(_breaks(self.inputs.inlet, t_end)) | set(switches) | {float(t_end)})
         self.samples = _Samples(K, self.sensor.n)
         self.rng = self.digital.rng()
         self.history = ([], [])  # start times and dense solutions of the segments, for the analyser delay
@@ -416,13 +444,30 @@ class ClosedLoop:
         self.t_seen = t_samp - self.digital.delay
         if self.radau is not None:
             self.radau = self._banded_radau()
-        k, held = -1, None
-        for a, b in itertools.pairwise(edges):
-            if k + 1 < K and abs(a - t_samp[k + 1]) <= 1e-9 * max(1.0, Ts):
-                k += 1
-                held = self.take_sample(k, a)
-            if b > a:
-                self._hold(held, a, b)
+        k, held, base = -1, None, self.plant
+        self.frozen = False
+        try:
+            for a, b in itertools.pairwise(edges):
+                if k + 1 < K and abs(a - t_samp[k + 1]) <= 1e-9 * max(1.0, Ts):
+                    k += 1
+                    held = self.take_sample(k, a)
+                if b > a:
+                    self._switch_plant(self.plants.at(a))
+                    self._hold(held, a, b)
+        finally:
+            self._switch_plant(base)
+
+    def _switch_plant(self, system: DiscreteSystem) -> None:
+        """Make ``system`` (of the plant schedule) the plant integrated from now on; its integrator keeps its step."""
+        if system is self.plant:
+            return
+        self.plant = system
+        if isinstance(self.radau, CompiledRadau):
+            compiled = compiled_plant(system)
+            if compiled is None:
+                self.radau = self._banded_radau()
+            else:
+                self.radau.plant = compiled
 
     def take_sample(self, k: int, a: float):
         """Sample k at t = a h: read the sensor, apply the law and the bounds; what is held: (m, r, F, F_law).
@@ -443,29 +488,52 @@ class ClosedLoop:
             and the law's flow before the bounds (m^3/h).
         """
         digital, controller, n = self.digital, self.controller, self.n
-        tau = a - digital.delay
-        x_seen = self.y[:n] if digital.delay == 0 else self._plant_at(k, tau)
-        m = self.measure(x_seen, max(tau, 0.0))
-        if digital.noise > 0:
-            m = np.maximum(m + self.rng.normal(0.0, digital.noise, m.shape), 0.0)
+        m = self.reading(k, a)
         r = float(self.setpoint(a))
+        F_prev = digital.F_before if k == 0 else float(self.samples.F[k - 1])
+        self.frozen = False
+        if k > 0 and self.faults.dropped(a):
+            if getattr(controller, "dropout", "hold") == "hold":
+                self.frozen = True
+                F = float(self.samples.F[k - 1])
+                m = self.samples.m[k - 1]
+                self.samples.record(k, m, F, r, F <= digital.Fmin or F >= digital.Fmax)
+                return m, r, F, F
+            m = np.asarray(controller.predicted_measurement(a, self.y[n:], self.samples.m[k - 1]), float)
         if controller.guard is not None:
             controller.check(a, self.y[n:], m)
         F_law = float(controller.law(a, self.y[n:], m, r))
-        F = float(digital.clip(F_law))
+        F = digital.limit(F_law, F_prev)
         self.samples.record(k, m, F, r, F <= digital.Fmin or F >= digital.Fmax)
         if self.discrete:
             self.y = np.concatenate([self.y[:n], controller.update(a, self.y[n:], m, r, F)])
         return m, r, F, F_law
 
+    def reading(self, k: int, a: float) -> np.ndarray:
+        """The analyser's reading at sample k, t = a h (g/l): the plant ``delay`` h earlier, drifted, with noise.
+
+        The noise is drawn at every sample, a dropout's too, so that a run's noise does not depend on its faults.
+        """
+        digital, n = self.digital, self.n
+        tau = a - digital.delay
+        x_seen = self.y[:n] if digital.delay == 0 else self._plant_at(k, tau)
+        m = self.measure(x_seen, max(tau, 0.0))
+        if not self.faults.none:
+            m = self.faults.apply(a, m)
+        if digital.noise > 0:
+            m = np.maximum(m + self.rng.normal(0.0, digital.noise, m.shape), 0.0)
+        return m
+
     def _held_rhs(self, m: np.ndarray, r: float, F: float, F_law: float):
         """fun(t, y) of plant and controller with the measurements ``m``, setpoint ``r`` and flow ``F`` held."""
         plant, controller, inlet_at, n = self.plant, self.controller, self.inputs.inlet_at, self.n
 
+        frozen = self.frozen
+
         def fun(t, y):
             checkpoint()
-            return np.concatenate([plant.rhs(t, y[:n], F, inlet_at(t)),
-                                   controller.derivative(t, y[n:], m, r, F, F_law)])
+            dxc = np.zeros(y.size - n) if frozen else controller.derivative(t, y[n:], m, r, F, F_law)
+            return np.concatenate([plant.rhs(t, y[:n], F, inlet_at(t)), dxc])
 
         if plant.scheme.sparse:
             fun.jac = self._held_jacobian(m, r, F, F_law)
@@ -475,10 +543,12 @@ class ClosedLoop:
         """jac(t, y) of the held loop on a sparse plant: the plant's analytic Jacobian beside the controller's
         own block (by differences on its few states; plant and controller are not coupled while m and F are
         held), in place of SciPy's finite differences over the whole pattern (a quarter of the run's time)."""
-        plant, controller, n, nc = self.plant, self.controller, self.n, self.nc
+        plant, controller, n, nc, frozen = self.plant, self.controller, self.n, self.nc, self.frozen
 
         def jac(t, y):
             xc = y[n:]
+            if frozen:
+                return sp.block_diag([plant.jacobian(y[:n], F), sp.csr_matrix((nc, nc))], format="csc")
             d0 = controller.derivative(t, xc, m, r, F, F_law)
             Jc = np.zeros((nc, nc))
             for j in range(nc):
@@ -603,6 +673,8 @@ class ClosedLoop:
         controller, xc = self.controller, self.y[self.n:]
         if self.nc == 0:
             return np.empty((t_eval.size, 0))
+        if self.frozen:
+            return np.broadcast_to(xc, (t_eval.size, self.nc))
         if not np.any(controller.derivative(a, xc, m, r, F, F_law)) and self.discrete:
             return np.broadcast_to(xc, (t_eval.size, self.nc))  # a discrete-time law's states move at samples only
         with warnings.catch_warnings():
@@ -729,7 +801,8 @@ def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inpu
                          x0: np.ndarray, t_end: float, dt_out: float, digital: Digital = Digital(), *,  # noqa: B008 (frozen)
                          rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, method: str = "auto",
                          nz: int = 101, xc0: np.ndarray | None = None, on_failure: str = "raise",
-                         fused: bool = True) -> SimulationResult:
+                         fused: bool = True, faults: AnalyserFaults | None = None,
+                         plants: PlantSchedule | None = None) -> SimulationResult:
     """Simulate the plant under ``controller``.
 
     Parameters
@@ -774,6 +847,11 @@ def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inpu
         collocation plant, the digester's kinetics, a controller with a
         scalar kernel); False assembles every call from the objects (the
         reference the fused path is tested against).
+    faults : AnalyserFaults, optional
+        Sampled loop: the analyser's gain drift and dropouts (default: none).
+    plants : PlantSchedule, optional
+        Sampled loop: the plant by time, its first system ``plant`` (a
+        parameter disturbance the controller does not see); default ``plant``.
 
     Returns
     -------
@@ -783,5 +861,6 @@ def simulate_closed_loop(plant: DiscreteSystem, sensor: Sensor, controller, inpu
         statistics, the sample count and the number of samples at a bound.
     """
     loop = ClosedLoop(plant, sensor, controller, inputs, setpoint, digital,
-                      SolverOptions(rtol=rtol, atol=atol, method=method, nz=nz), fused=fused)
+                      SolverOptions(rtol=rtol, atol=atol, method=method, nz=nz), fused=fused, faults=faults,
+                      plants=plants)
     return loop.run(x0, t_end, dt_out, xc0=xc0, on_failure=on_failure)
