@@ -17,6 +17,7 @@ import warnings
 import numpy as np
 
 from fbr_core.cli_data import add_data_arguments, add_fit_parser, cmd_fit, log_of
+from fbr_core.cli_benchmark import add_benchmark_parser, cmd_benchmark
 from fbr_core.cli_model import add_model_parser
 from fbr_core.control.base import CONTROLLERS
 from fbr_core.data.driven import run_on_log
@@ -591,6 +592,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_tune_parser(sub, keys)
     add_fit_parser(sub, keys, _add_settings_arguments, run=lambda args: cmd_fit(args, _settings, _bar))
     add_model_parser(sub, keys)
+    add_benchmark_parser(sub, run=lambda args: cmd_benchmark(args, _bar))
     return p
 
 
