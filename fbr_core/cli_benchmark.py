@@ -4,6 +4,8 @@ Writes ``benchmark.md`` (the ranking and every run's scores),
 ``benchmark.json`` and ``benchmark.html`` (self-contained: one chart per
 scenario and plant, and the ranking) into ``--out DIR``.  The runs go to
 local processes (``--workers``) or to a Dask scheduler (``--scheduler``);
+with ``--tuned`` each controller's best tuning on the dry-weather scenario
+(:mod:`fbr_core.benchmark.tuning`) runs as one more entry;
 the files are the same either way and on a rerun.  Bad input is one line
 and exit 2; a failed open loop (nothing can be normalised) exit 3; a
 controller that fails a scenario is a result (its run is "failed").
@@ -37,6 +39,8 @@ def add_benchmark_parser(sub, run) -> None:
     bm.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on the workers of this Dask scheduler")
     bm.add_argument("--json", action="store_true", help="also print the JSON document on stdout")
     bm.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
+    bm.add_argument("--tuned", action="store_true",
+                    help="also each controller's best point of fbr tune's grid on the dry-weather scenario")
     bm.add_argument("--quick", action="store_true",
                     help="a smoke test: a coarse plant and every scenario cut 24 h after the warm-up (not the protocol)")
     bm.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -74,37 +78,70 @@ def _controllers(args):
     return names
 
 
+def _split(grids: dict, results: list) -> dict:
+    out, i = {}, 0
+    for name, todo in grids.items():
+        out[name], i = results[i:i + len(todo)], i + len(todo)
+    return out
+
+
+def _run_all(args, entry_list, workers: int, client, progress):
+    """(results, tuning rows): with ``--tuned`` the grids first, then every entry (the tuned ones too)."""
+    from fbr_core.benchmark.run import cases, run_cases
+    from fbr_core.benchmark.tuning import grid_cases, tuned_entries
+
+    def run(todo):
+        return run_cases(todo, workers=max(1, min(workers, len(todo))), client=client,
+                         progress=lambda r: progress.update(1))
+
+    tuned, rows = [], []
+    if args.tuned:
+        grids = grid_cases(entry_list, args.quick)
+        tuned, rows = tuned_entries(grids, _split(grids, run([c for g in grids.values() for c in g])))
+    todo = cases([*entry_list, *tuned], quick=args.quick)
+    progress.total = progress.n + len(todo)
+    progress.refresh()
+    return run(todo), rows
+
+
+def _write_outputs(args, results, tuning, colors) -> dict:
+    from fbr_core.benchmark import report
+
+    doc = report.payload(results, args.quick, tuning)
+    with open(os.path.join(args.out, "benchmark.md"), "w", encoding="utf-8") as fh:
+        fh.write(report.markdown(results, args.quick, tuning))
+    with open(os.path.join(args.out, "benchmark.json"), "w", encoding="utf-8") as fh:
+        json.dump(doc, fh, indent=1, sort_keys=True)
+    report.write_html(results, os.path.join(args.out, "benchmark.html"), colors)
+    return doc
+
+
 def cmd_benchmark(args, bar) -> None:
     """Run the benchmark of ``args`` (see the module docstring); ``bar(args, total, desc, unit)`` the progress bar."""
-    from fbr_core.benchmark import report
-    from fbr_core.benchmark.run import cases, entries, run_cases
+    from fbr_core.benchmark.run import entries
     from fbr_core.control.base import CONTROLLERS
     from fbr_core.studies.sweep import check_scheduler_address, connect
 
-    todo = cases(entries(_controllers(args)), quick=args.quick)
+    entry_list = entries(_controllers(args))
     workers = _workers(args)
     if args.scheduler:
         check_scheduler_address(args.scheduler)
     check_out_dir(args.out)
     client = connect(args.scheduler) if args.scheduler else None
-    progress = bar(args, len(todo), "fbr benchmark", "run")
+    progress = bar(args, None, "fbr benchmark", "run")
     started = time.perf_counter()
     try:
-        results = run_cases(todo, workers=min(workers, len(todo)), client=client,
-                            progress=lambda r: progress.update(1))
+        results, tuning = _run_all(args, entry_list, workers, client, progress)
+        runs = progress.n
     finally:
         progress.close()
         if client is not None:
             client.close()
     wall = time.perf_counter() - started
-    colors = {e.name: (REFERENCE_COLOR if e.name == "pi_reference" else CONTROLLERS[e.controller].color)
-              for e in {c.entry for c in todo}}
-    doc = report.payload(results, args.quick)
-    with open(os.path.join(args.out, "benchmark.md"), "w", encoding="utf-8") as fh:
-        fh.write(report.markdown(results, args.quick))
-    with open(os.path.join(args.out, "benchmark.json"), "w", encoding="utf-8") as fh:
-        json.dump(doc, fh, indent=1, sort_keys=True)
-    report.write_html(results, os.path.join(args.out, "benchmark.html"), colors)
+    colors = {r["entry"]: (REFERENCE_COLOR if r["entry"] == "pi_reference" else CONTROLLERS[r["controller"]].color)
+              for r in results}
+    doc = _write_outputs(args, results, tuning, colors)
     if args.json:
         print(json.dumps(doc, sort_keys=True))
-    print(f"fbr benchmark: {len(todo)} runs in {wall:.1f} s -> {args.out}", file=sys.stderr)
+    print(f"fbr benchmark: {runs} runs ({len(results)} scored, {runs - len(results)} of the tuning grids) in "
+          f"{wall:.1f} s -> {args.out}", file=sys.stderr)

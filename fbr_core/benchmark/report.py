@@ -66,8 +66,27 @@ def _num(v, fmt: str = ".3g") -> str:
     return "failed" if not math.isfinite(v) else format(v, fmt)
 
 
-def markdown(results: Sequence[dict], quick: bool = False) -> str:
-    """The ranking and every run's scores as markdown tables (the protocol's version in the title)."""
+def _entry_lines(results: Sequence[dict], tuning: Sequence[dict]) -> list:
+    seen = {r["entry"]: r for r in results}
+    lines = ["", "## Entries", ""]
+    for name, r in seen.items():
+        params = ", ".join(f"{k} = {v:.4g}" for k, v in r["params"].items()) or "its registered defaults"
+        lines.append(f"- {name}: controller {r['controller']}, {params}")
+    for row in tuning:
+        if row["best"] is None:
+            lines.append(f"- {row['controller']}: no tuned entry: none of its {row['points']} grid points completed "
+                         "the dry-weather run")
+        else:
+            lines.append(f"- {row['controller']}_tuned: the least IAE ({row['iae']:.4g} g h/l) of {row['completed']} "
+                         f"completed of {row['points']} grid points on dry_weather/plug")
+    return lines
+
+
+def markdown(results: Sequence[dict], quick: bool = False, tuning: Sequence[dict] = ()) -> str:
+    """The ranking, the entries and every run's scores as markdown (the protocol's version in the title).
+
+    ``tuning`` are the summary rows of :func:`fbr_core.benchmark.tuning.tuned_entries` (``--tuned``).
+    """
     cols, rows = columns(results), ranking(results)
     title = f"# Benchmark {P.VERSION}" + (" (--quick: coarse plant, shortened scenarios: not the protocol)"
                                          if quick else "")
@@ -79,6 +98,7 @@ def markdown(results: Sequence[dict], quick: bool = False) -> str:
     for r in rows:
         lines.append(f"| {r['entry']} | " + " | ".join(_num(r["ratios"][c]) for c in cols)
                      + f" | {_num(r['overall'])} | {_num(r['vs_pi'])} |")
+    lines += _entry_lines(results, tuning)
     lines += ["", "## Every run", "",
               "| entry | scenario | plant | " + " | ".join(f"{k} ({SCORE_UNITS[k]})" for k in SCORE_NAMES) + " |",
               "|---" * (len(SCORE_NAMES) + 3) + "|"]
@@ -97,15 +117,15 @@ def _finite(v):
     return None if v is None or not math.isfinite(v) else v
 
 
-def payload(results: Sequence[dict], quick: bool = False) -> dict:
-    """The JSON document: the protocol, the ranking and every run's scores (no series, no timings)."""
+def payload(results: Sequence[dict], quick: bool = False, tuning: Sequence[dict] = ()) -> dict:
+    """The JSON document: the protocol, the ranking, every run's scores (no series, no timings), the tuning."""
     rank = [{**r, "overall": _finite(r["overall"]), "ratios": {c: _finite(v) for c, v in r["ratios"].items()}}
             for r in ranking(results)]
     runs = [{k: v for k, v in r.items() if k != "series"} for r in results]
     proto = {"version": P.VERSION, "Ts_h": P.TS, "noise_std_gpl": P.NOISE_STD, "delay_h": P.DELAY, "seed": P.SEED,
              "Fmin": P.FMIN, "Fmax": P.FMAX, "rate_m3_per_h2": P.RATE, "warmup_h": P.WARMUP, "band": P.BAND,
              "peclet": P.PECLET, "reference_pi": P.REFERENCE_PI, "quick": quick}
-    return {"protocol": proto, "ranking": rank, "runs": runs}
+    return {"protocol": proto, "ranking": rank, "runs": runs, "tuning": list(tuning)}
 
 
 def _chart(col: str, runs: Sequence[dict], colors: dict):

@@ -24,7 +24,7 @@ import numpy as np
 
 from fbr_core.benchmark import protocol as P
 from fbr_core.benchmark.scenarios import Table, load, scenario
-from fbr_core.benchmark.scores import scores
+from fbr_core.benchmark.scores import SCORE_NAMES, scores
 from fbr_core.cancel import exit_with_parent
 from fbr_core.compiled import kernel_mode
 from fbr_core.control.base import CONTROLLERS
@@ -156,18 +156,29 @@ def _simulate(case: Case, s: Settings):
     return res, setpoint
 
 
+def _failed(out: dict, message: str) -> dict:
+    out.update(status="failed", message=message)
+    out.update({k: None for k in SCORE_NAMES})
+    return out
+
+
 def run_case(case: Case) -> dict:
     """Simulate one case and score it over [WARMUP, its length]: a plain dict (JSON-ready).
 
     Keys: ``entry``, ``controller``, ``params``, ``scenario``, ``plant``, ``status`` (ok | failed),
     ``message``, every score of :data:`~fbr_core.benchmark.scores.SCORE_NAMES` (None when failed), and
-    ``series`` (t, S_out, F every :data:`SERIES_DT` h, for the charts).
+    ``series`` (t, S_out, F every :data:`SERIES_DT` h, for the charts; empty when the loop could not be built).
+    A loop that fails, or that its settings refuse (a tuning out of a field's range), is a failed run.
     """
-    s = case_settings(case)
     out = {"entry": case.entry.name, "controller": case.entry.controller, "params": dict(case.entry.params),
            "scenario": case.scenario, "plant": case.plant, "status": "ok", "message": ""}
-    with kernel_mode(s.kernel):
-        res, setpoint = _simulate(case, s)
+    try:
+        s = case_settings(case)
+        with kernel_mode(s.kernel):
+            res, setpoint = _simulate(case, s)
+    except (SimulationError, ValueError) as exc:  # InputError is a ValueError
+        out["series"] = {"t": [], "S_out": [], "F": []}
+        return _failed(out, str(exc))
     failure = res.info.get("failure", "")
     if not failure:
         try:
@@ -175,9 +186,7 @@ def run_case(case: Case) -> dict:
         except SimulationError as exc:
             failure = str(exc)
     if failure:
-        out.update(status="failed", message=failure)
-        out.update({k: None for k in ("iae", "ise", "max_abs", "outside", "tv_F", "on_bound", "volume",
-                                      "cod_removed")})
+        _failed(out, failure)
     else:
         out.update(scores(res.t, res.S_out, np.asarray(setpoint(res.t), float), res.F, res.inlet[:, 0], P.WARMUP,
                           s.t_end, s.Fmin, s.Fmax))

@@ -67,3 +67,21 @@ def test_the_same_numbers_here_on_two_processes_and_on_dask(tmp_path):
     with local_dask_cluster(tmp_path, ROOT) as (address, _):
         assert cli(*args, "--scheduler", address, "--out", str(tmp_path / "dask"))[0] == 0
     assert _files(tmp_path / "dask") == (md, doc)
+
+
+@pytest.mark.slow
+def test_tuned_adds_the_least_iae_grid_point_as_an_entry(tmp_path):
+    code, out, _ = cli("benchmark", "--quick", "--quiet", "--tuned", "--controllers", "pi", "--workers", "2",
+                       "--json", "--out", str(tmp_path))
+    assert code == 0
+    doc = json.loads(out)
+    (row,) = doc["tuning"]
+    assert row["controller"] == "pi" and row["points"] == 36 and 0 < row["completed"] <= 36
+    tuned = [r for r in doc["runs"] if r["entry"] == "pi_tuned"]
+    assert len(tuned) == 12 and tuned[0]["params"] == row["best"]
+    dry = next(r for r in tuned if r["scenario"] == "dry_weather" and r["plant"] == "plug")
+    assert dry["iae"] == row["iae"]  # the same case as the grid's best point: the same number
+    default = next(r for r in doc["runs"] if r["entry"] == "pi" and r["scenario"] == "dry_weather"
+                   and r["plant"] == "plug")
+    assert default["status"] == "failed" or default["iae"] >= row["iae"]
+    assert "pi_tuned" in (tmp_path / "benchmark.md").read_text()
