@@ -42,7 +42,8 @@ def add_benchmark_parser(sub, run) -> None:
     bm.add_argument("--tuned", action="store_true",
                     help="also each controller's best point of fbr tune's grid on the dry-weather scenario")
     bm.add_argument("--quick", action="store_true",
-                    help="a smoke test: a coarse plant and every scenario cut 24 h after the warm-up (not the protocol)")
+                    help="a smoke test: a coarse plant and every scenario cut 24 h after the warm-up "
+                    "(not the protocol)")
     bm.add_argument("--quiet", action="store_true", help="no progress bar")
     bm.set_defaults(func=run)
 

@@ -4,13 +4,13 @@ The indices of :func:`scores` are computed on the plant's true outlet
 S_out(t) (not on the analyser's reading) against the setpoint S*(t), on a
 run's output grid restricted to the window [t0, t1]:
 
-* ``iae`` = int |e| dt (g h/l), ``ise`` = int e^2 dt ((g/l)^2 h), ``max_abs`` = max |e| (g/l),
-  with e = S_out - S*, by the trapezoidal rule;
-* ``outside`` = the fraction of the window with |e| > BAND S* (dimensionless);
-* ``tv_F`` = sum |F(t_i) - F(t_{i-1})| over the window's output times (m^3/h; with F held between samples and
-  the samples among the output times, the total variation of the samples' flows), ``on_bound`` = the hours with F at Fmin or
-  Fmax (h);
-* ``volume`` = int F dt (m^3) and ``cod_removed`` = int F (S_in - S_out) dt (kg: m^3/h times g/l is kg/h),
+* ``iae`` = ``int abs(e) dt`` (g h/l), ``ise`` = ``int e^2 dt`` ((g/l)^2 h), ``max_abs`` = ``max abs(e)`` (g/l),
+  with ``e = S_out - S*``, by the trapezoidal rule;
+* ``outside`` = the fraction of the window with ``abs(e) > BAND S*`` (dimensionless);
+* ``tv_F`` = the sum of ``abs(F(t_i) - F(t_i-1))`` over the window's output times (m^3/h; with F held between
+  samples and the samples among the output times, the total variation of the samples' flows), ``on_bound`` =
+  the hours with F at Fmin or Fmax (h);
+* ``volume`` = ``int F dt`` (m^3) and ``cod_removed`` = ``int F (S_in - S_out) dt`` (kg: m^3/h times g/l is kg/h),
   F being held between the output times (left value).
 
 :func:`overall` turns the IAE of every scenario into one number per

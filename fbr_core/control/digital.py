@@ -5,7 +5,8 @@ continuous (Ts = 0) or sampled every Ts hours with a zero-order hold on F,
 measurement noise (Gaussian, standard deviation ``noise`` g/l, seeded and
 reproducible), an analyser delay (each sample shows the plant ``delay``
 hours earlier), the actuator bounds Fmin <= F <= Fmax and the pump's rate
-limit |F_k - F_{k-1}| <= rate Ts, which are never violated.  What the controller measures is :class:`~fbr_core.control.sensor.Sensor`.
+limit ``abs(F_k - F_{k-1}) <= rate Ts``, which are never violated.  What
+the controller measures is :class:`~fbr_core.control.sensor.Sensor`.
 """
 
 from __future__ import annotations

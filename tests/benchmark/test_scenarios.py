@@ -25,7 +25,8 @@ def test_each_scenario_has_its_disturbance():
     assert dry.t[-1] - w == 14 * 24
     assert dry.Sin.max() / P.SIN0 == pytest.approx(1.0 + 0.15 + 0.08, abs=0.02)
     assert load("dilution").Sin.min() == pytest.approx(0.6 * P.SIN0)
-    assert np.sum(load("dilution").Sin == 0.6 * P.SIN0) == 48  # rows 49..96 h: the 1-h ramps make 48 h of drop on average
+    # rows 49..96 h at the bottom: with the 1-h ramps, 48 h of drop on average
+    assert np.sum(load("dilution").Sin == 0.6 * P.SIN0) == 48
     over = load("overload")
     assert over.Sin.max() == pytest.approx(1.6 * P.SIN0) and np.sum(over.Sin > P.SIN0) == 12
     toxic = load("toxic_shock")
