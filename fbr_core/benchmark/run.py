@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fbr_core.benchmark import protocol as P
-from fbr_core.benchmark.scenarios import Table, load, scenario
+from fbr_core.benchmark.scenarios import SCENARIOS, Table, load, scenario
 from fbr_core.benchmark.scores import SCORE_NAMES, scores
 from fbr_core.cancel import exit_with_parent
 from fbr_core.compiled import kernel_mode
@@ -91,8 +91,6 @@ def entries(controllers: Sequence[str] | None = None) -> list[Entry]:
 
 def cases(entry_list: Sequence[Entry], quick: bool = False, scenarios: Sequence[str] | None = None) -> list[Case]:
     """Every (entry, scenario, plant) of the protocol, entries outermost."""
-    from fbr_core.benchmark.scenarios import SCENARIOS
-
     names = [s.name for s in SCENARIOS] if scenarios is None else list(scenarios)
     return [Case(e, sc, pl.name, quick) for e in entry_list for sc in names for pl in P.PLANTS]
 
@@ -110,6 +108,7 @@ def case_settings(case: Case) -> Settings:
     """The settings of the case's loop (its controller, the protocol's loop, the plant's dispersion)."""
     base = Settings.from_mapping({})
     over = P.loop_settings(_plant(case.plant), _hours(case), base.A, base.H, case.quick)
+    # the open loop runs as HeldFlow inside the sampled loop: its settings are a closed loop's (checked as one)
     ctrl = "pi" if case.entry.controller == "open" else case.entry.controller
     return Settings.from_mapping({**over, "controller": ctrl, **dict(case.entry.params)})
 
