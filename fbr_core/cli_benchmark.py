@@ -87,7 +87,8 @@ def _split(grids: dict, results: list) -> dict:
 
 
 def _run_all(args, entry_list, workers: int, client, progress):
-    """(results, tuning rows): with ``--tuned`` the grids first, then every entry (the tuned ones too)."""
+    """(results, tuning rows, runs of the tuning grids): with ``--tuned`` the grids first, then every entry (the
+    tuned ones too)."""
     from fbr_core.benchmark.run import cases, run_cases
     from fbr_core.benchmark.tuning import grid_cases, tuned_entries
 
@@ -95,14 +96,16 @@ def _run_all(args, entry_list, workers: int, client, progress):
         return run_cases(todo, workers=max(1, min(workers, len(todo))), client=client,
                          progress=lambda r: progress.update(1))
 
-    tuned, rows = [], []
+    tuned, rows, grid_runs = [], [], 0
     if args.tuned:
         grids = grid_cases(entry_list, args.quick)
-        tuned, rows = tuned_entries(grids, _split(grids, run([c for g in grids.values() for c in g])))
+        grid_todo = [c for g in grids.values() for c in g]
+        grid_runs = len(grid_todo)
+        tuned, rows = tuned_entries(grids, _split(grids, run(grid_todo)))
     todo = cases([*entry_list, *tuned], quick=args.quick)
-    progress.total = progress.n + len(todo)
+    progress.total = grid_runs + len(todo)
     progress.refresh()
-    return run(todo), rows
+    return run(todo), rows, grid_runs
 
 
 def _write_outputs(args, results, tuning, colors) -> dict:
@@ -132,8 +135,7 @@ def cmd_benchmark(args, bar) -> None:
     progress = bar(args, None, "fbr benchmark", "run")
     started = time.perf_counter()
     try:
-        results, tuning = _run_all(args, entry_list, workers, client, progress)
-        runs = progress.n
+        results, tuning, grid_runs = _run_all(args, entry_list, workers, client, progress)
     finally:
         progress.close()
         if client is not None:
@@ -144,5 +146,5 @@ def cmd_benchmark(args, bar) -> None:
     doc = _write_outputs(args, results, tuning, colors)
     if args.json:
         print(json.dumps(doc, sort_keys=True))
-    print(f"fbr benchmark: {runs} runs ({len(results)} scored, {runs - len(results)} of the tuning grids) in "
-          f"{wall:.1f} s -> {args.out}", file=sys.stderr)
+    print(f"fbr benchmark: {len(results) + grid_runs} runs ({len(results)} scored, {grid_runs} of the tuning grids) "
+          f"in {wall:.1f} s -> {args.out}", file=sys.stderr)

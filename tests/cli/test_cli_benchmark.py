@@ -71,9 +71,10 @@ def test_the_same_numbers_here_on_two_processes_and_on_dask(tmp_path):
 
 @pytest.mark.slow
 def test_tuned_adds_the_least_iae_grid_point_as_an_entry(tmp_path):
-    code, out, _ = cli("benchmark", "--quick", "--quiet", "--tuned", "--controllers", "pi", "--workers", "2",
-                       "--json", "--out", str(tmp_path))
+    code, out, err = cli("benchmark", "--quick", "--quiet", "--tuned", "--controllers", "pi", "--workers", "2",
+                         "--json", "--out", str(tmp_path))
     assert code == 0
+    assert "84 runs (48 scored, 36 of the tuning grids)" in err  # open, pi_reference, pi, pi_tuned
     doc = json.loads(out)
     (row,) = doc["tuning"]
     assert row["controller"] == "pi" and row["points"] == 36 and 0 < row["completed"] <= 36
