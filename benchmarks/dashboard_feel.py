@@ -5,8 +5,9 @@ and measures, all on the page's ``performance.now()`` clock:
 
 * **a slider step**: ``--samples`` isolated presses on the ``--key`` handle, each from a settled page:
   right, left, ... (``--direction alternate``: the runs of the two values are computed once, then served
-  from the caches), or right every time (``--direction up``: every press is a setting not run before, so
-  the plant view's runs are computed for it).  *Busy* is the sum of the main thread's long tasks (a ``PerformanceObserver`` on
+  from the caches), or right (``up``) or left (``down``) every time: every press is a setting not run
+  before, so the plant view's runs are computed for it (start far enough from the slider's end, e.g.
+  ``--query "?scenario=fig5&controller=mpc&Ts=0.5&move_penalty=200000" --direction down``).  *Busy* is the sum of the main thread's long tasks (a ``PerformanceObserver`` on
   ``longtask``: tasks over 50 ms) after the press until the model's view has settled; *data* is when the
   ``outlet`` source first holds the new run; *settled* is the last change of the model's view (every model
   but the status line, before the plant view's first change: what follows that is the plant's) or the end
@@ -176,7 +177,8 @@ def measure(url: str, samples: int, key: str, drag_px: int, loads_n: int = 5, lo
         for i in range(samples):
             handle.focus()
             t0 = page.evaluate("() => performance.now()")
-            handle.press("ArrowRight" if direction == "up" or i % 2 == 0 else "ArrowLeft")
+            right = direction == "up" or (direction == "alternate" and i % 2 == 0)
+            handle.press("ArrowRight" if right else "ArrowLeft")
             last, busy, n_lt, data, _, plant, _, plant_last = _quiet(page, t0)
             steps.append({"busy_ms": busy, "long_tasks": n_lt, "data_ms": None if data is None else data - t0,
                           "settled_ms": last - t0, "plant_ms": None if plant is None else plant - t0,
@@ -227,9 +229,9 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=None, help="also write the figures to this file")
     ap.add_argument("--loads", type=int, default=5, help="page loads (the first warms the server's caches)")
     ap.add_argument("--loads-only", action="store_true", help="measure the page loads only")
-    ap.add_argument("--direction", choices=("alternate", "up"), default="alternate",
-                    help="the presses: right and left in turn (two values, cached after the first two) or all "
-                         "right (a new setting each)")
+    ap.add_argument("--direction", choices=("alternate", "up", "down"), default="alternate",
+                    help="the presses: right and left in turn (two values, cached after the first two), or all "
+                         "right or all left (a new setting each)")
     args = ap.parse_args(argv)
     proc = None
     if args.url is None:
