@@ -21,6 +21,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from fbr_core.benchmark import protocol as P
 from fbr_core.benchmark.scenarios import SCENARIOS, Table, load, scenario
@@ -168,12 +169,16 @@ def run_case(case: Case) -> dict:
     ``message``, every score of :data:`~fbr_core.benchmark.scores.SCORE_NAMES` (None when failed), and
     ``series`` (t, S_out, F every :data:`SERIES_DT` h, for the charts; empty when the loop could not be built).
     A loop that fails, or that its settings refuse (a tuning out of a field's range), is a failed run.
+
+    The run computes with one BLAS thread: a multi-threaded matrix product sums in an order that depends on the
+    thread count, and the closed loop carries the last bits to about 1e-7 relative, so that without it a run in a
+    process of one thread (a Dask worker, a dashboard's child) and one of two would give different scores.
     """
     out = {"entry": case.entry.name, "controller": case.entry.controller, "params": dict(case.entry.params),
            "scenario": case.scenario, "plant": case.plant, "status": "ok", "message": ""}
     try:
         s = case_settings(case)
-        with kernel_mode(s.kernel):
+        with kernel_mode(s.kernel), threadpool_limits(limits=1):
             res, setpoint = _simulate(case, s)
     except (SimulationError, ValueError) as exc:  # InputError is a ValueError
         out["series"] = {"t": [], "S_out": [], "F": []}
