@@ -178,7 +178,7 @@ def test_a_stage_ends_with_cancelled_when_its_token_was_cancelled():
 
 
 @pytest.mark.parametrize(("name", "over"), [
-    ("fig9", {"Ts": 0.05}),  # sampled loop, about 5 s
+    ("fig9", {"Ts": 0.01}),  # sampled loop, about 1.4 s (compiled kernels)
     ("fig5", {"plant": "upwind1", "plant_N": 1000}),  # continuous loop on a 2000-state plant, about 4 s
     ("fig3", {"method": "upwind1", "N": 5000, "t_end": 400.0}),  # open loop, about 4 s
     ("fig3", {"method": "characteristics", "N": 1600}),  # the reference, about 2 s
