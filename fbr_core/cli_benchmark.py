@@ -25,10 +25,6 @@ __all__ = ["add_benchmark_parser", "cmd_benchmark", "check_out_dir", "MAX_WORKER
 #: the most local processes ``--workers`` accepts
 MAX_WORKERS = 256
 
-#: the report's colour of the benchmark's reference PI (the registered controllers have their own)
-REFERENCE_COLOR = "#17becf"
-
-
 def add_benchmark_parser(sub, run) -> None:
     """The ``fbr benchmark`` subcommand; ``run(args)`` carries it out."""
     bm = sub.add_parser("benchmark", help="every controller through the fixed-bed control benchmark fbr-bench-1")
@@ -122,8 +118,8 @@ def _write_outputs(args, results, tuning, colors) -> dict:
 
 def cmd_benchmark(args, bar) -> None:
     """Run the benchmark of ``args`` (see the module docstring); ``bar(args, total, desc, unit)`` the progress bar."""
+    from fbr_core.benchmark import report
     from fbr_core.benchmark.run import entries
-    from fbr_core.control.base import CONTROLLERS
     from fbr_core.studies.sweep import check_scheduler_address, connect
 
     entry_list = entries(_controllers(args))
@@ -141,8 +137,7 @@ def cmd_benchmark(args, bar) -> None:
         if client is not None:
             client.close()
     wall = time.perf_counter() - started
-    colors = {r["entry"]: (REFERENCE_COLOR if r["entry"] == "pi_reference" else CONTROLLERS[r["controller"]].color)
-              for r in results}
+    colors = report.colors(results)
     doc = _write_outputs(args, results, tuning, colors)
     if args.json:
         print(json.dumps(doc, sort_keys=True))

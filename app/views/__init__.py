@@ -18,6 +18,6 @@ from .base import Request, View, ViewSpec
 #: every view of the dashboard, in tab order
 VIEWS: Registry = Registry("view")
 
-from . import closed_loop, profiles, comparison, lesson, stability_map, data  # noqa: E402,F401  (each registers its view)
+from . import closed_loop, profiles, comparison, lesson, stability_map, benchmark, data  # noqa: E402,F401  (each registers its view)
 
 __all__ = ["VIEWS", "Request", "View", "ViewSpec"]

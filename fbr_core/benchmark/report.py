@@ -16,12 +16,23 @@ from fbr_core.benchmark import protocol as P
 from fbr_core.benchmark.scores import SCORE_NAMES, SCORE_UNITS, normalised, overall
 from fbr_core.errors import SimulationError
 
-__all__ = ["ranking", "markdown", "payload", "write_html", "columns"]
+__all__ = ["ranking", "markdown", "payload", "write_html", "columns", "colors", "REFERENCE_COLOR"]
+
+#: the report's colour of the benchmark's reference PI (the registered controllers have their own)
+REFERENCE_COLOR = "#17becf"
 
 
 def columns(results: Sequence[dict]) -> list[str]:
     """The ``scenario/plant`` columns of the runs, in their order."""
     return list(dict.fromkeys(f"{r['scenario']}/{r['plant']}" for r in results))
+
+
+def colors(results: Sequence[dict]) -> dict:
+    """The colour of each entry of the runs: the reference PI's own, else its controller's (CSS hex)."""
+    from fbr_core.control.base import CONTROLLERS
+
+    return {r["entry"]: REFERENCE_COLOR if r["entry"] == "pi_reference" else CONTROLLERS[r["controller"]].color
+            for r in results}
 
 
 def _iae(result: dict) -> float:

@@ -68,7 +68,7 @@ def test_a_registered_view_gets_a_tab_reacts_to_the_state_and_runs_its_stage(toy
 def test_without_the_registration_the_page_has_the_views_of_the_package():
     d = page.Dashboard(query={"scenario": "fig3", "t_end": "10"})
     assert [type(v).__name__ for v in d.views] == ["ClosedLoopView", "ProfilesView", "ComparisonView", "LessonView",
-                                                  "MapView", "DataView"]
+                                                  "MapView", "BenchmarkView", "DataView"]
     assert np.isfinite(d.state.result.S_out).all()
 
 

@@ -40,7 +40,8 @@ TAB_OF_SOURCE = {"profile": "Profiles", "nodes": "Profiles", "heatmap": "Profile
                  "spectrum_collocation": "Collocation vs finite differences",
                  "spectrum_fd": "Collocation vs finite differences",
                  "spectrum_zero": "Collocation vs finite differences",
-                 "map": "Map: closed-loop stability", "map_point": "Map: closed-loop stability"}
+                 "map": "Map: closed-loop stability", "map_point": "Map: closed-loop stability",
+                 "benchmark": "Benchmark", "benchmark_ratios": "Benchmark"}
 READY = ("() => [...Bokeh.documents[0]._all_models.values()].some(m => m.css_classes &&"
          " m.css_classes.includes('fbr-status') && (m.text || '').includes('ready'))")
 
