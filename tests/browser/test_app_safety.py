@@ -30,7 +30,9 @@ from tests.helpers import DIGITS, alive, children, cli_error, grandchildren
 pytestmark = pytest.mark.browser
 
 ROOT = Path(__file__).resolve().parents[2]
-HEAVY = "?scenario=fig9&Ts=0.01"  # the heaviest sampled loop the settings allow (20000 samples): about 20 s
+# the heaviest sampled loop the settings allow (20000 samples) on the Python kernel: about 20 s (the compiled
+# kernels run it in 1.2 s, too short to stand for a heavy run)
+HEAVY = "?scenario=fig9&Ts=0.01&kernel=python"
 SET_SELECT = ("([cls, value]) => { const m = [...Bokeh.documents[0]._all_models.values()].find(m => m.css_classes"
               " && m.css_classes.includes(cls) && m.options !== undefined); m.value = value; }")
 # every element of the page, shadow roots included, that shows an image or a link to the address given
@@ -326,7 +328,7 @@ def measure_heavy_beside_light(browser, srv, pairs=3) -> dict:
     for i in range(pairs):
         idle["first_plot"].append(_first_plot(browser, srv))
         idle["keys"] += _key_presses(light)
-        heavy = Session(browser, srv, f"?scenario=fig9&Ts={0.01 + 0.0001 * i:.4f}", ready=False, rendered=False)
+        heavy = Session(browser, srv, f"?scenario=fig9&Ts={0.01 + 0.0001 * i:.4f}&kernel=python", ready=False, rendered=False)
         kids = _children(srv)
         loaded["first_plot"].append(_first_plot(browser, srv))
         loaded["keys"] += _key_presses(light)
