@@ -52,6 +52,7 @@ window.__lt = [];
 new PerformanceObserver(list => { for (const e of list.getEntries()) window.__lt.push([e.startTime, e.duration]); })
   .observe({type: 'longtask', buffered: true});
 window.__changes = []; window.__outlet = []; window.__apart = []; window.__plant = []; window.__plantv = [];
+window.__plantCurve = [];
 window.__hook = () => {
   const d = window.Bokeh && Bokeh.documents[0];
   if (!d || window.__hooked) return !!window.__hooked;
@@ -64,7 +65,9 @@ window.__hook = () => {
   const apart = (m) => !!m && (m.css_classes || []).includes('fbr-status');
   // the plant's figure joins the page after the first plot: its source is hooked when it is there
   const hookPlant = () => { if (window.__plantHooked) return; const p = d.get_model_by_name('outlet_plant');
-    if (p) { window.__plantHooked = true; p.connect(p.properties.data.change, () => window.__plant.push(performance.now())); } };
+    if (p) { window.__plantHooked = true; p.connect(p.properties.data.change, () => { const t = performance.now();
+      window.__plant.push(t); const y = p.data.S_out || [];
+      if (Array.from(y).some(v => Number.isFinite(v))) window.__plantCurve.push(t); }); } };
   d.on_change((e) => { const t = performance.now(); hookPlant();
     for (const x of (e.events || [e])) {
       if (plant(x.model)) window.__plantv.push(t);
@@ -80,7 +83,8 @@ READY = ("() => [...Bokeh.documents[0]._all_models.values()].some(m => m.css_cla
          " m.css_classes.includes('fbr-status') && (m.text || '').includes('ready'))")
 #: [settled: the last change of the model's view or the end of a long task it caused, busy ms after t0 until then,
 #:  long tasks, first outlet change after t0, outlet changes, first plant data after t0, last change of any kind,
-#:  last plant data after t0: when the plant view holds every run of the new setting]
+#:  last plant data after t0: when the plant view holds every run of the new setting and its verdicts,
+#:  first plant data after t0 holding the page's controller's curve on the plant]
 SINCE = """(t0) => {
   // what follows the plant view's first change after t0 is the plant's (its figure's ranges, its redraws)
   const pv = window.__plantv.filter(c => c > t0);
@@ -94,8 +98,10 @@ SINCE = """(t0) => {
   const plant = window.__plant.filter(c => c > t0);
   const all = window.__lt.filter(([s, d]) => s + d > t0).map(([s, d]) => s + d)
     .concat(window.__changes.filter(c => c > t0), window.__apart.filter(c => c > t0));
+  const curve = window.__plantCurve.filter(c => c > t0);
   return [settled, busy, lt.length, outlet.length ? outlet[0] : null, outlet.length, plant.length ? plant[0] : null,
-          all.length ? Math.max(...all) : t0, plant.length ? Math.max(...plant) : null];
+          all.length ? Math.max(...all) : t0, plant.length ? Math.max(...plant) : null,
+          curve.length ? curve[0] : null];
 }"""
 #: the plant view has all its runs and verdicts (or there is none)
 PLANT_DONE = ("() => { const m = [...Bokeh.documents[0]._all_models.values()].find(m => m.css_classes &&"
@@ -179,10 +185,11 @@ def measure(url: str, samples: int, key: str, drag_px: int, loads_n: int = 5, lo
             t0 = page.evaluate("() => performance.now()")
             right = direction == "up" or (direction == "alternate" and i % 2 == 0)
             handle.press("ArrowRight" if right else "ArrowLeft")
-            last, busy, n_lt, data, _, plant, _, plant_last = _quiet(page, t0)
+            last, busy, n_lt, data, _, plant, _, plant_last, curve = _quiet(page, t0)
             steps.append({"busy_ms": busy, "long_tasks": n_lt, "data_ms": None if data is None else data - t0,
                           "settled_ms": last - t0, "plant_ms": None if plant is None else plant - t0,
-                          "plant_last_ms": None if plant_last is None else plant_last - t0})
+                          "plant_last_ms": None if plant_last is None else plant_last - t0,
+                          "plant_curve_ms": None if curve is None else curve - t0})
         out["steps"] = steps
 
         # a drag of the handle across drag_px pixels in 2 s, then back to settle
@@ -198,7 +205,7 @@ def measure(url: str, samples: int, key: str, drag_px: int, loads_n: int = 5, lo
         t_up = page.evaluate("() => performance.now()")
         page.mouse.up()
         during = page.evaluate("(a) => window.__outlet.filter(c => c > a[0] && c <= a[1]).length", [t0, t_up])
-        last, busy, _, _, n_outlet, _, _, _ = _quiet(page, t_up)
+        last, busy, _, _, n_outlet, _, _, _, _ = _quiet(page, t_up)
         released = page.evaluate(VALUE, f"fbr-{key}")
         shown = page.evaluate("() => window.location.search")
         out["drag"] = {"frames_during": during, "outlet_changes_total": n_outlet + during,
@@ -211,7 +218,7 @@ def measure(url: str, samples: int, key: str, drag_px: int, loads_n: int = 5, lo
             handle.press("ArrowLeft")
             page.wait_for_timeout(150)
         t_last = page.evaluate("() => performance.now()") - 150
-        last, busy, _, _, n_outlet, _, _, _ = _quiet(page, t_last)
+        last, busy, _, _, n_outlet, _, _, _, _ = _quiet(page, t_last)
         out["burst"] = {"settled_after_last_press_ms": last - t_last, "busy_after_last_ms": busy,
                         "outlet_changes": n_outlet, "value": page.evaluate(VALUE, f"fbr-{key}"),
                         "url": page.evaluate("() => window.location.search")}
@@ -273,7 +280,8 @@ def main(argv=None) -> int:
               f"(each: {_each(st, 'busy_ms')}), data {med(st, 'data_ms'):.0f} ms, "
               f"settled median {med(st, 'settled_ms'):.0f} ms (each: {_each(st, 'settled_ms')}); the plant's first "
               f"change after {med(st, 'plant_ms'):.0f} ms, its last (every run of the new setting drawn) after "
-              f"{med(st, 'plant_last_ms'):.0f} ms (each: {_each(st, 'plant_last_ms')})")
+              f"{med(st, 'plant_last_ms'):.0f} ms (each: {_each(st, 'plant_last_ms')}); the page's controller's new "
+              f"curve on the plant after {med(st, 'plant_curve_ms'):.0f} ms (each: {_each(st, 'plant_curve_ms')})")
         d = r["drag"]
         print(f"2-s drag over {args.drag_px} px: {d['frames_during']} outlet updates during the drag, settled "
               f"{d['settled_after_release_ms']:.0f} ms after release; slider {d['released_value']}, "
