@@ -55,7 +55,9 @@ class CompiledPlant:
         d0 = np.array([np.asarray(group.d0, float) for _, group in op.groups])
         flow = np.array([fs for fs, _ in op.groups], np.bool_)
         K = np.ascontiguousarray(np.vstack([net.K1, net.K2]), float)
-        self.system, self.module, self.n = system, module, n
+        # no reference to the system: the plants are kept in a WeakKeyDictionary by their system, which a value
+        # holding its key would keep alive for ever
+        self.label, self.module, self.n = system.label, module, n
         self.ml, self.mu = int(ml), int(mu)
         self.plant = (n1, n2, M, self.ml, self.mu, np.array(bk, np.int64), np.array(bg, np.int64),
                       np.array(boff, np.int64), np.concatenate(data), np.ascontiguousarray(d0), flow,
@@ -227,6 +229,6 @@ class CompiledRadau:
                                                       np.ascontiguousarray(t_eval, float),
                                                       np.ascontiguousarray(t_seen, float))
         if status != 0:
-            raise SimulationError(f"{self.plant.system.label}: Radau stopped between t = {a:g} h and {b:g} h: "
+            raise SimulationError(f"{self.plant.label}: Radau stopped between t = {a:g} h and {b:g} h: "
                                   f"{STATUS[status]}")
         return at_eval, at_seen, y

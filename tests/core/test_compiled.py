@@ -235,3 +235,19 @@ def test_every_entry_point_runs_on_the_kernel_its_settings_name():
         assert run(s).info["method"] == method
         assert run_closed_loop(s).info["method"] == method
         assert evaluate(s, ("result",), strict=True)["result"].info["method"] == method
+
+
+def test_a_compiled_plant_goes_with_its_system():
+    # the compiled plants are kept by their system, weakly: one that held its system would keep every plant of a
+    # long-lived process (the dashboard's server) alive for ever
+    import gc
+    import weakref
+
+    from fbr_core.compiled import plant as compiled
+
+    system = system_of(Settings(method="upwind1", N=300, kd=0.0512345))
+    kernel = weakref.ref(compiled_plant(system))
+    assert system in compiled._PLANTS and kernel() is not None
+    del system
+    gc.collect()
+    assert kernel() is None
