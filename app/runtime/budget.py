@@ -116,9 +116,7 @@ def predicted_seconds(s: Settings) -> float:
 
     * the characteristics reference: 0.6 s + 140 us per time step + 20 ns per cell-step;
     * a sampled loop, per sample: 1 ms, 5 ms more on a plant other than the
-      model, 13 us per plant state and 0.12 us per squared model state; on the
-      compiled kernels (:func:`compiled_loop`) 0.1 ms, 0.2 ms more on another
-      plant and 2.5 us per plant state (:data:`COMPILED_SAMPLE`);
+      model, 13 us per plant state and 0.12 us per squared model state;
     * a continuous loop, per hour: 7 us per plant state and 20 ns per squared model state;
     * an open loop by the method of lines, per hour: 1 us per state and 25 ps per squared state;
     * a method-of-lines run checks its dense spectrum first (:func:`spectrum_seconds`), an MPC designs its
@@ -132,36 +130,9 @@ def predicted_seconds(s: Settings) -> float:
         return spectrum + s.t_end * (1e-6 * n + 2.5e-11 * n * n)
     m = model_states(s)
     if e.samples:
-        base, other, per_state = COMPILED_SAMPLE if compiled_loop(s) else PYTHON_SAMPLE
-        loop = e.samples * (base + (other if s.plant != "same" else 0.0) + per_state * n + 1.2e-7 * m * m)
+        loop = e.samples * (1e-3 + (5e-3 if s.plant != "same" else 0.0) + 1.3e-5 * n + 1.2e-7 * m * m)
         return spectrum + loop + sum(mpc_seconds(s))
     return spectrum + s.t_end * (7e-6 * n + 2e-8 * m * m)
-
-
-#: a sampled loop's seconds per sample on the Python kernel: (on the model itself, more on another plant, per plant
-#: state), fitted to the table of tests/app/test_app_limits.py
-PYTHON_SAMPLE = (1e-3, 5e-3, 1.3e-5)
-#: the same on the compiled kernels, an upper envelope of measured runs (CPU s per sample, 2-core machine): 0.06-0.08
-#: ms on the 4-point model (fig9 and fig5 at 20000 samples, PI and MPC at Ts = 0.5 h), 0.3-0.4 ms on upwind2 N = 400
-#: (800 states; the MPC, the GMV and the adaptive law at Ts = 0.5 h), 0.17 ms on upwind1 N = 200 (fig9 at Ts = 0.05
-#: h); a loop that drives the plant unstable takes more steps (the paper's PI there: 4 ms)
-COMPILED_SAMPLE = (1e-4, 2e-4, 2.5e-6)
-
-
-def compiled_loop(s: Settings) -> bool:
-    """Whether the sampled loop of ``s`` runs on the compiled kernels: the ``compiled`` kernel, numba importable, and
-    a model whose rates are expressions (a model with Python kinetics runs on the Python kernel)."""
-    if s.kernel != "compiled" or not _numba():
-        return False
-    return build.network_of(s).expressions is not None
-
-
-def _numba() -> bool:
-    try:
-        import numba  # noqa: F401
-    except ImportError:
-        return False
-    return True
 
 
 def spectrum_seconds(n: int) -> float:

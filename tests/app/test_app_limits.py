@@ -30,27 +30,6 @@ characteristics N=200 t_end=1e4 (fbr, load 3)   400         35.4 s    30.2 s
 (*) upwind2 costs about four times upwind1; the model takes upwind1's
 figures, and a run that passes it but needs more than CHILD_CPU_SECONDS is
 stopped there and refused from then on (:data:`app.runtime.budget.REFUSED`).
-
-The table is the Python kernel's (``kernel=python``).  On the compiled kernels a
-sampled loop's per-sample cost is :data:`app.runtime.budget.COMPILED_SAMPLE`,
-an upper envelope of these (CPU seconds, one BLAS thread):
-
-==============================================  ==========  ========  ==========
-run (scenario and overrides)                    states      measured  predicted
-==============================================  ==========  ========  ==========
-fig9 (400 samples)                              10          0.03 s    0.06 s
-fig9 Ts=0.01 (20000 samples)                    10          1.24 s    2.75 s
-fig5 Ts=0.0125 (20000 samples)                  10          1.61 s    2.75 s
-fig5 controller=mpc Ts=0.5                      10          0.06 s    0.17 s
-fig9 Ts=0.05 plant=upwind1 plant_N=200          400         0.70 s    5.25 s
-fig8 plant=upwind1 plant_N=1000                 2000        2.66 s    2.13 s
-fig5 mpc Ts=0.5 plant=upwind2 plant_N=400       800         0.20 s    1.25 s
-fig5 gmv Ts=0.5 plant=upwind2 plant_N=400       800         0.20 s    1.16 s
-fig5 pi Ts=0.5 plant=upwind2 plant_N=400        800         2.07 s    1.16 s (**)
-==============================================  ==========  ========  ==========
-
-(**) the paper's PI drives that plant unstable: the integrator's steps
-multiply until a concentration turns negative.
 """
 
 import os
@@ -125,9 +104,7 @@ def test_a_run_too_heavy_for_the_dashboard_is_refused_naming_its_key(over, key):
 
 def test_the_heaviest_sampled_loop_the_settings_allow_is_within_the_budget():
     s = _key("fig9", Ts=0.01)  # 20000 samples: fbr_core.experiment.settings.MAX_SAMPLES
-    assert budget.compiled_loop(s) and 1.0 < budget.check_dashboard_budget(s) <= 5.0  # 1.2 s measured
-    python = replace(s, kernel="python")
-    assert not budget.compiled_loop(python) and 10.0 < budget.check_dashboard_budget(python) <= DASHBOARD_SECONDS
+    assert 10.0 < budget.check_dashboard_budget(s) <= DASHBOARD_SECONDS
     assert budget.cost_key(s) == "Ts"
 
 
