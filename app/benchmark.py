@@ -109,10 +109,6 @@ def keep(case: Case, result: dict) -> None:
             _KEPT.popitem(last=False)
 
 
-def _partial_row(entry: Entry, results: list) -> BenchmarkRow:
-    return BenchmarkRow(entry, results, [], complete=False)
-
-
 def compute_row(s, job: Job = Job(), deliver: Callable[[BenchmarkRow], None] | None = None) -> BenchmarkRow | str:
     """The benchmark row of settings ``s``, or a sentence saying why there is none.
 
@@ -145,7 +141,7 @@ def compute_row(s, job: Job = Job(), deliver: Callable[[BenchmarkRow], None] | N
             done[c] = r
         before += len(group)
         if deliver is not None and before < total:
-            deliver(_partial_row(entry, [done[c] for c in todo if c in done]))
+            deliver(BenchmarkRow(entry, [done[c] for c in todo if c in done], [], complete=False))
     results = [done[c] for c in todo]
     return BenchmarkRow(entry, results, ranking(results), seconds=time.perf_counter() - started if total else 0.0)
 

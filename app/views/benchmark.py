@@ -20,13 +20,14 @@ from bokeh.models import ColumnDataSource, DataTable, FactorRange, HoverTool, Ta
 from bokeh.plotting import figure
 
 from app.benchmark import RUN_SECONDS, BenchmarkRow, benchmark_todo, compute_row, kept, page_entry, table_columns
-from app.messages import describe_failure
+from app.messages import describe_failure, limit_text
 from app.runtime.children import OverLimit
 from app.runtime.job import Job
 from fbr_core.benchmark import protocol as P
 from fbr_core.benchmark.report import colors, write_html
 from fbr_core.benchmark.run import cases, entries
 from fbr_core.benchmark.scenarios import SCENARIOS
+from fbr_core.control.base import CONTROLLERS
 from fbr_core.errors import InputError, SimulationError
 
 from . import VIEWS
@@ -142,10 +143,8 @@ class BenchmarkView(View):
             return ("same",)
         try:
             outcome = compute_row(s, job, deliver=job.deliver)
-        except OverLimit as exc:
-            return ("note", f"No benchmark row: one controller's runs outlasted a child's limit of {exc.limit:g} "
-                            f"{exc.what}: {page_entry(s).name} with these values is too slow for the dashboard; "
-                            "fbr benchmark runs it without that limit.")
+        except OverLimit as exc:  # the controller's keys drive the cost: they are what to change
+            return ("note", "No benchmark row: " + limit_text(exc.what, exc.limit, CONTROLLERS[s.controller].keys))
         except (InputError, SimulationError) as exc:
             return ("note", f"No benchmark row: {describe_failure(exc)}")
         return ("note", outcome) if isinstance(outcome, str) else outcome

@@ -4,6 +4,7 @@ snippets it evaluates and the names of the dashboard's controls)."""
 
 import contextlib
 import html
+import re
 import os
 import signal
 import socket
@@ -42,8 +43,16 @@ TAB_OF_SOURCE = {"profile": "Profiles", "nodes": "Profiles", "heatmap": "Profile
                  "spectrum_zero": "Collocation vs finite differences",
                  "map": "Map: closed-loop stability", "map_point": "Map: closed-loop stability",
                  "benchmark": "Benchmark", "benchmark_ratios": "Benchmark"}
+#: the status line's text as the model holds it (HTML-escaped; :func:`plain` reads it)
+STATUS = ("() => [...Bokeh.documents[0]._all_models.values()].find(m => m.css_classes &&"
+          " m.css_classes.includes('fbr-status')).text || ''")
 READY = ("() => [...Bokeh.documents[0]._all_models.values()].some(m => m.css_classes &&"
          " m.css_classes.includes('fbr-status') && (m.text || '').includes('ready'))")
+
+
+def plain(text: str) -> str:
+    """A model's HTML text as plain text (tags dropped, entities unescaped)."""
+    return html.unescape(re.sub(r"<[^>]*>", "", html.unescape(text or "")))
 
 
 def free_port() -> int:

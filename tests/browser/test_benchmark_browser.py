@@ -2,25 +2,18 @@
 reference PI's, the status line says "ready" only once the whole row is on the page, a move of one of the
 controller's keys gives its new row, and the report downloads as a page that fetches nothing."""
 
-import html
 import re
 import time
 
 import pytest
 
-from tests.browser.served import DATA, HAS_SOURCE
+from tests.browser.served import DATA, HAS_SOURCE, STATUS, plain
 
 pytestmark = pytest.mark.browser
 
 MPC = "?scenario=fig5&controller=mpc&Ts=0.5"
-STATUS = ("() => [...Bokeh.documents[0]._all_models.values()].find(m => m.css_classes &&"
-          " m.css_classes.includes('fbr-status')).text || ''")
 #: seconds the 36 runs may take on a loaded 2-core machine (about 13 s on a quiet one)
 ROW_SECONDS = 240.0
-
-
-def _plain(text: str) -> str:
-    return html.unescape(re.sub(r"<[^>]*>", "", html.unescape(text or "")))
 
 
 def _watch(s, done) -> tuple[float, list]:
@@ -29,7 +22,7 @@ def _watch(s, done) -> tuple[float, list]:
     seen, t0 = [], time.monotonic()
     while time.monotonic() - t0 < ROW_SECONDS:
         table = {c: s.page.evaluate(DATA, ["benchmark", c]) for c in ("entry", "overall", "setpoint/Pe50")}
-        status = _plain(s.page.evaluate(STATUS))
+        status = plain(s.page.evaluate(STATUS))
         complete = len(table["entry"]) == 3 and "..." not in table["overall"]
         seen.append((complete, status))
         if done(table, status):
@@ -53,7 +46,7 @@ def test_the_mpc_row_comes_beside_the_open_loop_and_the_reference_pi_and_ready_w
     assert float(table["overall"][0]) < float(table["overall"][1]) < 1 and table["vs_pi"][1] == "1"
     assert [st for done, st in seen if not done and st.startswith("ready")] == []
     assert len(s.page.evaluate(DATA, ["benchmark_ratios", "x"])) == 24
-    note = _plain(s.models("fbr-benchmark-note")[0]["text"])
+    note = plain(s.models("fbr-benchmark-note")[0]["text"])
     assert note.startswith("mpc (horizon = 30") and "on fbr-bench-1: overall" in note
     with s.page.expect_download() as got:
         s.page.locator(".fbr-benchmark-report button").click()

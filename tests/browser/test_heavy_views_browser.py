@@ -5,31 +5,23 @@ plant); it is drawn part by part as its points come.  While the open map is empt
 names it and never says "ready"; a map too heavy says in one line which setting makes it so and what value fits.
 """
 
-import html
-import re
 import time
 
 import pytest
 
-from tests.browser.served import DATA, HAS_SOURCE
+from tests.browser.served import DATA, HAS_SOURCE, STATUS, plain
 
 pytestmark = pytest.mark.browser
 
 MPC = "?scenario=fig5&controller=mpc&Ts=0.5"
 MAP_TAB = "Map: closed-loop stability"
-STATUS = ("() => [...Bokeh.documents[0]._all_models.values()].find(m => m.css_classes &&"
-          " m.css_classes.includes('fbr-status')).text || ''")
 #: seconds the MPC map may take on a loaded 2-core machine (about 30 s on a quiet one)
 MAP_SECONDS = 180.0
 
 
-def _plain(text: str) -> str:
-    return html.unescape(re.sub(r"<[^>]*>", "", html.unescape(text or "")))
-
-
 def _note(s) -> str:
     found = s.models("fbr-map-note")
-    return _plain(found[0]["text"]) if found else ""
+    return plain(found[0]["text"]) if found else ""
 
 
 def _open_map(s) -> None:
@@ -45,7 +37,7 @@ def test_the_mpc_map_draws_on_its_defaults_and_the_status_never_says_ready_while
     seen = []  # (cells drawn, status line)
     t0 = time.monotonic()
     while time.monotonic() - t0 < MAP_SECONDS:
-        cells, status = len(s.page.evaluate(DATA, ["map", "x"])), _plain(s.page.evaluate(STATUS))
+        cells, status = len(s.page.evaluate(DATA, ["map", "x"])), plain(s.page.evaluate(STATUS))
         seen.append((cells, status))
         if cells == 36 and status.startswith("ready"):
             break
@@ -70,7 +62,7 @@ def test_an_mpc_map_or_run_too_heavy_says_in_one_line_which_setting_and_what_fit
     note = _note(s)
     assert note.startswith("No map:") and "mpc_N=80" in note and "mpc_N <= 64 fits" in note and "\n" not in note
     s.page.wait_for_function(f"() => ({STATUS})().includes('no map')", timeout=30000)
-    assert _plain(s.page.evaluate(STATUS)) == f"{MAP_TAB}: no map, see its note"
+    assert plain(s.page.evaluate(STATUS)) == f"{MAP_TAB}: no map, see its note"
     assert len(s.page.evaluate(DATA, ["map", "x"])) == 0 and "Internal error" not in s.message()
     s.check_clean()
     t = session(MPC + "&horizon=10000", ready=False)  # the run itself: refused naming horizon, not Ts
